@@ -166,6 +166,26 @@ class ChainDynamics:
         A, B = self._jac(np.asarray(x, float), float(u))
         return np.asarray(A), np.asarray(B).ravel()
 
+    def linearisations(self, x, u):
+        """A and B at many points at once.
+
+        Parameters
+        ----------
+        x : ndarray, shape (m, 2(N+1))
+        u : ndarray, shape (m,)
+
+        Returns
+        -------
+        A : ndarray, shape (m, 2(N+1), 2(N+1))
+        B : ndarray, shape (m, 2(N+1))
+        """
+        x = np.atleast_2d(np.asarray(x, float))
+        u = np.asarray(u, float).reshape(-1)
+        m, n = x.shape
+        A, B = self._jac(x.T, u[None, :])
+        A = np.asarray(A).reshape(n, m, n).transpose(1, 0, 2)
+        return A, np.asarray(B).T.copy()
+
     def accelerations(self, x, u):
         """q'' of shape (N+1,) at one state under cart force u (N)."""
         return self.f(x, u)[self.n_dof:]

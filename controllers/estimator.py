@@ -1,0 +1,102 @@
+"""Velocity estimation from position encoders: a Kalman filter on the sampled linearisation.
+
+When only the cart and link encoders are read, the rates must be estimated. The
+filter runs on the tracking error e = x - x_ref, whose dynamics along the
+reference are the TVLQR design's ``e_{k+1} = Ad[k] e_k + Bd[k] du_k + w_k``
+(after t_f, the upright linearisation), with the measurement
+``y_k = C e_k + v_k`` of the N+1 positions. Quantisation of resolution q adds
+variance q^2/12 to the encoder noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["PositionKalmanEstimator"]
+
+
+class PositionKalmanEstimator:
+    """Time-varying Kalman filter for the tracking error from positions only.
+
+    Parameters
+    ----------
+    design : controllers.tvlqr.TVLQRResult
+        Supplies Ad[k], Bd[k] along the reference and the balance linearisation.
+    position_std : float or array_like, shape (N+1,)
+        Encoder noise standard deviation (m for the cart, rad for the angles).
+    quantization : float or array_like, shape (N+1,)
+        Encoder resolution (same units); 0 for none.
+    accel_std : float or array_like, shape (N+1,)
+        Standard deviation of the unmodelled accelerations (m/s^2, rad/s^2) driving
+        the process noise: model error, friction and force noise.
+    """
+
+    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=2.0):
+        self.design = design
+        n = design.x_ref.shape[1]
+        nq = n // 2
+        self._n, self._nq = n, nq
+        pos_var = np.broadcast_to(np.asarray(position_std, float) ** 2, (nq,)) \
+            + np.broadcast_to(np.asarray(quantization, float) ** 2 / 12.0, (nq,))
+        if np.any(pos_var <= 0) or not np.all(np.isfinite(pos_var)):
+            raise ValueError("position_std and quantization must give a positive, finite "
+                             f"measurement variance, got {pos_var}")
+        accel = np.broadcast_to(np.asarray(accel_std, float), (nq,))
+        if np.any(accel < 0) or not np.all(np.isfinite(accel)):
+            raise ValueError(f"accel_std must be non-negative and finite, got {accel_std}")
+        dt = design.dt
+        # Piecewise-constant white acceleration over one period.
+        G = np.vstack([0.5 * dt ** 2 * np.eye(nq), dt * np.eye(nq)])
+        self._W = G @ np.diag(accel ** 2) @ G.T
+        self._V = np.diag(pos_var)
+        self._C = np.hstack([np.eye(nq), np.zeros((nq, nq))])
+        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, 1e-2)]))
+        self.reset()
+
+    def reset(self):
+        """Start from zero error at rest with the prior covariance."""
+        self._e = np.zeros(self._n)
+        self._P = self._P0.copy()
+        self._last_k = None
+        self._applied = {}
+
+    def command(self, k, du):
+        """Record the force deviation du (N) that will act during step k."""
+        self._applied[int(k)] = float(du)
+
+    def _linearisation(self, k):
+        d = self.design
+        if k < d.steps:
+            return d.Ad[k], d.Bd[k, :, 0]
+        return d.balance.Ad, d.balance.Bd[:, 0]
+
+    def update(self, k, measured_error):
+        """Predict to step k and correct with the measured positions.
+
+        Parameters
+        ----------
+        k : int
+            Control step index.
+        measured_error : ndarray, shape (n,)
+            Measured state minus reference; only the first N+1 (positions) are used.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The error estimate at step k.
+        """
+        if self._last_k is not None:
+            for j in range(self._last_k, k):
+                Ad, Bd = self._linearisation(j)
+                self._e = Ad @ self._e + Bd * self._applied.pop(j, 0.0)
+                self._P = Ad @ self._P @ Ad.T + self._W
+        self._last_k = k
+        C, P = self._C, self._P
+        innovation = np.asarray(measured_error, float)[:self._nq] - C @ self._e
+        innovation[1:] = (innovation[1:] + np.pi) % (2 * np.pi) - np.pi
+        S = C @ P @ C.T + self._V
+        gain = np.linalg.solve(S, C @ P).T
+        self._e = self._e + gain @ innovation
+        I_KC = np.eye(self._n) - gain @ C
+        self._P = I_KC @ P @ I_KC.T + gain @ self._V @ gain.T
+        return self._e.copy()

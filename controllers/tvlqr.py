@@ -1,0 +1,290 @@
+"""Time-varying LQR tracking of a swing-up trajectory, then LQR balance at the upright.
+
+The controller samples at the environment's control period dt and holds the force
+in between. Along the reference it uses the exact sampled linearisation: the
+variational equations
+
+    dPhi/dt = A(t) Phi,   dGamma/dt = A(t) Gamma + B(t),
+
+integrated by RK4 over each interval with A(t), B(t) the exact Jacobians of the
+model along x_ref(t), u_ref(t). The discrete Riccati recursion runs backwards
+from the balance LQR's cost-to-go, so the hand-over at t_f is smooth.
+
+Control law (k = round(t / dt)):
+
+    k <  K_steps:  u = u_ff[k] - K[k] wrap(x - x_ref[k])
+    k >= K_steps:  u = -K_bal wrap(x - x_up)
+
+saturated at the force limit; u_ff[k] is the reference force averaged over the
+interval, which is what a held force should be.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dip_env.model import ChainDynamics, PendulumParams
+
+from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr, wrap_angle_error
+
+__all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "state_from_observation",
+           "default_weights"]
+
+_SUBSTEPS = 10
+
+
+def default_weights(n_links: int = 2):
+    """Bryson's-rule weights: Q = diag(1 / e_max^2), R = 1 / u_max^2.
+
+    Acceptable excursions: 5 cm of cart, 0.05 rad per angle, 0.5 m/s and 1 rad/s
+    of rate; 10 N of corrective force.
+
+    Returns
+    -------
+    Q : ndarray, shape (2(N+1), 2(N+1))
+        State weight density (1/s per unit^2).
+    R : float
+        Force weight density (1/(N^2 s)).
+    """
+    e_max = np.array([0.05] + [0.05] * n_links + [0.5] + [1.0] * n_links)
+    return np.diag(1.0 / e_max ** 2), 1.0 / 10.0 ** 2
+
+
+def state_from_observation(observation, n_links: int = 2):
+    """Paper state from a ``DIPSwingUp`` observation.
+
+    Parameters
+    ----------
+    observation : ndarray, shape (3N+3,)
+        [x, sin th_1..N, cos th_1..N, x', th_1'..th_N'].
+
+    Returns
+    -------
+    ndarray, shape (2(N+1),)
+        [x, th_1..N, x', th_1'..th_N'] with angles in (-pi, pi].
+    """
+    obs = np.asarray(observation, float)
+    n = n_links
+    if obs.shape != (3 * n + 3,):
+        raise ValueError(f"observation must have shape ({3 * n + 3},) for {n} links, got {obs.shape}")
+    angles = np.arctan2(obs[1:1 + n], obs[1 + n:1 + 2 * n])
+    return np.concatenate(([obs[0]], angles, obs[1 + 2 * n:]))
+
+
+@dataclass(frozen=True)
+class TVLQRResult:
+    """Finite-horizon LQR along a reference, as Drake's FiniteHorizonLinearQuadraticRegulator.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K+1,)
+        Sample times k dt (s); t[K] = t_f.
+    x_ref : ndarray, shape (K+1, n)
+        Reference state at the sample times.
+    u_ref : ndarray, shape (K,)
+        Interval-averaged reference force (N).
+    K : ndarray, shape (K, n)
+        Feedback gains; u = u_ref[k] - K[k] e_k.
+    S : ndarray, shape (K+1, n, n)
+        Cost-to-go matrices; S[K] is the balance LQR's.
+    Ad, Bd : ndarray, shapes (K, n, n), (K, n, 1)
+        Sampled linearisation along the reference.
+    Q, R : weights (densities) used.
+    dt : float
+    balance : BalanceLQR
+        The regulator that takes over after t_f.
+    """
+
+    t: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    K: np.ndarray
+    S: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Q: np.ndarray
+    R: float
+    dt: float
+    balance: BalanceLQR = field(repr=False)
+
+    @property
+    def steps(self) -> int:
+        """Number of tracking intervals K."""
+        return self.K.shape[0]
+
+    def gain(self, t):
+        """Gain (n,) in force at time t (s): the sampled K[k], or the balance gain after t_f."""
+        k = int(round(float(t) / self.dt))
+        return self.K[k] if 0 <= k < self.steps else self.balance.K
+
+
+def _sampled_linearisation(dynamics, trajectory, dt, steps):
+    """Exact ZOH linearisation along the reference; RK4 on the variational equations."""
+    n = dynamics.n_state
+    h = dt / _SUBSTEPS
+    # Jacobians at every RK4 stage time: substep starts, midpoints and the end.
+    stage_t = np.arange(steps * 2 * _SUBSTEPS + 1) * (h / 2)
+    stage_x = trajectory.state(stage_t)
+    stage_u = trajectory.control(stage_t)
+    A_all, B_all = dynamics.linearisations(stage_x, stage_u)
+    Ad = np.empty((steps, n, n))
+    Bd = np.empty((steps, n, 1))
+    u_avg = np.empty(steps)
+    for k in range(steps):
+        phi = np.eye(n)
+        gam = np.zeros(n)
+        base = k * 2 * _SUBSTEPS
+        for s in range(_SUBSTEPS):
+            i = base + 2 * s
+            A0, Am, A1 = A_all[i], A_all[i + 1], A_all[i + 2]
+            B0, Bm, B1 = B_all[i], B_all[i + 1], B_all[i + 2]
+            k1p, k1g = A0 @ phi, A0 @ gam + B0
+            k2p, k2g = Am @ (phi + 0.5 * h * k1p), Am @ (gam + 0.5 * h * k1g) + Bm
+            k3p, k3g = Am @ (phi + 0.5 * h * k2p), Am @ (gam + 0.5 * h * k2g) + Bm
+            k4p, k4g = A1 @ (phi + h * k3p), A1 @ (gam + h * k3g) + B1
+            phi = phi + h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
+            gam = gam + h / 6 * (k1g + 2 * k2g + 2 * k3g + k4g)
+        Ad[k], Bd[k, :, 0] = phi, gam
+        seg = stage_u[base:base + 2 * _SUBSTEPS + 1]
+        # Composite Simpson over the interval: the mean of the reference force.
+        u_avg[k] = (seg[0] + seg[-1] + 4 * seg[1:-1:2].sum() + 2 * seg[2:-1:2].sum()) / (6 * _SUBSTEPS)
+    return Ad, Bd, u_avg
+
+
+def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics | None = None
+                 ) -> TVLQRResult:
+    """Design the time-varying LQR along a swing-up trajectory.
+
+    Parameters
+    ----------
+    trajectory : controllers.trajectory.Trajectory
+        Reference with ``state(t)`` -> (k, n), ``control(t)`` -> (k,), ``tf`` and ``params``.
+    dt : float
+        Control period (s); t_f must be a whole number of periods (to 1e-9 s).
+    Q : ndarray, shape (n, n), optional
+        State weight density; default :func:`default_weights`.
+    R : float, optional
+        Force weight density; default :func:`default_weights`.
+    dynamics : ChainDynamics, optional
+        The controller's (nominal) model; default built from ``trajectory.params``.
+
+    Returns
+    -------
+    TVLQRResult
+    """
+    if dynamics is None:
+        dynamics = ChainDynamics(trajectory.params)
+    n_links = dynamics.params.n_links
+    Q0, R0 = default_weights(n_links)
+    Q = Q0 if Q is None else np.asarray(Q, float)
+    R = R0 if R is None else float(R)
+    if Q.shape != (dynamics.n_state, dynamics.n_state):
+        raise ValueError(f"Q must have shape {(dynamics.n_state,) * 2}, got {Q.shape}")
+    if not R > 0:
+        raise ValueError(f"R must be positive, got {R}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+    steps = int(round(trajectory.tf / dt))
+    if abs(steps * dt - trajectory.tf) > 1e-9:
+        raise ValueError(f"t_f = {trajectory.tf} s is not a whole number of control periods dt = {dt} s")
+
+    balance = balance_lqr(dynamics, Q, R, dt)
+    Ad, Bd, u_avg = _sampled_linearisation(dynamics, trajectory, dt, steps)
+    K, S = finite_horizon_dlqr(Ad, Bd, Q * dt, np.array([[R * dt]]), balance.S)
+    t = np.arange(steps + 1) * dt
+    return TVLQRResult(t=t, x_ref=trajectory.state(t), u_ref=u_avg, K=K[:, 0, :], S=S, Ad=Ad,
+                       Bd=Bd, Q=Q, R=R, dt=float(dt), balance=balance)
+
+
+class TVLQRController:
+    """Track a swing-up with TVLQR, then balance with LQR; runs on ``DIPSwingUp-v0``.
+
+    Parameters
+    ----------
+    trajectory : controllers.trajectory.Trajectory
+        The reference (optimal or inversion-based).
+    dt : float
+        Control period of the environment (s).
+    Q, R : optional
+        Weights (see :func:`design_tvlqr`).
+    force_limit : float, optional
+        Saturation (N); default the trajectory's ``params.force_limit``.
+    delay_steps : int
+        Known actuation delay in control steps. The controller predicts the
+        state that its command will meet, from the sampled linearisation and the
+        commands still in flight, and uses the gain and feedforward of that step.
+    feedback : bool
+        False gives the feedforward alone (for comparison; no balance either).
+    estimator : object, optional
+        Something with ``reset()`` and ``update(k, measured_state, applied_du) ->
+        state estimate``; see :mod:`controllers.estimator`. Default: full state
+        from the observation.
+
+    Notes
+    -----
+    ``act(t, observation)`` expects the environment's observation vector and the
+    time since reset; call ``reset()`` at the start of every episode.
+    """
+
+    def __init__(self, trajectory, *, dt=0.01, Q=None, R=None, force_limit=None,
+                 delay_steps=0, feedback=True, estimator=None, design: TVLQRResult | None = None):
+        if int(delay_steps) != delay_steps or delay_steps < 0:
+            raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
+        self.trajectory = trajectory
+        self.params: PendulumParams = trajectory.params
+        self.design = design if design is not None else design_tvlqr(trajectory, dt=dt, Q=Q, R=R)
+        self.dt = self.design.dt
+        self.force_limit = float(self.params.force_limit if force_limit is None else force_limit)
+        self.delay_steps = int(delay_steps)
+        self.feedback = bool(feedback)
+        self.estimator = estimator
+        self._n_dof = self.params.n_dof
+        self.reset()
+
+    def reset(self):
+        """Forget the commands in flight and the estimator's state."""
+        self._in_flight = [0.0] * self.delay_steps  # deviations du of the delayed commands
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def _reference(self, k):
+        d = self.design
+        if k < d.steps:
+            return d.x_ref[k], d.u_ref[k], d.K[k], d.Ad[k], d.Bd[k, :, 0]
+        b = d.balance
+        return b.x_eq, 0.0, b.K, b.Ad, b.Bd[:, 0]
+
+    def act(self, t, observation) -> float:
+        """Cart force (N) to apply now.
+
+        Parameters
+        ----------
+        t : float
+            Time since reset (s).
+        observation : ndarray, shape (3N+3,)
+            The environment's observation.
+        """
+        k = int(round(float(t) / self.dt))
+        if not self.feedback:
+            u = self.design.u_ref[k] if k < self.design.steps else 0.0
+            return float(np.clip(u, -self.force_limit, self.force_limit))
+        measured = state_from_observation(observation, self.params.n_links)
+        x_ref, _, _, _, _ = self._reference(k)
+        error = wrap_angle_error(measured - x_ref, self._n_dof)
+        if self.estimator is not None:
+            error = self.estimator.update(k, error)
+        # Roll the error forward over the commands already on their way.
+        for j, du in enumerate(self._in_flight):
+            _, _, _, Ad, Bd = self._reference(k + j)
+            error = Ad @ error + Bd * du
+        k_apply = k + self.delay_steps
+        _, u_ff, K, _, _ = self._reference(k_apply)
+        du = -float(K @ error)
+        u = float(np.clip(u_ff + du, -self.force_limit, self.force_limit))
+        if self.estimator is not None:
+            self.estimator.command(k_apply, u - u_ff)
+        if self.delay_steps:
+            self._in_flight = self._in_flight[1:] + [u - u_ff]
+        return u

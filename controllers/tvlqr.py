@@ -57,7 +57,7 @@ def state_from_observation(observation, n_links: int = 2):
 
     Parameters
     ----------
-    observation : ndarray, shape (3N+3,)
+    observation : ndarray, shape (3N+2,)
         [x, sin th_1..N, cos th_1..N, x', th_1'..th_N'].
 
     Returns
@@ -67,8 +67,8 @@ def state_from_observation(observation, n_links: int = 2):
     """
     obs = np.asarray(observation, float)
     n = n_links
-    if obs.shape != (3 * n + 3,):
-        raise ValueError(f"observation must have shape ({3 * n + 3},) for {n} links, got {obs.shape}")
+    if obs.shape != (3 * n + 2,):
+        raise ValueError(f"observation must have shape ({3 * n + 2},) for {n} links, got {obs.shape}")
     angles = np.arctan2(obs[1:1 + n], obs[1 + n:1 + 2 * n])
     return np.concatenate(([obs[0]], angles, obs[1 + 2 * n:]))
 
@@ -263,7 +263,7 @@ class TVLQRController:
         ----------
         t : float
             Time since reset (s).
-        observation : ndarray, shape (3N+3,)
+        observation : ndarray, shape (3N+2,)
             The environment's observation.
         """
         k = int(round(float(t) / self.dt))

@@ -60,8 +60,182 @@ def _run_info(args) -> int:
     return 0
 
 
+# --- track ----------------------------------------------------------------------------
+def _add_track_parser(sub):
+    p = sub.add_parser("track", help="solve the swing-up, track it in MuJoCo with TVLQR, summarise")
+    p.add_argument("--scenario", default="nominal",
+                   help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
+    p.add_argument("--controller", default="tvlqr",
+                   help="tvlqr (default), tvlqr-kf, feedforward, tvlqr-inversion or rl")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--video", metavar="MP4", help="write a video of the episode")
+    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write reference-vs-actual plots here")
+    return p
+
+
+def _run_track(args) -> int:
+    import time
+
+    from controllers._bvp import SolverDidNotConverge
+    from controllers.catalog import make_controller, reference_trajectory
+    from dip_env.robustness import load_scenario, run_trial
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ValueError as exc:
+        print(f"dip-swingup track: {exc}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    try:
+        controller = make_controller(args.controller, scenario)
+    except SolverDidNotConverge as exc:
+        print(f"dip-swingup track: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"dip-swingup track: {exc}", file=sys.stderr)
+        return 2
+    design_seconds = time.perf_counter() - start
+    record, frames = [], ([] if args.video else None)
+    result = run_trial(controller, scenario, args.seed, 0, record=record, frames=frames)
+    summary = {
+        "scenario": scenario["name"],
+        "controller": args.controller,
+        "seed": args.seed,
+        "success": result.success,
+        "terminated": result.terminated,
+        "final_angle_error_rad": result.final_angle_error,
+        "J_applied": result.effort,
+        "max_force": result.max_force,
+        "swing_up_time": result.swing_up_time,
+        "solve_and_design_seconds": design_seconds,
+    }
+    reference = getattr(controller, "trajectory", None)
+    if reference is not None:
+        summary["J_reference"] = reference.cost
+        summary["reference_method"] = reference.method
+    print(f"{args.controller} on '{scenario['name']}' (seed {args.seed}): "
+          f"{'SUCCESS' if result.success else 'FAILURE'}")
+    print(f"  final angle error {result.final_angle_error:.2e} rad, "
+          f"J of applied force {result.effort:.2f} N^2 s"
+          + (f" (reference {reference.cost:.2f})" if reference is not None else "")
+          + f", peak force {result.max_force:.1f} N")
+    if args.json:
+        _write_json(args.json, summary)
+    if args.plots and reference is not None:
+        from pathlib import Path
+
+        from dip_env.plots import plot_tracking
+
+        out = Path(args.plots) / f"track_{scenario['name']}_{args.controller}.png"
+        plot_tracking(record, reference, out,
+                      title=f"{args.controller} on {scenario['name']} (seed {args.seed})")
+        print(f"  plot: {out}")
+    if args.video:
+        from dip_env.video import write_mp4
+
+        write_mp4(frames, args.video, fps=50)
+        print(f"  video: {args.video}")
+    return 0
+
+
+# --- robustness -----------------------------------------------------------------------
+def _add_robustness_parser(sub):
+    p = sub.add_parser("robustness", help="seeded success rates under model error and disturbances")
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--scenario", help="scenario name or file (default: realistic)")
+    what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
+    p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
+    p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
+                   help="comma-separated controller names")
+    p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel workers (joblib loky; default 2)")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write the success-rate plot here (sweeps)")
+    return p
+
+
+def _run_robustness(args) -> int:
+    from tqdm import tqdm
+
+    from controllers.catalog import CONTROLLER_NAMES, make_controller
+    from dip_env.robustness import (CRITERIA, criterion_scenarios, load_scenario, run_trials,
+                                    summarise)
+
+    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in names if c not in CONTROLLER_NAMES]
+    if bad or not names:
+        print(f"dip-swingup robustness: unknown controllers {bad}; known: {CONTROLLER_NAMES}",
+              file=sys.stderr)
+        return 2
+    if args.trials < 1:
+        print("dip-swingup robustness: --trials must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        if args.criteria:
+            crit = list(CRITERIA) if args.criteria == "all" else \
+                [c.strip() for c in args.criteria.split(",") if c.strip()]
+            plan = {c: criterion_scenarios(c) for c in crit}
+        else:
+            scenario = load_scenario(args.scenario or "realistic")
+    except ValueError as exc:
+        print(f"dip-swingup robustness: {exc}", file=sys.stderr)
+        return 2
+
+    if not args.criteria:
+        total = args.trials * len(names)
+        out = {"scenario": scenario["name"], "seed": args.seed, "controllers": {}}
+        with tqdm(total=total, desc=scenario["name"], unit="run") as bar:
+            for name in names:
+                res = run_trials(make_controller(name, scenario), scenario, trials=args.trials,
+                                 seed=args.seed, n_jobs=args.jobs, progress=bar.update)
+                out["controllers"][name] = summarise(res)
+        for name, st in out["controllers"].items():
+            print(f"{name:>16}: {st['successes']}/{st['trials']} = {st['success_rate']:.3f} "
+                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}]")
+    else:
+        total = sum(len(v) for v in plan.values()) * args.trials * len(names)
+        out = {"seed": args.seed, "trials": args.trials, "criteria": {}}
+        with tqdm(total=total, desc="sweep", unit="run") as bar:
+            for crit, levels in plan.items():
+                entry = {"levels": [lvl for lvl, _ in levels], "controllers": {}}
+                for name in names:
+                    stats = []
+                    for level, sc in levels:
+                        res = run_trials(make_controller(name, sc), sc, trials=args.trials,
+                                         seed=args.seed, n_jobs=args.jobs, progress=bar.update)
+                        stats.append(summarise(res))
+                    entry["controllers"][name] = stats
+                out["criteria"][crit] = entry
+        for crit, entry in out["criteria"].items():
+            print(crit)
+            for name, stats in entry["controllers"].items():
+                rates = " ".join(f"{s['success_rate']:.2f}" for s in stats)
+                print(f"  {name:>16}: levels {entry['levels']} -> {rates}")
+        if args.plots:
+            from pathlib import Path
+
+            from dip_env.plots import plot_robustness
+
+            path = Path(args.plots) / "robustness.png"
+            plot_robustness(out, path)
+            print(f"plot: {path}")
+    if args.json:
+        _write_json(args.json, out)
+    return 0
+
+
+def _write_json(path, data):
+    from pathlib import Path
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(data, indent=2) + "\n")
+
+
 _COMMANDS = {
     "info": (_add_info_parser, _run_info),
+    "track": (_add_track_parser, _run_track),
+    "robustness": (_add_robustness_parser, _run_robustness),
 }
 
 

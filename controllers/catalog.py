@@ -1,0 +1,83 @@
+"""The controllers compared by the robustness benchmark, by name.
+
+=====================  ============================================================
+name                   what it is
+=====================  ============================================================
+tvlqr                  TVLQR on the optimal (indirect) trajectory, full state
+tvlqr-kf               the same, reading only the encoders; rates from a Kalman filter
+feedforward            the optimal feedforward u*(t) alone, open loop
+tvlqr-inversion        TVLQR on the inversion-based trajectory (the paper's baseline)
+rl                     the committed Stable-Baselines3 policy (needs the ``rl`` extra)
+=====================  ============================================================
+
+Every controller keeps the nominal model; only the environment is perturbed.
+References are solved once per process and swing-up time, and cached.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from dip_env.model import PendulumParams
+
+__all__ = ["CONTROLLER_NAMES", "make_controller", "reference_trajectory"]
+
+CONTROLLER_NAMES = ("tvlqr", "tvlqr-kf", "feedforward", "tvlqr-inversion", "rl")
+
+
+@lru_cache(maxsize=16)
+def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None):
+    """The swing-up reference of one kind ("optimal" or "inversion") for a swing-up time (s)."""
+    params = params if params is not None else PendulumParams()
+    if kind == "inversion":
+        from .inversion import solve_inversion
+
+        return solve_inversion(tf, params)
+    if kind == "optimal":
+        from .swingup import solve
+
+        return solve(tf, params)
+    raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
+
+
+def make_controller(name: str, scenario: dict):
+    """A fresh controller for a validated scenario (its t_f, control period and delay).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONTROLLER_NAMES`.
+    scenario : dict
+        From :func:`dip_env.robustness.load_scenario`.
+
+    Returns
+    -------
+    object
+        With ``reset()`` and ``act(t, observation) -> force``.
+    """
+    if name not in CONTROLLER_NAMES:
+        raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
+    dt = scenario["control_period"]
+    delay_steps = int(round(scenario["delay"] / dt))
+    if name == "rl":
+        from .rl import load_policy_controller
+
+        return load_policy_controller()
+    from .tvlqr import TVLQRController
+
+    kind = "inversion" if name == "tvlqr-inversion" else "optimal"
+    trajectory = reference_trajectory(kind, float(scenario["tf"]))
+    if name == "feedforward":
+        return TVLQRController(trajectory, dt=dt, feedback=False)
+    controller = TVLQRController(trajectory, dt=dt, delay_steps=delay_steps)
+    if name == "tvlqr-kf":
+        from .estimator import PositionKalmanEstimator
+
+        pos_std = [scenario["position_noise"][0]] + [scenario["position_noise"][1]] * trajectory.params.n_links
+        quant = [scenario["quantization"][0]] + [scenario["quantization"][1]] * trajectory.params.n_links
+        # A floor keeps the filter well posed on a noise-free scenario.
+        pos_std = [max(s, 1e-4) for s in pos_std]
+        controller.estimator = PositionKalmanEstimator(controller.design, position_std=pos_std,
+                                                       quantization=quant)
+        controller.reset()
+    return controller

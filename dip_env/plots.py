@@ -1,0 +1,97 @@
+"""Figures of tracking runs and of the robustness benchmark (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_tracking", "plot_robustness"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_tracking(record, reference, path, *, title=""):
+    """Reference against the simulated closed loop: cart, angles, force.
+
+    Parameters
+    ----------
+    record : list of (t, state, force)
+        From :func:`dip_env.robustness.run_trial`; state shape (2(N+1),).
+    reference : controllers.trajectory.Trajectory
+    path : str or Path
+        PNG file to write.
+    """
+    plt = _pyplot()
+    t = np.array([r[0] for r in record])
+    x = np.array([r[1] for r in record])
+    u = np.array([r[2] for r in record])
+    n = reference.params.n_links
+    tr = np.linspace(0.0, reference.tf, 400)
+    xr = reference.state(tr)
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    axes[0].plot(tr, xr[:, 0], "k--", label="reference")
+    axes[0].plot(t, x[:, 0], label="MuJoCo, closed loop")
+    axes[0].set_ylabel("cart x (m)")
+    for i in range(n):
+        axes[1].plot(tr, xr[:, 1 + i], "--", color=f"C{i}", label=f"reference th{i + 1}")
+        axes[1].plot(t, x[:, 1 + i], color=f"C{i}", label=f"th{i + 1}")
+    axes[1].set_ylabel("angle (rad)")
+    axes[2].plot(tr, reference.control(tr), "k--", label="feedforward u*(t)")
+    axes[2].step(t, u, where="post", label="applied force")
+    axes[2].set_ylabel("force (N)")
+    axes[2].set_xlabel("t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_robustness(sweep: dict, path):
+    """Success rate against level, one panel per criterion, one line per controller.
+
+    Parameters
+    ----------
+    sweep : dict
+        ``{"criteria": {criterion: {"levels": [...], "controllers": {name:
+        [{"success_rate", "ci_low", "ci_high"}, ...]}}}}`` as written by
+        ``dip-swingup robustness --criteria``.
+    path : str or Path
+        PNG file to write.
+    """
+    plt = _pyplot()
+    criteria = sweep["criteria"]
+    cols = 4
+    rows = int(np.ceil(len(criteria) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    for ax, (name, entry) in zip(axes.ravel(), criteria.items()):
+        levels = np.asarray(entry["levels"], float)
+        for j, (ctrl, stats) in enumerate(entry["controllers"].items()):
+            rate = np.array([s["success_rate"] for s in stats])
+            low = np.array([s["ci_low"] for s in stats])
+            high = np.array([s["ci_high"] for s in stats])
+            ax.plot(levels, rate, "o-", color=f"C{j}", label=ctrl, ms=3)
+            ax.fill_between(levels, low, high, color=f"C{j}", alpha=0.15)
+        ax.set_title(name, fontsize=9)
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(criteria):]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=7)
+    axes[0, 0].set_ylabel("success rate")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,392 @@
+"""Robustness benchmark: seeded closed-loop swing-ups under model error and disturbances.
+
+Adapted to the cart from the double_pendulum (RealAIGym) benchmark criteria. A
+*scenario* fixes one set of realism settings (a JSON or YAML file, or a named
+one shipped in ``dip_env/scenarios``); a *criterion* sweeps one setting from zero
+to beyond failure. Every trial is seeded: trial i of a run with seed s uses the
+environment seed ``s + i`` and draws its parameter spread from
+``numpy.random.default_rng([s, i])``, so every controller meets the same
+pendulums, the same noise and the same pulses.
+
+Scenario keys (all optional except ``name``; defaults in :data:`SCENARIO_DEFAULTS`):
+
+=====================  ==========================================================
+key                    meaning
+=====================  ==========================================================
+name, description      labels
+tf                     swing-up time of the reference (s)
+hold_seconds           time after t_f until the episode ends (s)
+success_window         final window in which balance must hold (s)
+control_period         controller sample period (s)
+param_scales           fixed factors by paper symbol, e.g. {"m1": 1.1}
+param_spread           every physical parameter scaled independently by
+                       U(1 - s, 1 + s) per trial
+cart_friction          Coulomb friction of the cart (N)
+joint_friction         Coulomb friction of each joint (N m)
+extra_cart_damping     viscous (N s/m)
+extra_joint_damping    viscous (N m s/rad)
+position_noise         std of the measured positions: number or [cart m, angle rad]
+velocity_noise         std of the measured rates: number or [cart m/s, angle rad/s]
+quantization           encoder resolution: number or [cart m, angle rad]
+action_noise           std of the force noise (N)
+force_lag              time constant of a first-order lag on the force (s)
+delay                  actuation delay (s), a whole number of control periods
+pulse_force            amplitude of a force pulse on the cart (N), random sign
+pulse_duration         its duration (s)
+pulse_window           [t0, t1]: the pulse starts at a uniform time in it (s)
+=====================  ==========================================================
+
+Success: over the last ``success_window`` seconds both links stay within
+0.1 rad of upright with rates below 1 rad/s, and the cart stays on the track.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from dip_env.model import PendulumParams
+
+__all__ = ["SCENARIO_DEFAULTS", "load_scenario", "scenario_names", "wilson_interval",
+           "run_trial", "run_trials", "CRITERIA", "criterion_scenarios", "TrialResult",
+           "ANGLE_TOLERANCE", "RATE_TOLERANCE"]
+
+ANGLE_TOLERANCE = 0.1  # rad from upright
+RATE_TOLERANCE = 1.0   # rad/s
+
+SCENARIO_DEFAULTS = {
+    "name": "custom",
+    "description": "",
+    "tf": 2.2,
+    "hold_seconds": 3.0,
+    "success_window": 2.0,
+    "control_period": 0.005,
+    "param_scales": {},
+    "param_spread": 0.0,
+    "cart_friction": 0.0,
+    "joint_friction": 0.0,
+    "extra_cart_damping": 0.0,
+    "extra_joint_damping": 0.0,
+    "position_noise": 0.0,
+    "velocity_noise": 0.0,
+    "quantization": 0.0,
+    "action_noise": 0.0,
+    "force_lag": 0.0,
+    "delay": 0.0,
+    "pulse_force": 0.0,
+    "pulse_duration": 0.05,
+    "pulse_window": [0.2, 2.0],
+}
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    folder = resources.files("dip_env") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def _pair(name, value):
+    arr = np.asarray(value, float).reshape(-1)
+    if arr.size == 1:
+        arr = np.repeat(arr, 2)
+    if arr.size != 2 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"scenario key {name!r} must be a non-negative number or "
+                         f"[cart, angle] pair, got {value!r}")
+    return arr
+
+
+def validate_scenario(data: dict) -> dict:
+    """Fill defaults and check a scenario dictionary.
+
+    Raises
+    ------
+    ValueError
+        For unknown keys, wrong types, negative magnitudes, or a delay that is
+        not a whole number of control periods.
+    """
+    if not isinstance(data, dict):
+        raise ValueError(f"a scenario must be a JSON object, got {type(data).__name__}")
+    unknown = set(data) - set(SCENARIO_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown scenario keys {sorted(unknown)}; known: {sorted(SCENARIO_DEFAULTS)}")
+    sc = dict(SCENARIO_DEFAULTS)
+    sc.update(data)
+    for key in ("tf", "hold_seconds", "success_window", "control_period", "pulse_duration"):
+        if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] > 0):
+            raise ValueError(f"scenario key {key!r} must be a positive number, got {sc[key]!r}")
+    for key in ("param_spread", "cart_friction", "joint_friction", "extra_cart_damping",
+                "extra_joint_damping", "action_noise", "force_lag", "delay", "pulse_force"):
+        if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] >= 0):
+            raise ValueError(f"scenario key {key!r} must be a non-negative number, got {sc[key]!r}")
+    if sc["param_spread"] >= 1:
+        raise ValueError(f"param_spread must be below 1, got {sc['param_spread']}")
+    for key in ("position_noise", "velocity_noise", "quantization"):
+        sc[key] = _pair(key, sc[key]).tolist()
+    steps = sc["delay"] / sc["control_period"]
+    if abs(steps - round(steps)) > 1e-9:
+        raise ValueError(f"delay {sc['delay']} s is not a whole number of control periods "
+                         f"({sc['control_period']} s)")
+    if sc["success_window"] > sc["hold_seconds"] + sc["tf"]:
+        raise ValueError("success_window is longer than the episode")
+    window = sc["pulse_window"]
+    if not (isinstance(window, (list, tuple)) and len(window) == 2 and 0 <= window[0] <= window[1]):
+        raise ValueError(f"pulse_window must be [t0, t1] with 0 <= t0 <= t1, got {window!r}")
+    if not isinstance(sc["param_scales"], dict):
+        raise ValueError(f"param_scales must be an object, got {sc['param_scales']!r}")
+    PendulumParams().scaled(**sc["param_scales"])  # names and values checked there
+    return sc
+
+
+def load_scenario(name_or_path) -> dict:
+    """A scenario by shipped name (``nominal``, ``realistic``, ``hard``) or from a file.
+
+    JSON files are read with :mod:`json`; ``.yaml``/``.yml`` with PyYAML (which
+    also reads JSON).
+    """
+    text = None
+    path = Path(str(name_or_path))
+    if path.suffix in (".json", ".yaml", ".yml") or path.exists():
+        if not path.exists():
+            raise ValueError(f"scenario file {path} does not exist")
+        text = path.read_text()
+        kind = path.suffix
+    else:
+        names = scenario_names()
+        if name_or_path not in names:
+            raise ValueError(f"unknown scenario {name_or_path!r}: give a file or one of {names}")
+        text = (resources.files("dip_env") / "scenarios" / f"{name_or_path}.json").read_text()
+        kind = ".json"
+    try:
+        if kind in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except Exception as exc:  # parse errors of either library
+        raise ValueError(f"cannot parse scenario {name_or_path}: {exc}") from exc
+    return validate_scenario(data)
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054):
+    """Wilson score interval for a binomial proportion (95% by default).
+
+    Returns
+    -------
+    (low, high) : tuple of float
+    """
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+_SYMBOLS = ("M", "m1", "m2", "a1", "a2", "l1", "I1", "I2", "c1", "c2")
+
+
+def trial_scales(scenario: dict, seed: int, trial: int) -> dict:
+    """Parameter scale factors of one trial: fixed ones times the random spread."""
+    scales = {k: float(v) for k, v in scenario["param_scales"].items()}
+    spread = scenario["param_spread"]
+    if spread > 0:
+        rng = np.random.default_rng([seed, trial])
+        for sym in _SYMBOLS:
+            scales[sym] = scales.get(sym, 1.0) * float(rng.uniform(1 - spread, 1 + spread))
+    return scales
+
+
+def env_kwargs(scenario: dict, scales: dict) -> dict:
+    """Keyword arguments of ``DIPSwingUp-v0`` that realise a scenario."""
+    dt = scenario["control_period"]
+    pos, vel = scenario["position_noise"], scenario["velocity_noise"]
+    kwargs = dict(
+        control_period=dt,
+        param_scales=scales,
+        reset_noise_scale=0.0,
+        cart_friction=scenario["cart_friction"],
+        joint_friction=scenario["joint_friction"],
+        extra_cart_damping=scenario["extra_cart_damping"],
+        extra_joint_damping=scenario["extra_joint_damping"],
+        obs_noise=[pos[0], pos[1], pos[1], vel[0], vel[1], vel[1]],
+        obs_quantization=[scenario["quantization"][0]] + [scenario["quantization"][1]] * 2,
+        action_noise=scenario["action_noise"],
+        action_delay=int(round(scenario["delay"] / dt)),
+    )
+    if scenario["force_lag"] > 0:
+        kwargs["force_lag"] = scenario["force_lag"]
+    return kwargs
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Outcome of one seeded episode."""
+
+    success: bool
+    terminated: bool
+    final_angle_error: float  # max over links, rad, at the end
+    effort: float             # int 0.5 u^2 dt of the applied force (N^2 s)
+    max_force: float          # N
+    swing_up_time: float      # first time balance held until the end (s), nan if never
+
+
+def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None, frames=None,
+              fps: float = 50.0) -> TrialResult:
+    """One seeded episode of a controller on a scenario.
+
+    Parameters
+    ----------
+    controller : object
+        Has ``reset()`` and ``act(t, observation) -> force``.
+    scenario : dict
+        A validated scenario.
+    seed, trial : int
+        Run seed and trial index; the environment is reset with ``seed + trial``.
+    record : list, optional
+        When given, ``(t, true state, applied force)`` of every step is appended.
+    frames : list, optional
+        When given, rendered RGB frames (H, W, 3) are appended at about ``fps``.
+    """
+    import gymnasium as gym
+
+    import dip_env  # noqa: F401
+
+    dt = scenario["control_period"]
+    steps = int(round((scenario["tf"] + scenario["hold_seconds"]) / dt))
+    window = int(round(scenario["success_window"] / dt))
+    render = {"render_mode": "rgb_array"} if frames is not None else {}
+    frame_every = max(1, int(round(1.0 / (fps * dt))))
+    env = gym.make("DIPSwingUp-v0", max_episode_steps=steps, **render,
+                   **env_kwargs(scenario, trial_scales(scenario, seed, trial)))
+    try:
+        obs, info = env.reset(seed=seed + trial)
+        rng = np.random.default_rng([seed, trial, 1])
+        pulse_force = scenario["pulse_force"] * rng.choice([-1.0, 1.0])
+        pulse_start = rng.uniform(*scenario["pulse_window"])
+        pulse_end = pulse_start + scenario["pulse_duration"]
+        data = env.unwrapped.data
+        controller.reset()
+        upright = np.pi
+        n_links = env.unwrapped.params.n_links
+        track = env.unwrapped.params.track_half_length
+        held = np.zeros(steps, bool)
+        effort = max_force = 0.0
+        terminated = False
+        for k in range(steps):
+            t = k * dt
+            force = controller.act(t, obs)
+            if pulse_force and pulse_start <= t < pulse_end:
+                data.qfrc_applied[0] = pulse_force
+            else:
+                data.qfrc_applied[0] = 0.0
+            obs, _, terminated, truncated, info = env.step(np.array([force], np.float32))
+            x = info["state"]
+            applied = info["applied_force"]
+            effort += 0.5 * applied ** 2 * dt
+            max_force = max(max_force, abs(applied))
+            err = np.abs((x[1:1 + n_links] - upright + np.pi) % (2 * np.pi) - np.pi)
+            held[k] = (err.max() < ANGLE_TOLERANCE and np.abs(x[2 + n_links:]).max() < RATE_TOLERANCE
+                       and abs(x[0]) <= track)
+            if record is not None:
+                record.append((t + dt, x.copy(), applied))
+            if frames is not None and k % frame_every == 0:
+                frames.append(env.render())
+            if terminated or truncated:
+                break
+        final_error = float(err.max())
+    finally:
+        env.close()
+    success = (not terminated) and k == steps - 1 and bool(held[-window:].all())
+    if held[-1] and not terminated:
+        last_fail = np.flatnonzero(~held)
+        swing_up = (last_fail[-1] + 1 if last_fail.size else 0) * dt + dt
+    else:
+        swing_up = float("nan")
+    return TrialResult(success=success, terminated=bool(terminated), final_angle_error=final_error,
+                       effort=float(effort), max_force=float(max_force), swing_up_time=float(swing_up))
+
+
+def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs: int = 1,
+               progress=None) -> list[TrialResult]:
+    """Many seeded trials, in parallel with joblib's loky backend when ``n_jobs != 1``.
+
+    ``progress`` is an optional callable taking the number of finished trials.
+    """
+    if n_jobs == 1:
+        out = []
+        for i in range(trials):
+            out.append(run_trial(controller, scenario, seed, i))
+            if progress:
+                progress(1)
+        return out
+    from joblib import Parallel, delayed
+
+    results = []
+    parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")
+    for r in parallel(delayed(run_trial)(controller, scenario, seed, i) for i in range(trials)):
+        results.append(r)
+        if progress:
+            progress(1)
+    return results
+
+
+def summarise(results) -> dict:
+    """Success counts with the Wilson interval, and effort statistics."""
+    n = len(results)
+    k = sum(r.success for r in results)
+    low, high = wilson_interval(k, n)
+    return {"trials": n, "successes": k, "success_rate": k / n if n else 0.0,
+            "ci_low": low, "ci_high": high,
+            "J_mean": float(np.mean([r.effort for r in results])) if n else float("nan"),
+            "max_force_mean": float(np.mean([r.max_force for r in results])) if n else float("nan")}
+
+
+#: Criteria of the sweep: name -> (scenario key, levels). ``param_<sym>`` keys
+#: set one parameter's scale factor; the others add to the nominal scenario.
+CRITERIA = {
+    **{f"param_{s}": ("param_scales", [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4])
+       for s in _SYMBOLS},
+    "param_spread": ("param_spread", [0.0, 0.05, 0.1, 0.15, 0.2, 0.3]),
+    "cart_friction": ("cart_friction", [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0]),
+    "joint_friction": ("joint_friction", [0.0, 0.005, 0.01, 0.02, 0.04, 0.08]),
+    "extra_joint_damping": ("extra_joint_damping", [0.0, 0.01, 0.02, 0.05, 0.1]),
+    "position_noise": ("position_noise", [0.0, 0.001, 0.002, 0.005, 0.01, 0.02]),
+    "velocity_noise": ("velocity_noise", [0.0, 0.02, 0.05, 0.1, 0.2, 0.5]),
+    "action_noise": ("action_noise", [0.0, 1.0, 2.0, 5.0, 10.0, 20.0]),
+    "force_lag": ("force_lag", [0.0, 0.005, 0.01, 0.02, 0.04]),
+    "delay": ("delay", [0.0, 0.005, 0.01, 0.015, 0.02, 0.03]),
+    "pulse_force": ("pulse_force", [0.0, 5.0, 10.0, 20.0, 40.0, 80.0]),
+}
+
+
+def criterion_scenarios(criterion: str, base: dict | None = None):
+    """(level, scenario) pairs sweeping one criterion over the nominal scenario."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion {criterion!r}; known: {sorted(CRITERIA)}")
+    base = validate_scenario(dict(base or load_scenario("nominal")))
+    key, levels = CRITERIA[criterion]
+    out = []
+    for level in levels:
+        sc = dict(base)
+        if key == "param_scales":
+            sc["param_scales"] = {**base["param_scales"], criterion[len("param_"):]: level}
+        else:
+            sc[key] = level
+        sc["name"] = f"{criterion}={level}"
+        out.append((level, validate_scenario(sc)))
+    return out
+
+
+def rollouts_per_second(controller, scenario: dict, *, trials: int, n_jobs: int) -> float:
+    """Measured closed-loop rollouts per second for a given parallelism."""
+    start = time.perf_counter()
+    run_trials(controller, scenario, trials=trials, seed=12345, n_jobs=n_jobs)
+    return trials / (time.perf_counter() - start)

@@ -164,3 +164,32 @@ def test_shipped_asset_is_the_generators_output(capsys):
 def test_asset_path_reports_missing_file():
     with pytest.raises(FileNotFoundError, match="no_such.xml"):
         asset_path("no_such.xml")
+
+
+@pytest.mark.parametrize("physics_timestep", [0.001, 0.002])
+def test_env_simulation_matches_tight_integration(physics_timestep):
+    """1 s of the env under a zero-order-held sine force vs solve_ivp of the equations."""
+    from dip_env.env import DIPSwingUpEnv
+
+    env = DIPSwingUpEnv(reset_noise_scale=0.0, physics_timestep=physics_timestep)
+    dyn = ChainDynamics(env.params)
+    x = np.array([0.0, 0.3, -0.2, 0.0, 0.0, 0.0])
+    env.reset(options={"state": x})
+    worst_position, worst_rate = 0.0, 0.0
+    peak = np.zeros(6)
+    for k in range(round(1.0 / env.dt)):
+        u = 25.0 * np.sin(2.0 * np.pi * 2.0 * k * env.dt)
+        _, _, terminated, _, info = env.step(np.array([u], dtype=np.float32))
+        u = info["applied_force"]
+        sol = solve_ivp(lambda t, s: dyn.f(s, u), (0.0, env.dt), x, method="DOP853",
+                        rtol=1e-13, atol=1e-13)
+        x = sol.y[:, -1]
+        assert not terminated
+        worst_position = max(worst_position, np.abs(info["state"][:3] - x[:3]).max())
+        worst_rate = max(worst_rate, np.abs(info["state"][3:] - x[3:]).max())
+        peak = np.maximum(peak, np.abs(x))
+    print(f"physics timestep {physics_timestep * 1e3:g} ms: max |env - solve_ivp| over 1 s: "
+          f"positions/angles {worst_position:.3g}, rates {worst_rate:.3g}")
+    # A swing with large angles and rates, not a small-signal check.
+    assert peak[1:3].max() > 1.0 and peak[4:].max() > 5.0, peak
+    assert worst_position <= 1e-6

@@ -445,10 +445,20 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         mujoco.mj_camlight(self.model, self.data)
         if self.render_mode == "rgb_array":
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+                self._renderer = self._make_renderer()
             self._renderer.update_scene(self.data, camera="track")
             return self._renderer.render()
         return self._render_human()
+
+    def _make_renderer(self):
+        try:
+            return mujoco.Renderer(self.model, self.height, self.width)
+        except Exception as exc:
+            raise RuntimeError(
+                f"MuJoCo could not create an offscreen OpenGL context ({exc}). Without a display "
+                f"set MUJOCO_GL=egl (or osmesa) before mujoco is first imported; importing "
+                f"dip_env before mujoco does this (MUJOCO_GL is now "
+                f"{os.environ.get('MUJOCO_GL')!r})") from exc
 
     def _render_human(self):
         if self._viewer is None:

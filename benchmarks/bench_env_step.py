@@ -37,41 +37,38 @@ def _actions(low, high, count, seed=0):
     return [np.array([v], dtype=np.float32) for v in scaled]
 
 
-def time_env_steps(env, steps, seed=0):
-    """Mean seconds per ``env.step`` over ``steps`` steps, in blocks between resets."""
+def env_block(env, seed=0):
+    """A function timing ``BLOCK`` calls of ``env.step`` after a reset (seconds)."""
     low, high = float(env.action_space.low[0]), float(env.action_space.high[0])
-    actions = _actions(low, high, steps, seed)
+    actions = _actions(low, high, BLOCK, seed)
     step = env.step
-    elapsed = 0.0
-    done = 0
     env.reset(seed=seed)
-    while done < steps:
-        block = actions[done:done + BLOCK]
-        start = time.perf_counter()
-        for action in block:
-            step(action)
-        elapsed += time.perf_counter() - start
-        done += len(block)
+
+    def run():
         env.reset()
-    return elapsed / steps
+        start = time.perf_counter()
+        for action in actions:
+            step(action)
+        return time.perf_counter() - start
+    return run
 
 
-def time_physics(model, data, nstep, steps, reset_state):
-    """Mean seconds per ``mj_step(model, data, nstep)`` from the env's typical states."""
-    elapsed = 0.0
-    done = 0
-    rng = np.random.default_rng(0)
-    while done < steps:
-        reset_state()
-        count = min(BLOCK, steps - done)
-        ctrl = rng.uniform(-0.3, 0.3, count) * float(model.actuator_ctrlrange[0, 1])
+def physics_block(model, nstep, seed=0):
+    """A function timing ``BLOCK`` calls of ``mj_step(model, data, nstep)`` (seconds)."""
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    ctrl = 0.3 * rng.uniform(-1.0, 1.0, BLOCK) * float(model.actuator_ctrlrange[0, 1])
+    start_qpos = rng.uniform(-0.01, 0.01, model.nq)
+
+    def run():
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = start_qpos
         start = time.perf_counter()
         for u in ctrl:
             data.ctrl[0] = u
             mujoco.mj_step(model, data, nstep=nstep)
-        elapsed += time.perf_counter() - start
-        done += count
-    return elapsed / steps
+        return time.perf_counter() - start
+    return run
 
 
 def main(argv=None) -> int:
@@ -92,25 +89,29 @@ def main(argv=None) -> int:
     idp_base.model.opt.timestep = timestep
     assert abs(idp_base.dt - base.dt) < 1e-12, (idp_base.dt, base.dt)
 
-    physics_model, physics_data = base.model, mujoco.MjData(base.model)
-
-    def reset_physics():
-        mujoco.mj_resetData(physics_model, physics_data)
-        physics_data.qpos[:] = np.random.default_rng(1).uniform(-0.01, 0.01, physics_model.nq)
-
-    results = {"physics": [], "ours": [], "ours_unwrapped": [], "idp_v5": []}
-    time_env_steps(ours, 200)  # warm-up (first-step checks of the wrappers, caches)
-    time_env_steps(idp, 200)
-    for r in range(args.repeats):
-        results["physics"].append(time_physics(physics_model, physics_data, nstep, args.steps,
-                                               reset_physics))
-        results["ours"].append(time_env_steps(ours, args.steps, seed=r))
-        results["ours_unwrapped"].append(time_env_steps(base, args.steps, seed=r))
-        results["idp_v5"].append(time_env_steps(idp, args.steps, seed=r))
+    blocks = {
+        "physics": physics_block(base.model, nstep),
+        "ours": env_block(ours),
+        "ours_unwrapped": env_block(base),
+        "idp_v5": env_block(idp),
+    }
+    for run in blocks.values():  # warm-up (the wrappers' first-step checks, caches)
+        run()
+    # Blocks of the four variants alternate, so that load from other processes on the
+    # machine falls on all of them alike.
+    results = {name: [] for name in blocks}
+    n_blocks = max(1, args.steps // BLOCK)
+    for _ in range(args.repeats):
+        totals = dict.fromkeys(blocks, 0.0)
+        for _ in range(n_blocks):
+            for name, run in blocks.items():
+                totals[name] += run()
+        for name, total in totals.items():
+            results[name].append(total / (n_blocks * BLOCK))
     median = {k: statistics.median(v) for k, v in results.items()}
 
     print(f"one control step = {nstep} RK4 substeps of {timestep * 1e3:g} ms; "
-          f"median of {args.repeats} x {args.steps} steps")
+          f"median of {args.repeats} x {n_blocks * BLOCK} steps, interleaved")
     print(f"  {f'physics (mj_step, nstep={nstep})':<34}: {median['physics'] * 1e6:8.2f} us")
     print(f"  ours, env.step via gym.make       : {median['ours'] * 1e6:8.2f} us")
     print(f"  ours, env.unwrapped.step          : {median['ours_unwrapped'] * 1e6:8.2f} us")

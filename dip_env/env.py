@@ -376,14 +376,14 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
 
     def _force_from(self, action) -> float:
         try:
-            if isinstance(action, np.ndarray):
-                if action.size != 1:
-                    raise ValueError
-                force = float(action.reshape(-1)[0])
+            if isinstance(action, numbers.Real):
+                force = float(action)
             else:
-                force = float(np.asarray(action, dtype=float).reshape(-1)[0]) \
-                    if not isinstance(action, numbers.Real) else float(action)
-        except (TypeError, ValueError, IndexError) as exc:
+                array = action if isinstance(action, np.ndarray) else np.asarray(action)
+                if array.size != 1:
+                    raise ValueError(f"size {array.size}")
+                force = float(array.item())
+        except (TypeError, ValueError) as exc:
             raise ValueError(f"action must be one cart force (N): a float or an array of one "
                              f"element, got {action!r}") from exc
         if not math.isfinite(force):

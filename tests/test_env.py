@@ -256,6 +256,8 @@ def test_action_forms_and_shapes():
     with pytest.raises(ValueError, match="one cart force"):
         env.step(np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match="one cart force"):
+        env.step([1.0, 2.0])
+    with pytest.raises(ValueError, match="one cart force"):
         env.step("push")
 
 

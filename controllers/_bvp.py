@@ -1,0 +1,82 @@
+"""Pieces shared by the boundary-value solvers: the failure exception, quadrature, batching."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["SolverDidNotConverge", "effort_quadrature", "batch_jacobian", "check_tf"]
+
+# 6-point Gauss-Legendre on [0, 1]: exact for polynomials of degree 11, so the
+# quadrature error of J on a cubic-spline solution is far below the solver's.
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
+_GL_NODES = 0.5 * (_GL_NODES + 1.0)
+_GL_WEIGHTS = 0.5 * _GL_WEIGHTS
+
+
+class SolverDidNotConverge(RuntimeError):
+    """A swing-up solver failed; the attributes say how far it got.
+
+    Attributes
+    ----------
+    tf : float
+        Swing-up time (s) of the failed problem.
+    max_residual : float
+        Largest residual reached (the solver's own measure; NaN if unknown).
+    mesh_size : int
+        Number of mesh nodes at the end.
+    solver_message : str
+        The underlying solver's message.
+    method : str
+        Which solver failed.
+    """
+
+    def __init__(self, method: str, tf: float, max_residual: float, mesh_size: int,
+                 solver_message: str):
+        self.method = method
+        self.tf = float(tf)
+        self.max_residual = float(max_residual)
+        self.mesh_size = int(mesh_size)
+        self.solver_message = str(solver_message)
+        super().__init__(f"{method} solver did not converge for tf={self.tf:g} s: "
+                         f"{self.solver_message} (max residual {self.max_residual:.3g}, "
+                         f"{self.mesh_size} mesh nodes)")
+
+
+def check_tf(tf) -> float:
+    """Validate a swing-up time (s): a positive finite number."""
+    try:
+        value = float(tf)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"tf must be a number, got {tf!r}") from exc
+    if not np.isfinite(value) or value <= 0.0:
+        raise ValueError(f"tf must be positive and finite, got {tf!r}")
+    return value
+
+
+def effort_quadrature(mesh, control_at) -> float:
+    """J = int 0.5 u^2 dt by 6-point Gauss-Legendre on every interval of ``mesh``.
+
+    Parameters
+    ----------
+    mesh : ndarray, shape (m,)
+        Increasing times (s); the integrand is smooth inside each interval.
+    control_at : callable
+        Vectorised u(t) (N) for t of shape (k,).
+    """
+    mesh = np.asarray(mesh, float)
+    h = np.diff(mesh)
+    tq = (mesh[:-1, None] + h[:, None] * _GL_NODES[None, :]).ravel()
+    u = np.asarray(control_at(tq), float).reshape(h.size, _GL_NODES.size)
+    return float(np.sum(h * (0.5 * u ** 2 @ _GL_WEIGHTS)))
+
+
+def batch_jacobian(stacked, n_rows: int, n_cols: int):
+    """Reorder a CasADi Jacobian evaluated over m columns into shape (n_rows, n_cols, m).
+
+    CasADi evaluates a function on horizontally stacked inputs column by column
+    and stacks the (n_rows, n_cols) outputs side by side, shape
+    (n_rows, m n_cols); solve_bvp wants the node index last.
+    """
+    out = np.asarray(stacked)
+    m = out.shape[1] // n_cols
+    return out.reshape(n_rows, m, n_cols).transpose(0, 2, 1)

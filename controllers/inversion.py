@@ -1,0 +1,333 @@
+"""Graichen's inversion-based feedforward swing-up (the paper's Section 4, Eqs. (26)-(27)).
+
+With the cart acceleration as the input, the cart position is prescribed as a
+sum of cosines with 2N free parameters,
+
+    x(t) = sum_{i=1}^{2N} p_i phi_i(t),
+    phi_i(t) = cos((1+i) w t) - 1          (i odd),
+    phi_i(t) = cos((1+i) w t) - cos(w t)   (i even),     w = pi / t_f,
+
+which is the paper's Eq. (27) for N = 2 and meets the four cart boundary
+conditions x = x' = 0 at t = 0 and t = t_f for any p. The links then follow the
+internal dynamics, rows 1..N of D q'' + b + h = 0 with x'' given (Eq. (26)),
+
+    D_tt(th) th'' = -(b_t + h_t + D_t0 x''(t)),
+
+a 2N-dimensional ODE with 4N boundary conditions (hanging at rest at t = 0,
+upright at rest at t = t_f): a BVP with 2N unknown parameters, solved with
+scipy's ``solve_bvp`` and exact CasADi Jacobians. The cart force realising the
+motion comes from row 0 of the full dynamics, cart mass included.
+
+Starting guess
+--------------
+No paper values are used. The links are guessed to rise monotonically,
+th_i(t) = pi (1 - cos(w t)) / 2, with p = 0 (cart at rest); for t_f up to about
+2.6 s this lands on Graichen's solution (at t_f = 2.2 s the paper's p to four
+decimals). That branch's cart travel grows without bound near t_f = 2.7 s;
+beyond, the solutions have the outer link swing out first, and a guess with
+that shape ("preswing") converges. :func:`solve_inversion` tries both, then
+continuation in t_f from anchor times (``settings["start"]`` records which).
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_bvp
+
+from dip_env.model import PendulumParams, symbolic_terms
+
+from ._bvp import SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature
+from .trajectory import Trajectory
+
+__all__ = ["InversionProblem", "solve_inversion", "cart_basis", "GUESS_KINDS"]
+
+#: The generic starting guesses, in the order they are tried.
+GUESS_KINDS = ("monotone", "preswing")
+
+
+def cart_basis(t, tf: float, n_params: int, derivative: int = 0) -> np.ndarray:
+    """The cart-trajectory basis phi_i(t) of Eq. (27) and its derivatives.
+
+    Parameters
+    ----------
+    t : array_like, shape (m,)
+        Times (s).
+    tf : float
+        Swing-up time (s).
+    n_params : int
+        Number of free parameters (2N).
+    derivative : {0, 1, 2}
+        Which time derivative.
+
+    Returns
+    -------
+    ndarray, shape (n_params, m)
+        Row i-1 is phi_i (m per unit p_i), or its derivative.
+    """
+    t = np.atleast_1d(np.asarray(t, float))
+    w = np.pi / tf
+    rows = []
+    for i in range(1, n_params + 1):
+        k = 1 + i
+        if derivative == 0:
+            main = np.cos(k * w * t)
+            offset = np.ones_like(t) if i % 2 else np.cos(w * t)
+        elif derivative == 1:
+            main = -k * w * np.sin(k * w * t)
+            offset = np.zeros_like(t) if i % 2 else -w * np.sin(w * t)
+        elif derivative == 2:
+            main = -(k * w) ** 2 * np.cos(k * w * t)
+            offset = np.zeros_like(t) if i % 2 else -w ** 2 * np.cos(w * t)
+        else:
+            raise ValueError(f"derivative must be 0, 1 or 2, got {derivative}")
+        rows.append(main - offset)
+    return np.array(rows)
+
+
+class InversionProblem:
+    """The inversion-based BVP for an N-link chain, built once per model.
+
+    Parameters
+    ----------
+    params : PendulumParams, optional
+        The model (default: the paper's DIP).
+    """
+
+    def __init__(self, params: PendulumParams | None = None):
+        self.params = params if params is not None else PendulumParams()
+        n = self.params.n_links
+        self.n_links = n
+        self.n_params = 2 * n
+        nq = n + 1
+        # The cart motion enters through (x, x', x''), so one symbolic function of
+        # those serves every t_f; the basis is evaluated numerically.
+        y = ca.SX.sym("y", 2 * n)
+        cart = ca.SX.sym("cart", 3)
+        q = ca.vertcat(cart[0], y[:n])
+        qd = ca.vertcat(cart[1], y[n:])
+        D, b, h = symbolic_terms(self.params, q, qd)
+        thdd = -ca.solve(D[1:, 1:], b[1:] + h[1:] + D[1:, 0] * cart[2])
+        rhs = ca.vertcat(y[n:], thdd)
+        qdd = ca.vertcat(cart[2], thdd)
+        force = ca.mtimes(D[0, :], qdd) + b[0] + h[0]
+        self._rhs = ca.Function("internal_rhs", [y, cart], [rhs])
+        self._jac = ca.Function("internal_jac", [y, cart],
+                                [ca.jacobian(rhs, y), ca.jacobian(rhs, cart)])
+        self._force = ca.Function("cart_force", [y, cart], [force])
+
+    # --- pieces of the BVP -------------------------------------------------------------
+    def cart_motion(self, t, p, tf):
+        """Cart position, velocity and acceleration, shape (3, m), for parameters p (2N,)."""
+        p = np.asarray(p, float)
+        return np.vstack([p @ cart_basis(t, tf, self.n_params, d) for d in range(3)])
+
+    def _functions(self, tf):
+        n, k = self.n_links, self.n_params
+
+        def fun(t, y, p):
+            return np.asarray(self._rhs(y, self.cart_motion(t, p, tf)))
+
+        def fun_jac(t, y, p):
+            cart = self.cart_motion(t, p, tf)
+            basis = np.stack([cart_basis(t, tf, k, d) for d in range(3)])  # (3, k, m)
+            jy, jc = self._jac(y, cart)
+            J_y = batch_jacobian(jy, n_rows=2 * n, n_cols=2 * n)
+            J_c = batch_jacobian(jc, n_rows=2 * n, n_cols=3)
+            J_p = np.einsum("icm,ckm->ikm", J_c, basis)
+            return J_y, J_p
+
+        start = np.zeros(2 * n)
+        end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
+
+        def bc(ya, yb, p):
+            return np.concatenate([ya - start, yb - end])
+
+        eye = np.eye(2 * n)
+        zero = np.zeros((2 * n, 2 * n))
+        dbc_dya = np.vstack([eye, zero])
+        dbc_dyb = np.vstack([zero, eye])
+        dbc_dp = np.zeros((4 * n, k))
+
+        def bc_jac(ya, yb, p):
+            return dbc_dya, dbc_dyb, dbc_dp
+
+        return fun, fun_jac, bc, bc_jac
+
+    def generic_guess(self, tf, kind: str = "monotone", n_nodes: int = 41):
+        """A model-independent starting guess, with the cart at rest (p = 0).
+
+        Parameters
+        ----------
+        tf : float
+            Swing-up time (s).
+        kind : {"monotone", "preswing"}
+            ``"monotone"``: every link rises as th_i = pi (1 - cos(w t)) / 2,
+            w = pi / tf. ``"preswing"``: the outermost link additionally swings
+            out and back, + sin(2 w t) rad, the shape the solutions take for
+            longer swing-up times.
+        n_nodes : int
+            Uniform mesh size.
+
+        Returns
+        -------
+        t : (n_nodes,), y : (2N, n_nodes), p : (2N,)
+        """
+        if kind not in GUESS_KINDS:
+            raise ValueError(f"kind must be one of {GUESS_KINDS}, got {kind!r}")
+        n = self.n_links
+        t = np.linspace(0.0, tf, n_nodes)
+        w = np.pi / tf
+        th = np.tile(0.5 * np.pi * (1.0 - np.cos(w * t)), (n, 1))
+        thd = np.tile(0.5 * np.pi * w * np.sin(w * t), (n, 1))
+        if kind == "preswing":
+            th[-1] += np.sin(2 * w * t)
+            thd[-1] += 2 * w * np.cos(2 * w * t)
+        return t, np.vstack([th, thd]), np.zeros(self.n_params)
+
+    def solve_bvp(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):
+        """One solve_bvp run; returns scipy's result object (check ``.status``)."""
+        fun, fun_jac, bc, bc_jac = self._functions(tf)
+        return solve_bvp(fun, bc, t_guess, y_guess, p=np.asarray(p_guess, float), tol=tol,
+                         max_nodes=max_nodes, fun_jac=fun_jac, bc_jac=bc_jac, bc_tol=1e-10)
+
+    # --- result ------------------------------------------------------------------------
+    def to_trajectory(self, tf, res, settings) -> Trajectory:
+        """Full-state trajectory, cart force and effort of a converged BVP result."""
+        n, p = self.n_links, res.p
+
+        def state_force(t):
+            y = res.sol(t)
+            cart = self.cart_motion(t, p, tf)
+            x = np.vstack([cart[0], y[:n], cart[1], y[n:]])
+            u = np.asarray(self._force(y, cart)).ravel()
+            return x, u, cart[2], y
+
+        t = res.x
+        x, u, xdd, y = state_force(t)
+        x_dot = np.vstack([x[n + 1:], xdd, np.asarray(self._rhs(y, self.cart_motion(t, p, tf)))[n:]])
+        cost = effort_quadrature(t, lambda tq: state_force(tq)[1])
+        return Trajectory(t=t, x=x.T, u=u, x_dot=x_dot.T, params=self.params, tf=tf, cost=cost,
+                          max_residual=float(np.max(res.rms_residuals)), method="inversion",
+                          settings=settings, extra={"p_inversion": [float(v) for v in p]})
+
+
+@lru_cache(maxsize=8)
+def _problem(params: PendulumParams) -> InversionProblem:
+    return InversionProblem(params)
+
+
+def _resampled(res, n_links, tf_from, tf_to, n_nodes=61):
+    """A converged solution stretched in time to ``tf_to`` on a fresh uniform mesh."""
+    s = tf_to / tf_from
+    t = np.linspace(0.0, tf_from, n_nodes)
+    y = res.sol(t)
+    y[n_links:] /= s
+    return t * s, y, res.p
+
+
+#: Swing-up times (s) the continuation starts from, with the guess used there.
+CONTINUATION_ANCHORS = ((2.2, "monotone"), (2.8, "preswing"))
+
+
+def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: float = 1e-6,
+                    max_nodes: int = 3000, select: str = "first",
+                    guess: Trajectory | None = None, continuation_step: float = 0.1) -> Trajectory:
+    """Graichen's inversion-based swing-up for swing-up time ``tf``.
+
+    Starts are tried in order: the generic guesses of
+    :meth:`InversionProblem.generic_guess` (``"monotone"``, then
+    ``"preswing"``) directly at ``tf``; if neither converges, continuation in
+    t_f (steps of ``continuation_step``) from the anchors in
+    ``CONTINUATION_ANCHORS``. The paper's p values are never used.
+
+    Parameters
+    ----------
+    tf : float
+        Swing-up time (s).
+    params : PendulumParams, optional
+        The model (default: the paper's DIP).
+    tol : float
+        solve_bvp tolerance on the relative collocation residual; boundary
+        conditions are met to 1e-10.
+    max_nodes : int
+        Mesh size limit per solve.
+    select : {"first", "best"}
+        Return the first converged direct start, or the one of lowest effort
+        among all direct starts.
+    guess : Trajectory, optional
+        An inversion-based trajectory (any t_f) to start from instead, rescaled in time.
+    continuation_step : float
+        Largest t_f step (s) of the continuation.
+
+    Returns
+    -------
+    Trajectory
+        ``method="inversion"``, no costate; ``extra["p_inversion"]`` holds
+        p_1..p_2N (m); ``settings["start"]`` says which start converged.
+
+    Raises
+    ------
+    SolverDidNotConverge
+        If no start converged.
+    """
+    tf = check_tf(tf)
+    if select not in ("first", "best"):
+        raise ValueError(f"select must be 'first' or 'best', got {select!r}")
+    params = params if params is not None else PendulumParams()
+    prob = _problem(params)
+    n = prob.n_links
+    t0 = time.perf_counter()
+    last = [None]
+
+    def attempt(tf_, start):
+        res = prob.solve_bvp(tf_, *start, tol=tol, max_nodes=max_nodes)
+        last[0] = res
+        return res if res.status == 0 else None
+
+    found = []  # (trajectory, start description)
+    if guess is not None:
+        if guess.method != "inversion" or "p_inversion" not in guess.extra:
+            raise ValueError("guess must be an inversion-based Trajectory")
+        s = tf / guess.tf
+        y_g = np.vstack([guess.x[:, 1:n + 1].T, guess.x[:, n + 2:].T])
+        y_g[n:] /= s
+        res = attempt(tf, (guess.t * s, y_g, np.asarray(guess.extra["p_inversion"], float)))
+        if res is not None:
+            found.append((res, f"guess from tf={guess.tf:g}"))
+    else:
+        for kind in GUESS_KINDS:
+            res = attempt(tf, prob.generic_guess(tf, kind))
+            if res is not None:
+                found.append((res, kind))
+                if select == "first":
+                    break
+        if not found:
+            anchors = sorted(CONTINUATION_ANCHORS, key=lambda a: abs(a[0] - tf))
+            for anchor, kind in anchors:
+                current = attempt(anchor, prob.generic_guess(anchor, kind))
+                tf_cur = anchor
+                steps = max(1, int(np.ceil(abs(tf - anchor) / continuation_step)))
+                for tf_next in np.linspace(anchor, tf, steps + 1)[1:]:
+                    if current is None:
+                        break
+                    current = attempt(tf_next, _resampled(current, n, tf_cur, tf_next))
+                    tf_cur = tf_next
+                if current is not None:
+                    found.append((current, f"continuation from tf={anchor:g} ({kind})"))
+                    break
+    if not found:
+        res = last[0]
+        raise SolverDidNotConverge("inversion", tf, float(np.max(res.rms_residuals))
+                                   if res.rms_residuals is not None else float("nan"),
+                                   res.x.size, res.message)
+    settings = {"tol": tol, "max_nodes": max_nodes, "select": select,
+                "solve_seconds": time.perf_counter() - t0}
+    candidates = []
+    for res, start in found:
+        candidates.append(prob.to_trajectory(tf, res, dict(settings, start=start,
+                                                           mesh_nodes=int(res.x.size))))
+    return min(candidates, key=lambda tr: tr.cost)

@@ -1,0 +1,209 @@
+"""Direct transcription of the minimum-effort swing-up: Hermite-Simpson collocation.
+
+The independent cross-check of the indirect solution. On a uniform mesh of K
+intervals (h = t_f / K) the states X_k and controls U_k at the nodes and the
+midpoint values X_m, U_m are unknowns (separated Hermite-Simpson form):
+
+    X_m     = (X_k + X_{k+1}) / 2 + h/8 (f_k - f_{k+1}),
+    X_{k+1} = X_k + h/6 (f_k + 4 f_m + f_{k+1}),
+    J       = sum_k h/6 (0.5 U_k^2 + 2 U_m^2 + 0.5 U_{k+1}^2),
+
+with X_0 hanging at rest and X_K upright at rest, solved by IPOPT with exact
+CasADi derivatives. The method is fourth order: the error of J falls like h^4.
+The multipliers nu_k of the Simpson defects estimate the Pontryagin costate at
+the interval midpoints, lambda(t_{k+1/2}) ~ -nu_k (the Lagrangian J + nu' g gives
+U = B' nu where Pontryagin gives u = -B' lambda).
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from dip_env.model import ChainDynamics, PendulumParams
+
+from ._bvp import SolverDidNotConverge, check_tf
+from .trajectory import Trajectory
+
+__all__ = ["DirectCollocation", "solve_direct"]
+
+
+class DirectCollocation:
+    """The Hermite-Simpson NLP for one model and mesh size, built once.
+
+    Parameters
+    ----------
+    params : PendulumParams, optional
+        The model (default: the paper's DIP).
+    n_intervals : int
+        K, the number of collocation intervals.
+    """
+
+    def __init__(self, params: PendulumParams | None = None, n_intervals: int = 200):
+        if int(n_intervals) != n_intervals or n_intervals < 2:
+            raise ValueError(f"n_intervals must be an integer >= 2, got {n_intervals!r}")
+        self.params = params if params is not None else PendulumParams()
+        self.n_intervals = K = int(n_intervals)
+        self.dynamics = ChainDynamics(self.params)
+        n = self.n_state = self.params.n_state
+        f = self.dynamics.casadi_function
+
+        tf = ca.MX.sym("tf")
+        X = ca.MX.sym("X", n, K + 1)
+        U = ca.MX.sym("U", 1, K + 1)
+        Xm = ca.MX.sym("Xm", n, K)
+        Um = ca.MX.sym("Um", 1, K)
+        h = tf / K
+        fmap = f.map(K + 1)
+        fmid = f.map(K)
+        F = fmap(X, U)
+        Fm = fmid(Xm, Um)
+        mid_defect = Xm - (0.5 * (X[:, :-1] + X[:, 1:]) + h / 8 * (F[:, :-1] - F[:, 1:]))
+        simpson_defect = X[:, 1:] - X[:, :-1] - h / 6 * (F[:, :-1] + 4 * Fm + F[:, 1:])
+        cost = h / 6 * ca.sum2(0.5 * U[:, :-1] ** 2 + 2 * Um ** 2 + 0.5 * U[:, 1:] ** 2)
+        w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(Xm), ca.vec(Um))
+        g = ca.vertcat(ca.vec(simpson_defect), ca.vec(mid_defect))
+        self._n_simpson = n * K
+        self._sizes = (n * (K + 1), K + 1, n * K, K)
+        nlp = {"x": w, "p": tf, "f": cost, "g": g}
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
+                "ipopt.max_iter": 500}
+        self._solver = ca.nlpsol("hermite_simpson", "ipopt", nlp, opts)
+        # Boundary conditions as bounds on the first and last node.
+        lbw = np.full(w.shape[0], -np.inf)
+        ubw = np.full(w.shape[0], np.inf)
+        start, end = self.dynamics.hanging_state, self.dynamics.upright_state
+        lbw[:n] = ubw[:n] = start
+        lbw[n * K:n * (K + 1)] = ubw[n * K:n * (K + 1)] = end
+        self._lbw, self._ubw = lbw, ubw
+
+    def _pack(self, X, U, Xm, Um):
+        return np.concatenate([X.T.ravel(), U, Xm.T.ravel(), Um])
+
+    def _unpack(self, w):
+        n, K = self.n_state, self.n_intervals
+        a, b, c, _ = self._sizes
+        X = w[:a].reshape(K + 1, n).T
+        U = w[a:a + b]
+        Xm = w[a + b:a + b + c].reshape(K, n).T
+        Um = w[a + b + c:]
+        return X, U, Xm, Um
+
+    def solve(self, tf, guess: Trajectory | None = None, start: str | None = None) -> Trajectory:
+        """Solve the NLP for swing-up time ``tf`` (s) from a guess trajectory.
+
+        Parameters
+        ----------
+        tf : float
+            Swing-up time (s).
+        guess : Trajectory, optional
+            Initial guess (stretched in time to ``tf``); default: links rising
+            as pi (1 - cos(pi t / tf)) / 2, cart at rest, u = 0.
+        start : str, optional
+            Label stored in ``extra["start"]``.
+
+        Returns
+        -------
+        Trajectory
+            ``method="direct"``, sampled at nodes and midpoints (2K+1 samples);
+            costate from the defect multipliers, interpolated from the
+            midpoints (end values extrapolated).
+
+        Raises
+        ------
+        SolverDidNotConverge
+            If IPOPT does not report success.
+        """
+        tf = check_tf(tf)
+        n, K = self.n_state, self.n_intervals
+        t_nodes = np.linspace(0.0, tf, K + 1)
+        t_mid = 0.5 * (t_nodes[:-1] + t_nodes[1:])
+        nq = n // 2
+        if guess is None:
+            def guess_xu(tt):
+                w = np.pi / tf
+                x = np.zeros((n, tt.size))
+                x[1:nq] = 0.5 * np.pi * (1 - np.cos(w * tt))
+                x[nq + 1:] = 0.5 * np.pi * w * np.sin(w * tt)
+                return x, np.zeros(tt.size)
+            label = start or "generic"
+        else:
+            if guess.params != self.params:
+                raise ValueError("guess was solved for another model")
+            s = tf / guess.tf
+
+            def guess_xu(tt):
+                x = guess.state(tt / s).T
+                x[nq:] /= s
+                return x, guess.control(tt / s) / s ** 2
+            label = start or guess.method
+        X0, U0 = guess_xu(t_nodes)
+        Xm0, Um0 = guess_xu(t_mid)
+        t0 = time.perf_counter()
+        sol = self._solver(x0=self._pack(X0, U0, Xm0, Um0), p=tf, lbx=self._lbw, ubx=self._ubw,
+                           lbg=0.0, ubg=0.0)
+        stats = self._solver.stats()
+        seconds = time.perf_counter() - t0
+        w = np.asarray(sol["x"]).ravel()
+        g = np.asarray(sol["g"]).ravel()
+        viol = float(np.max(np.abs(g)))
+        if not stats["success"]:
+            raise SolverDidNotConverge("direct", tf, viol, K + 1, stats["return_status"])
+        X, U, Xm, Um = self._unpack(w)
+        nu = np.asarray(sol["lam_g"]).ravel()[:self._n_simpson].reshape(K, n).T
+        lam_mid = -nu / 1.0
+        # Simpson defect multipliers carry the costate at interval midpoints.
+        t_all = np.empty(2 * K + 1)
+        t_all[0::2], t_all[1::2] = t_nodes, t_mid
+        x_all = np.empty((n, 2 * K + 1))
+        x_all[:, 0::2], x_all[:, 1::2] = X, Xm
+        u_all = np.empty(2 * K + 1)
+        u_all[0::2], u_all[1::2] = U, Um
+        lam_all = np.empty((n, 2 * K + 1))
+        lam_all[:, 1::2] = lam_mid
+        lam_all[:, 2:-1:2] = 0.5 * (lam_mid[:, :-1] + lam_mid[:, 1:])
+        lam_all[:, 0] = 1.5 * lam_mid[:, 0] - 0.5 * lam_mid[:, 1]
+        lam_all[:, -1] = 1.5 * lam_mid[:, -1] - 0.5 * lam_mid[:, -2]
+        cost = float(sol["f"])
+        settings = {"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
+                    "ipopt_status": stats["return_status"], "solve_seconds": seconds}
+        return Trajectory(t=t_all, x=x_all.T, u=u_all, costate=lam_all.T, params=self.params,
+                          tf=tf, cost=cost, max_residual=viol, method="direct",
+                          settings=settings, extra={"start": label})
+
+
+@lru_cache(maxsize=8)
+def _collocation(params: PendulumParams, n_intervals: int) -> DirectCollocation:
+    return DirectCollocation(params, n_intervals)
+
+
+def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory | None = None,
+                 n_intervals: int = 200, start: str | None = None) -> Trajectory:
+    """Hermite-Simpson collocation of the swing-up (cached NLP per model and mesh size).
+
+    Parameters
+    ----------
+    tf : float
+        Swing-up time (s).
+    params : PendulumParams, optional
+        The model; default ``guess.params`` or the paper's DIP.
+    guess : Trajectory, optional
+        Initial guess (e.g. the inversion-based trajectory).
+    n_intervals : int
+        K, number of collocation intervals (default 200).
+    start : str, optional
+        Label stored in ``extra["start"]``.
+
+    Returns
+    -------
+    Trajectory
+        See :meth:`DirectCollocation.solve`. ``cost`` is the NLP's Simpson
+        quadrature of the collocated control, exact to O(h^4).
+    """
+    if params is None:
+        params = guess.params if guess is not None else PendulumParams()
+    return _collocation(params, int(n_intervals)).solve(tf, guess, start)

@@ -1,0 +1,267 @@
+"""The indirect (Pontryagin) solution of the minimum-effort swing-up (the paper's Sections 2-3).
+
+Minimise J = int_0^tf 0.5 u^2 dt subject to x' = f(x, u), hanging at rest at
+t = 0 and upright at rest at t = t_f. With H = 0.5 u^2 + lambda' f(x, u):
+
+    dH/du = 0            ->  u* = -B(x)' lambda,     B = df/du = [0; D^-1 e_0]
+                             (the paper's Eqs. (14), (24));
+    x'      =  f(x, u*)      (Eq. (20)),
+    lambda' = -(df/dx)' lambda   at u = u*   (Eq. (23)),
+
+a TPBVP of 4(N+1) equations with the 4(N+1) boundary conditions (25) on x and
+none on lambda. The right-hand side and its exact Jacobian are CasADi functions
+of z = [x, lambda] (evaluated vectorised over the mesh), handed to scipy's
+``solve_bvp`` as ``fun_jac`` and ``bc_jac``.
+
+Costate initial guess
+---------------------
+The inversion-based trajectory (x_g, u_g) gives no costate. Along it, the
+costate equation with u frozen is linear, lambda' = -A(t)' lambda with
+A = df/dx(x_g, u_g), so every candidate costate is lambda(t) = Phi(t) lambda_0
+with Phi' = -A' Phi, Phi(0) = I. lambda_0 is the least-squares fit of the
+optimality condition u_g(t) = -B(t)' Phi(t) lambda_0 over [0, t_f]
+(:func:`fit_costate`). This is not only a heuristic: for the problem linearised
+about the guess, (d x)' = A dx + B du with dx(0) = dx(t_f) = 0, the
+minimum-effort control is exactly the L2 projection of u_g onto
+{-B' Phi lambda_0}, i.e. this fit, so the initial (x_g, lambda) is one
+Newton-like step from the guess towards the optimum and consistent with it.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_bvp, solve_ivp
+
+from dip_env.model import ChainDynamics, PendulumParams
+
+from ._bvp import SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature
+from .trajectory import Trajectory
+
+__all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_costate"]
+
+
+class IndirectProblem:
+    """The Pontryagin TPBVP for an N-link chain, built once per model.
+
+    Parameters
+    ----------
+    params : PendulumParams, optional
+        The model (default: the paper's DIP).
+
+    Attributes
+    ----------
+    n_state : int
+        2(N+1), the number of states; the TPBVP has twice as many unknowns.
+    """
+
+    def __init__(self, params: PendulumParams | None = None):
+        self.params = params if params is not None else PendulumParams()
+        self.dynamics = ChainDynamics(self.params)
+        n = self.n_state = self.params.n_state
+        x = ca.SX.sym("x", n)
+        lam = ca.SX.sym("lam", n)
+        u = ca.SX.sym("u")
+        f = self.dynamics.symbolic(x, u)
+        B = ca.jacobian(f, u)
+        u_opt = -ca.dot(B, lam)
+        hamiltonian = 0.5 * u ** 2 + ca.dot(lam, f)
+        lam_dot = -ca.gradient(hamiltonian, x)
+        z = ca.vertcat(x, lam)
+        rhs = ca.substitute(ca.vertcat(f, lam_dot), u, u_opt)
+        self._rhs = ca.Function("tpbvp_rhs", [z], [rhs])
+        self._rhs_jac = ca.Function("tpbvp_jac", [z], [ca.jacobian(rhs, z)])
+        self._u = ca.Function("u_opt", [z], [u_opt])
+        self._hamiltonian = ca.Function("H", [z], [ca.substitute(hamiltonian, u, u_opt)])
+        # dH/du at an arbitrary u, to check the stationarity condition along a solution.
+        self._dH_du = ca.Function("dH_du", [z, u], [ca.gradient(hamiltonian, u)])
+        self._jac_xu = ca.Function("AB", [x, u], [ca.jacobian(f, x), B])
+        self.start = self.dynamics.hanging_state
+        self.end = self.dynamics.upright_state
+
+    # --- vectorised evaluation (z has shape (2n, m)) -----------------------------------
+    def rhs(self, z):
+        """[x', lambda'] at z = [x, lambda], shape (2n, m)."""
+        return np.asarray(self._rhs(z))
+
+    def rhs_jacobian(self, z):
+        """Exact d(rhs)/dz, shape (2n, 2n, m)."""
+        return batch_jacobian(self._rhs_jac(z), n_rows=2 * self.n_state, n_cols=2 * self.n_state)
+
+    def control(self, z):
+        """u* = -B(x)' lambda (N), shape (m,)."""
+        return np.asarray(self._u(z)).ravel()
+
+    def hamiltonian(self, z):
+        """H(x, lambda, u*) (N^2), shape (m,)."""
+        return np.asarray(self._hamiltonian(z)).ravel()
+
+    def dH_du(self, z, u):
+        """dH/du = u + lambda' B(x) at the given controls u (m,), shape (m,)."""
+        return np.asarray(self._dH_du(z, np.atleast_1d(u)[None, :])).ravel()
+
+    def bc(self, za, zb):
+        """Residuals of Eq. (25): x(0) - x_start and x(tf) - x_end, shape (2n,)."""
+        n = self.n_state
+        return np.concatenate([za[:n] - self.start, zb[:n] - self.end])
+
+    def bc_jacobian(self):
+        n = self.n_state
+        dza = np.zeros((2 * n, 2 * n))
+        dzb = np.zeros((2 * n, 2 * n))
+        dza[:n, :n] = np.eye(n)
+        dzb[n:, :n] = np.eye(n)
+        return dza, dzb
+
+    # --- solving -----------------------------------------------------------------------
+    def solve_bvp(self, t, z, *, tol=1e-6, max_nodes=10000, exact_jacobian=True):
+        """One ``solve_bvp`` run from mesh t (m,) and guess z (2n, m); scipy's result."""
+        dza, dzb = self.bc_jacobian()
+        kwargs = dict(tol=tol, max_nodes=max_nodes, bc_tol=1e-10)
+        if exact_jacobian:
+            kwargs.update(fun_jac=lambda _t, zz: self.rhs_jacobian(zz),
+                          bc_jac=lambda za, zb: (dza, dzb))
+        return solve_bvp(lambda _t, zz: self.rhs(zz), self.bc, t, z, **kwargs)
+
+    def to_trajectory(self, tf, res, settings, extra) -> Trajectory:
+        """Trajectory of a converged solve_bvp result (nodes and slopes of its spline)."""
+        n = self.n_state
+        z, zp = res.y, res.yp
+        u = self.control(z)
+        cost = effort_quadrature(res.x, lambda tq: self.control(res.sol(tq)))
+        return Trajectory(t=res.x, x=z[:n].T, u=u, costate=z[n:].T, x_dot=zp[:n].T,
+                          costate_dot=zp[n:].T, params=self.params, tf=tf, cost=cost,
+                          max_residual=float(np.max(res.rms_residuals)), method="indirect",
+                          settings=settings, extra=extra)
+
+
+@lru_cache(maxsize=8)
+def _problem(params: PendulumParams) -> IndirectProblem:
+    return IndirectProblem(params)
+
+
+def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None) -> np.ndarray:
+    """Costates consistent with a state-control guess, by the linearised least-squares fit.
+
+    Parameters
+    ----------
+    guess : Trajectory
+        Any trajectory with a control (e.g. the inversion-based one).
+    t : ndarray, shape (m,)
+        Times (s) at which the costate is wanted; also the fit's sample points.
+    problem : IndirectProblem, optional
+        Reused if given.
+
+    Returns
+    -------
+    ndarray, shape (2(N+1), m)
+        lambda(t) = Phi(t) lambda_0, lambda_0 minimising
+        int (u_g + B' Phi lambda_0)^2 dt (trapezoidal weights on ``t``).
+    """
+    prob = problem if problem is not None else _problem(guess.params)
+    n = prob.n_state
+    t = np.asarray(t, float)
+
+    def A_B(tt):
+        A, B = prob._jac_xu(guess.state(tt), guess.control(tt))
+        return np.asarray(A), np.asarray(B).ravel()
+
+    def phi_rhs(tt, phi):
+        A, _ = A_B(tt)
+        return (-A.T @ phi.reshape(n, n)).ravel()
+
+    ivp = solve_ivp(phi_rhs, (0.0, guess.tf), np.eye(n).ravel(), t_eval=t, rtol=1e-8,
+                    atol=1e-10, method="DOP853")
+    if not ivp.success:
+        raise RuntimeError(f"costate transition matrix integration failed: {ivp.message}")
+    phis = ivp.y.T.reshape(-1, n, n)
+    rows = np.array([A_B(tt)[1] @ phi for tt, phi in zip(t, phis)])  # B' Phi, (m, n)
+    weights = np.zeros(t.size)
+    dt = np.diff(t)
+    weights[:-1] += 0.5 * dt
+    weights[1:] += 0.5 * dt
+    sw = np.sqrt(weights)
+    lam0, *_ = np.linalg.lstsq(-rows * sw[:, None], guess.control(t) * sw, rcond=None)
+    return np.einsum("mij,j->im", phis, lam0)
+
+
+def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
+                   tol: float = 1e-6, max_nodes: int = 10000, n_nodes: int = 101,
+                   exact_jacobian: bool = True, start: str | None = None) -> Trajectory:
+    """Solve the Pontryagin TPBVP from a guess trajectory.
+
+    Parameters
+    ----------
+    guess : Trajectory
+        Initial state (and control) guess; its ``params`` define the model.
+        Its costate is used if it has one (e.g. the direct method's
+        multipliers), otherwise :func:`fit_costate` supplies one.
+    tf : float, optional
+        Swing-up time (s); default ``guess.tf`` (the guess is stretched in time
+        otherwise).
+    costate : ndarray, shape (2(N+1), n_nodes), optional
+        Explicit costate guess on the uniform initial mesh.
+    tol : float
+        solve_bvp's tolerance on the relative collocation residual.
+    max_nodes : int
+        Mesh size limit.
+    n_nodes : int
+        Size of the uniform initial mesh.
+    exact_jacobian : bool
+        Give solve_bvp the CasADi Jacobians (default) or let it use finite
+        differences (the bvp4c-like baseline).
+    start : str, optional
+        Label of the start, stored in ``extra["start"]``.
+
+    Returns
+    -------
+    Trajectory
+        ``method="indirect"`` with costates.
+
+    Raises
+    ------
+    SolverDidNotConverge
+        If solve_bvp fails (diagnostics attached).
+    """
+    if not isinstance(guess, Trajectory):
+        raise TypeError(f"guess must be a Trajectory, got {type(guess).__name__}")
+    tf = guess.tf if tf is None else check_tf(tf)
+    if n_nodes < 3:
+        raise ValueError(f"n_nodes must be at least 3, got {n_nodes}")
+    prob = _problem(guess.params)
+    n = prob.n_state
+    t0 = time.perf_counter()
+    scale = tf / guess.tf
+    t = np.linspace(0.0, tf, n_nodes)
+    x = guess.state(t / scale).T
+    x[n // 2:] /= scale
+    if costate is not None:
+        lam = np.asarray(costate, float)
+        if lam.shape != (n, n_nodes):
+            raise ValueError(f"costate must have shape ({n}, {n_nodes}), got {lam.shape}")
+        lam_source = "given"
+    elif guess.costate is not None:
+        # lambda scales like J / state: under t -> s t, u -> u / s^2 roughly; keep it simple.
+        lam = guess.costate_at(t / scale).T
+        lam_source = "guess costate"
+    else:
+        lam = fit_costate(guess, t / scale, prob)
+        lam_source = "least-squares fit"
+    res = prob.solve_bvp(t, np.vstack([x, lam]), tol=tol, max_nodes=max_nodes,
+                         exact_jacobian=exact_jacobian)
+    seconds = time.perf_counter() - t0
+    if res.status != 0:
+        resid = float(np.max(res.rms_residuals)) if res.rms_residuals is not None else float("nan")
+        raise SolverDidNotConverge("indirect", tf, resid, res.x.size, res.message)
+    settings = {"tol": tol, "max_nodes": max_nodes, "initial_nodes": n_nodes,
+                "exact_jacobian": exact_jacobian, "costate_guess": lam_source,
+                "mesh_nodes": int(res.x.size), "solve_seconds": seconds,
+                "guess_method": guess.method}
+    extra = {"start": start if start is not None else guess.method,
+             "guess_cost": guess.cost}
+    if "p_inversion" in guess.extra:
+        extra["p_inversion"] = list(guess.extra["p_inversion"])
+    return prob.to_trajectory(tf, res, settings, extra)

@@ -1,0 +1,103 @@
+"""The Pontryagin TPBVP at t_f = 2.2 s: necessary conditions, cross-check, failures."""
+
+import numpy as np
+import pytest
+
+from controllers._bvp import SolverDidNotConverge
+from controllers.direct import solve_direct
+from controllers.indirect import IndirectProblem, solve_indirect
+from controllers.inversion import solve_inversion
+from controllers.swingup import delayed, solve
+from dip_env.model import ChainDynamics
+
+TF = 2.2
+
+
+@pytest.fixture(scope="module")
+def optimum():
+    return solve(TF, starts=("inversion",), coarse_intervals=50)
+
+
+@pytest.fixture(scope="module")
+def problem(optimum):
+    return IndirectProblem(optimum.params)
+
+
+@pytest.fixture(scope="module")
+def direct_fine(optimum):
+    return solve_direct(TF, optimum.params, guess=optimum, n_intervals=400)
+
+
+def _z(tr, t):
+    return np.vstack([tr.state(t).T, tr.costate_at(t).T])
+
+
+def test_boundary_conditions(optimum):
+    dyn = ChainDynamics(optimum.params)
+    assert np.max(np.abs(optimum.x[0] - dyn.hanging_state)) < 1e-8
+    assert np.max(np.abs(optimum.x[-1] - dyn.upright_state)) < 1e-8
+    assert optimum.max_residual <= 1e-6
+    assert optimum.extra["start"] == "inversion"
+
+
+def test_stationarity_against_the_direct_control(optimum, problem, direct_fine):
+    # dH/du = u + lambda' B(x): evaluated with the *direct* method's control,
+    # which never imposed the condition, along the indirect states and costates.
+    t = np.linspace(0.0, TF, 301)
+    residual = problem.dH_du(_z(optimum, t), direct_fine.control(t))
+    assert np.max(np.abs(residual)) < 1e-3 * np.max(np.abs(direct_fine.control(t)))
+
+
+def test_hamiltonian_constant(optimum, problem):
+    # Autonomous problem: H is a first integral of the canonical equations.
+    t = np.linspace(0.0, TF, 1001)
+    H = problem.hamiltonian(_z(optimum, t))
+    assert np.ptp(H) < 1e-4 * np.max(np.abs(H))
+
+
+def test_cost_matches_direct_transcription(optimum, direct_fine):
+    # Hermite-Simpson is fourth order: with 400 intervals the error of J is far
+    # below 1e-4 relative (the 200-interval value differs from it by < 1e-6).
+    assert direct_fine.cost == pytest.approx(optimum.cost, rel=1e-4)
+    assert direct_fine.cart_range == pytest.approx(optimum.cart_range, rel=1e-3)
+
+
+def test_direct_multipliers_estimate_the_costate(optimum, direct_fine):
+    t = np.linspace(0.05, TF - 0.05, 50)
+    lam_ind, lam_dir = optimum.costate_at(t), direct_fine.costate_at(t)
+    assert np.max(np.abs(lam_ind - lam_dir)) < 1e-2 * np.max(np.abs(lam_ind))
+
+
+def test_optimal_beats_inversion(optimum):
+    inversion = solve_inversion(TF)
+    assert optimum.cost < 0.5 * inversion.cost
+    assert optimum.extra["inversion"]["cost"] == pytest.approx(inversion.cost)
+
+
+def test_non_convergence_raises_with_diagnostics(optimum):
+    direct = solve_direct(TF, optimum.params, guess=optimum, n_intervals=50)
+    with pytest.raises(SolverDidNotConverge) as info:
+        solve_indirect(direct, max_nodes=60, n_nodes=51)
+    err = info.value
+    assert err.tf == TF and err.mesh_size > 0 and err.method == "indirect"
+    assert "tf=2.2" in str(err)
+
+
+def test_absurd_swing_up_time_fails_cleanly(optimum):
+    with pytest.raises(SolverDidNotConverge):
+        solve_indirect(optimum, tf=0.3, max_nodes=500)
+
+
+def test_delayed_start_is_feasible(optimum):
+    late = delayed(optimum, 2.5)
+    dyn = ChainDynamics(optimum.params)
+    np.testing.assert_allclose(late.state(0.2), dyn.hanging_state, atol=1e-12)
+    np.testing.assert_allclose(late.state(2.5), dyn.upright_state, atol=1e-8)
+    np.testing.assert_allclose(late.state(0.3 + 1.0), optimum.state(1.0), atol=1e-12)
+    with pytest.raises(ValueError, match="delay"):
+        delayed(optimum, 2.0)
+
+
+def test_guess_type_checked():
+    with pytest.raises(TypeError, match="Trajectory"):
+        solve_indirect(np.zeros((3, 3)))

@@ -1,0 +1,194 @@
+"""The Stable-Baselines3 baseline: training end to end, the policy controller, the committed policy."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dip_env  # noqa: F401
+from controllers import rl
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("sb3_contrib")
+pytest.importorskip("torch")
+
+#: A few thousand steps of SAC: random actions first, then gradient steps.
+_SHORT = {"learning_starts": 1000, "buffer_size": 5000, "batch_size": 64,
+          "policy_kwargs": {"net_arch": [32, 32]},
+          "eval": {"eval_freq": 1000, "n_eval_episodes": 1},
+          "env": {"episode_seconds": 2.0, "upright_start_prob": 0.5}}
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sac_short")
+    config = rl.train("sac", steps=2000, seed=3, out=out, hyperparams=_SHORT, progress_bar=False)
+    return out, config
+
+
+def test_short_training_run_saves_and_loads(short_run):
+    out, config = short_run
+    assert config["timesteps"] == 2000
+    for name in ("model.zip", "obs_normalization.json", "vecnormalize.pkl", "rl_config.json",
+                 "learning_curve.png", "benchmark_evals.csv", "best_benchmark/model.zip",
+                 "eval/model.zip", "eval/obs_normalization.json"):
+        assert (out / name).is_file(), name
+    saved = json.loads((out / "rl_config.json").read_text())
+    assert saved["algo"] == "sac" and saved["seed"] == 3 and saved["env"]["control_period"] == 0.02
+    logs = rl.read_monitor_logs(out / "monitor")
+    assert logs["timesteps"][-1] <= 2000 and len(logs["reward"]) >= 1
+    controller = rl.load_policy_controller(out)
+    obs, _ = gym.make("DIPSwingUp-v0").reset(seed=0)
+    force = controller.act(0.0, obs)
+    assert math.isfinite(force) and abs(force) <= 80.0
+    summary = rl.evaluate(out, episodes=2)
+    assert summary["episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
+    assert summary["ci_low"] <= summary["success_rate"] <= summary["ci_high"]
+    assert summary["J_mean"] > 0 and 0 < summary["max_force_mean"] <= 80.0
+
+
+def test_saved_policy_acts_like_the_trained_model(short_run):
+    """The controller built from the saved files reproduces the model's own deterministic action."""
+    out, _ = short_run
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    model = SAC.load(out / "model.zip", device="cpu")
+    stats = VecNormalize.load(str(out / "vecnormalize.pkl"),
+                              DummyVecEnv([lambda: rl.make_training_env()]))
+    controller = rl.load_policy_controller(out)
+    env = gym.make("DIPSwingUp-v0", control_period=0.02)
+    obs, _ = env.reset(seed=5)
+    for _ in range(20):
+        expected, _ = model.predict(stats.normalize_obs(obs.astype(np.float32)), deterministic=True)
+        controller.reset()
+        assert controller.act(0.0, obs) == pytest.approx(80.0 * float(expected[0]), rel=1e-6, abs=1e-4)
+        obs, *_ = env.step(env.action_space.sample())
+
+
+def test_training_is_deterministic(short_run, tmp_path):
+    out, _ = short_run
+    rl.train("sac", steps=2000, seed=3, out=tmp_path, hyperparams=_SHORT, progress_bar=False,
+             benchmark_eval=False)
+    a = rl.load_policy_controller(out)
+    b = rl.load_policy_controller(tmp_path)
+    obs, _ = gym.make("DIPSwingUp-v0").reset(seed=1)
+    assert a.act(0.0, obs) == b.act(0.0, obs)
+    np.testing.assert_array_equal(rl.read_monitor_logs(out / "monitor")["reward"],
+                                  rl.read_monitor_logs(tmp_path / "monitor")["reward"])
+
+
+def test_controller_holds_the_action_over_the_training_period():
+    calls = []
+
+    def predict(obs):
+        calls.append(obs.copy())
+        return np.array([len(calls) / 10.0])
+
+    controller = rl.PolicyController(predict, control_period=0.02, force_limit=80.0)
+    forces = [controller.act(k * 0.005, np.zeros(8)) for k in range(12)]
+    assert len(calls) == 3  # at t = 0, 0.02, 0.04
+    assert forces == [8.0] * 4 + [16.0] * 4 + [24.0] * 4
+    controller.reset()
+    assert controller.act(0.0, np.zeros(8)) == pytest.approx(32.0)
+
+
+def test_controller_normalises_and_clips_like_vecnormalize():
+    seen = []
+    controller = rl.PolicyController(lambda o: seen.append(o) or np.array([2.0]),
+                                     obs_mean=np.ones(8), obs_var=np.full(8, 4.0), clip_obs=3.0,
+                                     epsilon=0.0, control_period=0.02, force_limit=80.0)
+    assert controller.act(0.0, np.array([3.0, 1, 1, 1, 1, 1, 1, 101.0])) == 80.0  # action clipped
+    np.testing.assert_allclose(seen[0], [1.0, 0, 0, 0, 0, 0, 0, 3.0])
+
+
+def test_controller_rejects_bad_arguments():
+    with pytest.raises(TypeError, match="predict"):
+        rl.PolicyController(None)
+    with pytest.raises(ValueError, match="control_period"):
+        rl.PolicyController(lambda o: 0.0, control_period=0.0)
+
+
+def test_balance_bonus_only_near_upright_at_rest():
+    env = rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), reward="balance")
+    env.reset(seed=0, options={"state": [0, np.pi, np.pi, 0, 0, 0]})
+    _, reward, *_, info = env.step(np.array([0.0], np.float32))
+    assert info["reward_terms"]["balance"] == pytest.approx(1.0, abs=1e-3)
+    assert reward == pytest.approx(1.0 + info["reward_terms"]["upright"] * info["reward_terms"]["centered"]
+                                   * info["reward_terms"]["small_control"]
+                                   * info["reward_terms"]["small_velocity"])
+    env.reset(seed=0, options={"state": [0, np.pi + 0.3, np.pi, 0, 0, 0]})
+    *_, info = env.step(np.array([0.0], np.float32))
+    assert info["reward_terms"]["balance"] == pytest.approx(0.1, abs=0.02)  # at the angle margin
+    env.reset(seed=0, options={"state": [0, np.pi, np.pi, 0, 4.0, 0]})
+    *_, info = env.step(np.array([0.0], np.float32))
+    assert info["reward_terms"]["balance"] < 1e-3  # spinning through the top earns nothing
+    env.reset(seed=0)
+    *_, info = env.step(np.array([0.0], np.float32))
+    assert info["reward_terms"]["balance"] < 1e-12
+
+
+def test_upright_starts_follow_the_probability_and_the_seed():
+    env = rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), upright_start_prob=0.5)
+    starts = []
+    for seed in range(40):
+        _, info = env.reset(seed=seed)
+        starts.append(info["state"][1] > 2.0)
+    assert 8 <= sum(starts) <= 32
+    _, first = env.reset(seed=7)
+    _, again = env.reset(seed=7)
+    np.testing.assert_array_equal(first["state"], again["state"])
+
+
+def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
+    with pytest.raises(ValueError, match="reward"):
+        rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), reward="height")
+    with pytest.raises(ValueError, match="upright_start_prob"):
+        rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), upright_start_prob=1.5)
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        rl.load_hyperparams("ddpg")
+    bad = tmp_path / "bad.yml"
+    bad.write_text("env:\n  control_perod: 0.02\n")
+    with pytest.raises(ValueError, match="control_perod"):
+        rl.load_hyperparams("sac", bad)
+    with pytest.raises(ValueError, match="neither"):
+        rl.load_policy_controller(tmp_path / "missing")
+
+
+@pytest.mark.parametrize("algo", rl.ALGORITHMS)
+def test_shipped_hyperparams_build_a_model(algo):
+    hp = rl.load_hyperparams(algo)
+    assert hp["env"]["control_period"] > 0 and hp["n_timesteps"] > 0
+    model_cls = rl._algorithm_class(algo)
+    env = rl.make_training_env(hp["env"], seed=0)
+    kwargs = {k: v for k, v in hp.items() if k not in rl._NON_SB3_KEYS and k != "policy"}
+    model_cls(hp["policy"], env, device="cpu", **kwargs)
+
+
+def test_missing_rl_extra_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    with pytest.raises(ImportError, match=r'pip install torch==2\.13\.0 && pip install "\.\[rl\]"'):
+        rl.require_rl()
+
+
+def test_core_package_does_not_import_torch():
+    code = ("import sys, gymnasium as gym, dip_env, dip_env.cli, dip_env.robustness, "
+            "controllers.catalog, controllers.rl; gym.make('DIPSwingUp-v0').reset(seed=0); "
+            "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+@pytest.mark.skipif(not (rl.DEFAULT_POLICY_DIR / "model.zip").is_file(),
+                    reason="no committed policy")
+def test_committed_policy_swings_up_and_holds():
+    documented = json.loads((rl.DEFAULT_POLICY_DIR / "evaluation_nominal.json").read_text())
+    summary = rl.evaluate(None, episodes=5, seed=0, scenario="nominal")
+    assert documented["success_rate"] >= 0.9
+    assert summary["success_rate"] >= documented["success_rate"] - 0.2

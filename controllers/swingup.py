@@ -270,3 +270,53 @@ def sweep(tfs, params: PendulumParams | None = None, *, starts=DEFAULT_STARTS,
         if progress is not None:
             progress(tf, best)
     return out
+
+
+def report(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STARTS,
+           direct_intervals: int = 200, **kwargs):
+    """Solve, cross-check and summarise one swing-up time (what ``dip-swingup solve`` prints).
+
+    Parameters
+    ----------
+    tf : float
+        Swing-up time (s).
+    params : PendulumParams, optional
+    starts : sequence of str
+        Passed to :func:`solve`.
+    direct_intervals : int
+        Intervals of the direct cross-check (started from the optimum).
+    **kwargs
+        Passed to :func:`solve`.
+
+    Returns
+    -------
+    summary : dict
+        JSON-serialisable: tf, p_inversion, J_inversion, J_optimal, J_direct,
+        cart ranges (m), peak forces (N), max_residual, solve_seconds, method,
+        start, starts.
+    optimum, inversion, direct : Trajectory
+    """
+    params = params if params is not None else PendulumParams()
+    optimum = solve(tf, params, starts=starts, **kwargs)
+    inversion = solve_inversion(tf, params)
+    direct = solve_direct(tf, params, guess=optimum, n_intervals=direct_intervals,
+                          start="optimum")
+    summary = {
+        "tf": optimum.tf,
+        "p_inversion": list(inversion.extra["p_inversion"]),
+        "J_inversion": inversion.cost,
+        "J_optimal": optimum.cost,
+        "J_direct": direct.cost,
+        "direct_intervals": direct_intervals,
+        "cart_range_inversion": inversion.cart_range,
+        "cart_range_optimal": optimum.cart_range,
+        "max_force_inversion": inversion.max_force,
+        "max_force_optimal": optimum.max_force,
+        "max_residual": optimum.max_residual,
+        "solve_seconds": optimum.settings["solve_seconds"],
+        "method": optimum.method,
+        "start": optimum.extra["start"],
+        "starts": optimum.extra["starts"],
+        "mesh_nodes": optimum.settings["mesh_nodes"],
+    }
+    return summary, optimum, inversion, direct

@@ -222,10 +222,13 @@ class Trajectory:
         }
 
     def save(self, path) -> str:
-        """Write the trajectory to ``path`` (``.npz`` appended if missing); returns the path."""
+        """Write the trajectory to ``path`` (``.npz`` appended if missing, folders created); returns the path."""
         path = os.fspath(path)
         if not path.endswith(".npz"):
             path = path + ".npz"
+        parent = os.path.dirname(path)
+        if parent:
+            os.makedirs(parent, exist_ok=True)
         arrays = {"t": self.t, "x": self.x, "u": self.u, "x_dot": self.x_dot,
                   "metadata": np.array(json.dumps(self.metadata()))}
         if self.costate is not None:

@@ -225,76 +225,111 @@ def _run_robustness(args) -> int:
     return 0
 
 
-# --- train-rl / eval-rl (Stable-Baselines3 baseline; needs the "rl" extra) --------------
-def _add_train_rl_parser(sub):
-    p = sub.add_parser("train-rl", help="train a Stable-Baselines3 policy (SAC, TQC or PPO)")
-    p.add_argument("--algo", choices=("sac", "tqc", "ppo"), default="sac",
-                   help="algorithm (default sac)")
-    p.add_argument("--steps", type=int, help="environment steps (default: the YAML's n_timesteps)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--out", default=None, help="output directory (default runs/<algo>_seed<S>)")
-    p.add_argument("--hyperparams", metavar="YAML",
-                   help="hyperparameter file (default: controllers/rl_hyperparams/<algo>.yml)")
-    p.add_argument("--max-minutes", type=float,
-                   help="wall-clock budget: stop after this many minutes, keeping the best models")
-    p.add_argument("--tensorboard", action="store_true", help="also log to <out>/tensorboard")
-    p.add_argument("--no-progress-bar", action="store_true", help="hide SB3's progress bar")
+# --- solve / sweep (optimal swing-up: inversion guess, direct seeds, indirect solver) ---
+def _add_solve_parser(sub):
+    p = sub.add_parser("solve", help="minimum-effort swing-up for one time t_f (indirect method)")
+    p.add_argument("--tf", type=float, default=2.2, help="swing-up time in s (default 2.2)")
+    p.add_argument("--out", metavar="NPZ", help="save the optimal trajectory (NPZ + JSON metadata)")
+    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write the paper's Figs. 3-9 as PNG files")
+    p.add_argument("--starts", default=",".join(("inversion", "monotone", "preswing",
+                                                 "counterswing")),
+                   help="comma-separated starts (default: all)")
     return p
 
 
-def _run_train_rl(args) -> int:
-    try:
-        from controllers.rl import train
+def _run_solve(args) -> int:
+    from controllers._bvp import SolverDidNotConverge
+    from controllers.swingup import report
 
-        if args.steps is not None and args.steps < 1:
-            raise ValueError(f"--steps must be a positive integer, got {args.steps}")
-        if args.max_minutes is not None and not args.max_minutes > 0:
-            raise ValueError(f"--max-minutes must be positive, got {args.max_minutes}")
-        out = args.out or f"runs/{args.algo}_seed{args.seed}"
-        config = train(args.algo, steps=args.steps, seed=args.seed, out=out,
-                       tensorboard=args.tensorboard, hyperparams=args.hyperparams,
-                       max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
-                       progress_bar=not args.no_progress_bar)
-    except (ImportError, ValueError) as exc:
-        print(f"dip-swingup train-rl: {exc}", file=sys.stderr)
+    try:
+        starts = [s.strip() for s in args.starts.split(",") if s.strip()]
+        summary, optimum, inversion, _ = report(args.tf, starts=starts)
+    except (SolverDidNotConverge, ValueError, TypeError) as exc:
+        print(f"dip-swingup solve: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.algo}: {config['timesteps']} steps in {config['wall_seconds']:.0f} s "
-          f"({config['steps_per_second']:.0f} steps/s); policy in {out}")
+    print(f"t_f = {summary['tf']:g} s, optimal extremal from the '{summary['start']}' start "
+          f"({summary['solve_seconds']:.2f} s, {summary['mesh_nodes']} nodes, "
+          f"residual {summary['max_residual']:.1e})")
+    print("  p_inversion = " + ", ".join(f"{v:.4f}" for v in summary["p_inversion"]))
+    print(f"  J: inversion {summary['J_inversion']:.2f}, optimal {summary['J_optimal']:.4f}, "
+          f"direct ({summary['direct_intervals']} intervals) {summary['J_direct']:.4f} N^2 s")
+    print(f"  cart range: inversion {summary['cart_range_inversion']:.3f} m, "
+          f"optimal {summary['cart_range_optimal']:.3f} m")
+    print(f"  peak force: inversion {summary['max_force_inversion']:.1f} N, "
+          f"optimal {summary['max_force_optimal']:.1f} N")
+    if args.out:
+        print(f"trajectory: {optimum.save(args.out)}")
+    if args.plots:
+        from controllers.plots import plot_swingup
+
+        files = plot_swingup([inversion, optimum], args.plots,
+                             labels=["inversion-based", "optimal (indirect)"])
+        print(f"plots: {len(files)} files in {args.plots}")
+    if args.json:
+        _write_json(args.json, summary)
     return 0
 
 
-def _add_eval_rl_parser(sub):
-    p = sub.add_parser("eval-rl", help="success rate of an RL policy on the benchmark swing-up")
-    p.add_argument("--model", help="policy directory or its model.zip (default: the committed policy)")
-    p.add_argument("--episodes", type=int, default=100, help="seeded episodes (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
-    p.add_argument("--scenario", default="nominal",
-                   help="scenario name or file (default nominal)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel workers (default 1)")
-    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+def _add_sweep_parser(sub):
+    p = sub.add_parser("sweep", help="effort-time curve J*(t_f) by continuation")
+    p.add_argument("--tf-min", type=float, default=1.8, help="shortest t_f in s (default 1.8)")
+    p.add_argument("--tf-max", type=float, default=3.5, help="longest t_f in s (default 3.5)")
+    p.add_argument("--num", type=int, default=18, help="number of times (default 18)")
+    p.add_argument("--json", metavar="FILE", help="write the curve as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write effort_curve.png there")
     return p
 
 
-def _run_eval_rl(args) -> int:
-    try:
-        from controllers.rl import evaluate
+def _run_sweep(args) -> int:
+    import numpy as np
 
-        if args.episodes < 1:
-            raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")
-        summary = evaluate(args.model, episodes=args.episodes, seed=args.seed,
-                           scenario=args.scenario, n_jobs=args.jobs)
-    except (ImportError, ValueError) as exc:
-        print(f"dip-swingup eval-rl: {exc}", file=sys.stderr)
+    from controllers._bvp import SolverDidNotConverge
+    from controllers.swingup import sweep
+
+    if args.num < 1:
+        print(f"dip-swingup sweep: --num must be positive, got {args.num}", file=sys.stderr)
         return 2
-    summary["model"] = str(args.model) if args.model else "committed (controllers/policies/sac_dip)"
-    print(f"RL policy on '{summary['scenario']}': {summary['successes']}/{summary['episodes']} = "
-          f"{summary['success_rate']:.3f} [{summary['ci_low']:.3f}, {summary['ci_high']:.3f}], "
-          f"J_mean {summary['J_mean']:.2f} N^2 s, max force {summary['max_force_mean']:.1f} N, "
-          f"swing-up time {summary['swing_up_time_mean']:.2f} s")
+    if not 0 < args.tf_min <= args.tf_max:
+        print(f"dip-swingup sweep: need 0 < --tf-min <= --tf-max, got {args.tf_min}, "
+              f"{args.tf_max}", file=sys.stderr)
+        return 2
+    tfs = np.linspace(args.tf_min, args.tf_max, args.num)
+    rows = []
+
+    def progress(tf, result):
+        if isinstance(result, SolverDidNotConverge):
+            rows.append({"tf": tf, "J_optimal": None, "error": str(result)})
+            print(f"  t_f = {tf:.3f} s: FAILED ({result})")
+            return
+        inv = result.extra.get("inversion", {})
+        rows.append({"tf": tf, "J_optimal": result.cost, "start": result.extra["start"],
+                     "J_inversion": inv.get("cost"), "cart_range": result.cart_range,
+                     "max_force": result.max_force,
+                     "solve_seconds": result.settings["solve_seconds"]})
+        print(f"  t_f = {tf:.3f} s: J* = {result.cost:.4f} N^2 s ({result.extra['start']}), "
+              f"cart range {result.cart_range:.3f} m, peak {result.max_force:.1f} N")
+
+    sweep(tfs, progress=progress)
+    failed = [r["tf"] for r in rows if r["J_optimal"] is None]
+    if args.plots:
+        from pathlib import Path
+
+        from controllers.plots import plot_effort_curve
+
+        path = plot_effort_curve(
+            [r["tf"] for r in rows], [np.nan if r["J_optimal"] is None else r["J_optimal"]
+                                      for r in rows],
+            Path(args.plots) / "effort_curve.png",
+            inversion_costs=[np.nan if r.get("J_inversion") is None else r["J_inversion"]
+                             for r in rows],
+            winners=[r.get("start", "") for r in rows])
+        print(f"plot: {path}")
     if args.json:
-        # NaN (no successful episode to time) is not JSON: write null.
-        _write_json(args.json, {k: (None if isinstance(v, float) and v != v else v)
-                                for k, v in summary.items()})
+        _write_json(args.json, {"points": rows})
+    if failed:
+        print(f"dip-swingup sweep: no extremal found for t_f = {failed}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -309,8 +344,8 @@ _COMMANDS = {
     "info": (_add_info_parser, _run_info),
     "track": (_add_track_parser, _run_track),
     "robustness": (_add_robustness_parser, _run_robustness),
-    "train-rl": (_add_train_rl_parser, _run_train_rl),
-    "eval-rl": (_add_eval_rl_parser, _run_eval_rl),
+    "solve": (_add_solve_parser, _run_solve),
+    "sweep": (_add_sweep_parser, _run_sweep),
 }
 
 

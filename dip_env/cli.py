@@ -225,6 +225,79 @@ def _run_robustness(args) -> int:
     return 0
 
 
+# --- train-rl / eval-rl (Stable-Baselines3 baseline; needs the "rl" extra) --------------
+def _add_train_rl_parser(sub):
+    p = sub.add_parser("train-rl", help="train a Stable-Baselines3 policy (SAC, TQC or PPO)")
+    p.add_argument("--algo", choices=("sac", "tqc", "ppo"), default="sac",
+                   help="algorithm (default sac)")
+    p.add_argument("--steps", type=int, help="environment steps (default: the YAML's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--out", default=None, help="output directory (default runs/<algo>_seed<S>)")
+    p.add_argument("--hyperparams", metavar="YAML",
+                   help="hyperparameter file (default: controllers/rl_hyperparams/<algo>.yml)")
+    p.add_argument("--max-minutes", type=float,
+                   help="wall-clock budget: stop after this many minutes, keeping the best models")
+    p.add_argument("--tensorboard", action="store_true", help="also log to <out>/tensorboard")
+    p.add_argument("--no-progress-bar", action="store_true", help="hide SB3's progress bar")
+    return p
+
+
+def _run_train_rl(args) -> int:
+    try:
+        from controllers.rl import train
+
+        if args.steps is not None and args.steps < 1:
+            raise ValueError(f"--steps must be a positive integer, got {args.steps}")
+        if args.max_minutes is not None and not args.max_minutes > 0:
+            raise ValueError(f"--max-minutes must be positive, got {args.max_minutes}")
+        out = args.out or f"runs/{args.algo}_seed{args.seed}"
+        config = train(args.algo, steps=args.steps, seed=args.seed, out=out,
+                       tensorboard=args.tensorboard, hyperparams=args.hyperparams,
+                       max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
+                       progress_bar=not args.no_progress_bar)
+    except (ImportError, ValueError) as exc:
+        print(f"dip-swingup train-rl: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.algo}: {config['timesteps']} steps in {config['wall_seconds']:.0f} s "
+          f"({config['steps_per_second']:.0f} steps/s); policy in {out}")
+    return 0
+
+
+def _add_eval_rl_parser(sub):
+    p = sub.add_parser("eval-rl", help="success rate of an RL policy on the benchmark swing-up")
+    p.add_argument("--model", help="policy directory or its model.zip (default: the committed policy)")
+    p.add_argument("--episodes", type=int, default=100, help="seeded episodes (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    p.add_argument("--scenario", default="nominal",
+                   help="scenario name or file (default nominal)")
+    p.add_argument("--jobs", type=int, default=1, help="parallel workers (default 1)")
+    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    return p
+
+
+def _run_eval_rl(args) -> int:
+    try:
+        from controllers.rl import evaluate
+
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")
+        summary = evaluate(args.model, episodes=args.episodes, seed=args.seed,
+                           scenario=args.scenario, n_jobs=args.jobs)
+    except (ImportError, ValueError) as exc:
+        print(f"dip-swingup eval-rl: {exc}", file=sys.stderr)
+        return 2
+    summary["model"] = str(args.model) if args.model else "committed (controllers/policies/sac_dip)"
+    print(f"RL policy on '{summary['scenario']}': {summary['successes']}/{summary['episodes']} = "
+          f"{summary['success_rate']:.3f} [{summary['ci_low']:.3f}, {summary['ci_high']:.3f}], "
+          f"J_mean {summary['J_mean']:.2f} N^2 s, max force {summary['max_force_mean']:.1f} N, "
+          f"swing-up time {summary['swing_up_time_mean']:.2f} s")
+    if args.json:
+        # NaN (no successful episode to time) is not JSON: write null.
+        _write_json(args.json, {k: (None if isinstance(v, float) and v != v else v)
+                                for k, v in summary.items()})
+    return 0
+
+
 # --- solve / sweep (optimal swing-up: inversion guess, direct seeds, indirect solver) ---
 def _add_solve_parser(sub):
     p = sub.add_parser("solve", help="minimum-effort swing-up for one time t_f (indirect method)")
@@ -346,6 +419,8 @@ _COMMANDS = {
     "robustness": (_add_robustness_parser, _run_robustness),
     "solve": (_add_solve_parser, _run_solve),
     "sweep": (_add_sweep_parser, _run_sweep),
+    "train-rl": (_add_train_rl_parser, _run_train_rl),
+    "eval-rl": (_add_eval_rl_parser, _run_eval_rl),
 }
 
 

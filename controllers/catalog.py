@@ -40,6 +40,13 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
 
 
+@lru_cache(maxsize=16)
+def _tvlqr_design(kind: str, tf: float, dt: float):
+    from .tvlqr import design_tvlqr
+
+    return design_tvlqr(reference_trajectory(kind, tf), dt=dt)
+
+
 def make_controller(name: str, scenario: dict):
     """A fresh controller for a validated scenario (its t_f, control period and delay).
 
@@ -66,10 +73,12 @@ def make_controller(name: str, scenario: dict):
     from .tvlqr import TVLQRController
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
-    trajectory = reference_trajectory(kind, float(scenario["tf"]))
+    tf = float(scenario["tf"])
+    trajectory = reference_trajectory(kind, tf)
+    design = _tvlqr_design(kind, tf, float(dt))
     if name == "feedforward":
-        return TVLQRController(trajectory, dt=dt, feedback=False)
-    controller = TVLQRController(trajectory, dt=dt, delay_steps=delay_steps)
+        return TVLQRController(trajectory, design=design, feedback=False)
+    controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from .estimator import PositionKalmanEstimator
 

@@ -168,6 +168,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     | `obs_quantization`    | float or (N+1,)             | 0.0     | encoder resolution of the positions (m for the cart, rad for the angles); applied after the noise |
     | `action_noise`        | float                       | 0.0     | Gaussian std (N) added to the applied force (then clipped to F_max) |
     | `action_delay`        | int                         | 0       | the applied force is the one commanded this many steps earlier (zero before) |
+    | `force_lag`           | float                       | 0.0     | time constant (s) of a first-order lag from that force to the force on the cart (MuJoCo actuator dynamics) |
     | `render_mode`         | "human", "rgb_array", None  | None    | ``"rgb_array"`` works headless (EGL) |
     | `width`, `height`     | int                         | 640, 480| frame size (pixels) |
 
@@ -181,7 +182,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
                  physics_timestep=0.001, reset_noise_scale=0.01, cart_friction=0.0,
                  joint_friction=0.0, extra_cart_damping=0.0, extra_joint_damping=0.0,
                  obs_noise=0.0, obs_quantization=0.0, action_noise=0.0, action_delay=0,
-                 render_mode=None, width=640, height=480):
+                 force_lag=0.0, render_mode=None, width=640, height=480):
         EzPickle.__init__(
             self, params=params, param_scales=param_scales, n_links=n_links,
             control_period=control_period, physics_timestep=physics_timestep,
@@ -189,7 +190,8 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             joint_friction=joint_friction, extra_cart_damping=extra_cart_damping,
             extra_joint_damping=extra_joint_damping, obs_noise=obs_noise,
             obs_quantization=obs_quantization, action_noise=action_noise,
-            action_delay=action_delay, render_mode=render_mode, width=width, height=height)
+            action_delay=action_delay, force_lag=force_lag, render_mode=render_mode, width=width,
+            height=height)
 
         nominal = self._nominal_from(params, n_links)
         if param_scales is None:
@@ -229,6 +231,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             raise ValueError(f"action_delay must be a non-negative integer number of control "
                              f"steps, got {action_delay!r}")
         self.action_delay = int(action_delay)
+        self.force_lag = _non_negative_float("force_lag", force_lag)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
@@ -242,7 +245,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             self.params, timestep=physics_timestep, cart_frictionloss=self.cart_friction,
             joint_frictionloss=tuple(self.joint_friction),
             extra_cart_damping=self.extra_cart_damping,
-            extra_joint_damping=tuple(self.extra_joint_damping)))
+            extra_joint_damping=tuple(self.extra_joint_damping), force_lag=self.force_lag))
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.height)
         self.data = mujoco.MjData(self.model)

@@ -84,7 +84,8 @@ def _per_joint(name: str, value, n_links: int) -> tuple[float, ...]:
 
 def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
                cart_frictionloss: float = 0.0, joint_frictionloss=0.0,
-               extra_cart_damping: float = 0.0, extra_joint_damping=0.0) -> str:
+               extra_cart_damping: float = 0.0, extra_joint_damping=0.0,
+               force_lag: float = 0.0) -> str:
     """MJCF text of the cart with N pendulum links.
 
     Parameters
@@ -101,6 +102,10 @@ def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
         Viscous damping added to ``params.cart_damping`` (N s/m).
     extra_joint_damping : float or sequence of float, shape (N,)
         Viscous damping added to each c_i (N m s/rad).
+    force_lag : float
+        Time constant (s) of a first-order lag between the commanded and the
+        applied force (MuJoCo ``filterexact`` actuator dynamics, integrated with
+        the rest of the state); 0 applies the command at once.
 
     Returns
     -------
@@ -122,6 +127,7 @@ def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
         raise ValueError(f"timestep must be a number, got {timestep!r}") from exc
     if not (math.isfinite(timestep) and timestep > 0.0):
         raise ValueError(f"timestep must be positive and finite, got {timestep}")
+    force_lag = _non_negative("force_lag", force_lag)
     n = p.n_links
     cart_friction = _non_negative("cart_frictionloss", cart_frictionloss)
     cart_damping = p.cart_damping + _non_negative("extra_cart_damping", extra_cart_damping)
@@ -224,8 +230,11 @@ def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
         "    </body>",
         "  </worldbody>",
         "  <actuator>",
-        f'    <motor name="force" joint="cart" gear="1" ctrllimited="true" '
-        f'ctrlrange="{_vec(-p.force_limit, p.force_limit)}"/>',
+        (f'    <motor name="force" joint="cart" gear="1" ctrllimited="true" '
+         f'ctrlrange="{_vec(-p.force_limit, p.force_limit)}"/>') if force_lag == 0.0 else
+        (f'    <general name="force" joint="cart" gear="1" ctrllimited="true" '
+         f'ctrlrange="{_vec(-p.force_limit, p.force_limit)}" dyntype="filterexact" '
+         f'dynprm="{_num(force_lag)}" gaintype="fixed" gainprm="1" biastype="none"/>'),
         "  </actuator>",
         "</mujoco>",
     ]

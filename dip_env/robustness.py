@@ -53,7 +53,7 @@ import numpy as np
 
 from dip_env.model import PendulumParams
 
-__all__ = ["SCENARIO_DEFAULTS", "load_scenario", "scenario_names", "wilson_interval",
+__all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
            "run_trial", "run_trials", "CRITERIA", "criterion_scenarios", "TrialResult",
            "ANGLE_TOLERANCE", "RATE_TOLERANCE"]
 

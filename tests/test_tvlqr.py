@@ -1,0 +1,86 @@
+"""TVLQR tracking of the swing-up in MuJoCo."""
+
+import numpy as np
+import pytest
+
+from controllers.catalog import make_controller, reference_trajectory
+from controllers.estimator import PositionKalmanEstimator
+from controllers.tvlqr import TVLQRController, design_tvlqr, state_from_observation
+from dip_env.robustness import load_scenario, run_trial, validate_scenario
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return load_scenario("nominal")
+
+
+@pytest.fixture(scope="module")
+def optimal(nominal):
+    return reference_trajectory("optimal", nominal["tf"])
+
+
+def test_design_carries_gains_costs_and_reference(optimal, nominal):
+    design = design_tvlqr(optimal, dt=nominal["control_period"])
+    steps = int(round(optimal.tf / design.dt))
+    assert design.K.shape == (steps, 6) and design.S.shape == (steps + 1, 6, 6)
+    assert np.allclose(design.x_ref[0], 0.0, atol=1e-8)
+    assert np.allclose(design.x_ref[-1], [0, np.pi, np.pi, 0, 0, 0], atol=1e-8)
+    assert np.allclose(design.S[-1], design.balance.S)
+    # Cost-to-go matrices are symmetric positive definite along the whole reference.
+    assert np.all(np.linalg.eigvalsh(design.S) > 0)
+    # The interval-averaged feedforward is the reference force held over each period.
+    mid = optimal.control(design.t[:-1] + design.dt / 2)
+    assert np.abs(design.u_ref - mid).max() < 0.05 * np.abs(mid).max()
+
+
+def test_swing_up_and_hold_on_nominal_env(nominal):
+    controller = make_controller("tvlqr", nominal)
+    record = []
+    result = run_trial(controller, nominal, seed=0, trial=0, record=record)
+    assert result.success
+    # Held for the 3 s after t_f, and converged tightly at the end.
+    t = np.array([r[0] for r in record])
+    x = np.array([r[1] for r in record])
+    after = t > nominal["tf"]
+    assert np.abs(x[after, 1:3] - np.pi).max() < 0.1
+    assert result.final_angle_error < 1e-3
+
+
+def test_feedforward_alone_fails_on_the_same_env(nominal):
+    """The upright is unstable: the open-loop optimal force loses the pendulum."""
+    record = []
+    result = run_trial(make_controller("feedforward", nominal), nominal, seed=0, trial=0,
+                       record=record)
+    assert not result.success
+    x = np.array([r[1] for r in record])
+    t = np.array([r[0] for r in record])
+    # It does get close at t_f (the feedforward is right), then diverges from the upright.
+    at_tf = np.argmin(np.abs(t - nominal["tf"]))
+    assert np.abs(x[at_tf, 1:3] - np.pi).max() < 0.5
+    assert np.abs(x[-1, 1:3] - np.pi).max() > 0.5
+
+
+def test_kalman_filter_mode_swings_up_from_encoders(nominal):
+    sc = dict(nominal, position_noise=[1e-3, 2e-3], velocity_noise=[5.0, 5.0])
+    sc = validate_scenario(sc)
+    controller = make_controller("tvlqr-kf", sc)
+    assert isinstance(controller.estimator, PositionKalmanEstimator)
+    # Rates in the observation are useless (std 5): only the estimator's rates can work.
+    assert run_trial(controller, sc, seed=3, trial=0).success
+
+
+def test_state_from_observation_roundtrip():
+    x = np.array([0.3, 3.0, -2.0, 0.1, -0.2, 0.5])
+    obs = np.concatenate(([x[0]], np.sin(x[1:3]), np.cos(x[1:3]), x[3:]))
+    assert np.allclose(state_from_observation(obs), x)
+    with pytest.raises(ValueError, match="shape"):
+        state_from_observation(obs[:-1])
+
+
+def test_bad_settings_are_rejected(optimal):
+    with pytest.raises(ValueError, match="delay_steps"):
+        TVLQRController(optimal, dt=0.005, delay_steps=1.5)
+    with pytest.raises(ValueError, match="whole number"):
+        design_tvlqr(optimal, dt=0.007)
+    with pytest.raises(ValueError, match="R must be positive"):
+        design_tvlqr(optimal, dt=0.005, R=0.0)

@@ -187,7 +187,10 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054):
     denom = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # The bounds are exactly 0 and 1 at the extremes; rounding would put them a hair inside.
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return (low, high)
 
 
 _SYMBOLS = ("M", "m1", "m2", "a1", "a2", "l1", "I1", "I2", "c1", "c2")

@@ -93,13 +93,14 @@ def test_pulse_pushes_the_cart():
     sc = validate_scenario({"name": "p", "pulse_force": 40.0, "pulse_duration": 0.1,
                             "pulse_window": [0.5, 0.5]})
     quiet = validate_scenario({"name": "q"})
-    ff = make_controller("feedforward", quiet)
+    ctrl = make_controller("tvlqr", quiet)
     rec_p, rec_q = [], []
-    run_trial(ff, sc, 0, 0, record=rec_p)
-    run_trial(ff, quiet, 0, 0, record=rec_q)
-    xp = np.array([r[1][0] for r in rec_p])
-    xq = np.array([r[1][0] for r in rec_q])
-    t = np.array([r[0] for r in rec_p])
+    run_trial(ctrl, sc, 0, 0, record=rec_p)
+    run_trial(ctrl, quiet, 0, 0, record=rec_q)
+    steps = min(len(rec_p), len(rec_q))
+    xp = np.array([r[1][0] for r in rec_p[:steps]])
+    xq = np.array([r[1][0] for r in rec_q[:steps]])
+    t = np.array([r[0] for r in rec_p[:steps]])
     assert np.abs(xp[t <= 0.5] - xq[t <= 0.5]).max() < 1e-12
     assert np.abs(xp[t > 0.7] - xq[t > 0.7]).max() > 1e-3
 

@@ -46,18 +46,21 @@ def test_swing_up_and_hold_on_nominal_env(nominal):
     assert result.final_angle_error < 1e-3
 
 
-def test_feedforward_alone_fails_on_the_same_env(nominal):
-    """The upright is unstable: the open-loop optimal force loses the pendulum."""
+def test_feedforward_alone_fails_on_the_same_env(nominal, optimal):
+    """The swing passes through unstable motions: the open-loop optimal force amplifies the
+    tiny zero-order-hold mismatch until the pendulum is lost."""
     record = []
     result = run_trial(make_controller("feedforward", nominal), nominal, seed=0, trial=0,
                        record=record)
     assert not result.success
-    x = np.array([r[1] for r in record])
     t = np.array([r[0] for r in record])
-    # It does get close at t_f (the feedforward is right), then diverges from the upright.
-    at_tf = np.argmin(np.abs(t - nominal["tf"]))
-    assert np.abs(x[at_tf, 1:3] - np.pi).max() < 0.5
-    assert np.abs(x[-1, 1:3] - np.pi).max() > 0.5
+    x = np.array([r[1] for r in record])
+    deviation = np.abs(x[:, 1:3] - optimal.state(np.minimum(t, optimal.tf))[:, 1:3]).max(axis=1)
+    early = deviation[np.argmin(np.abs(t - 0.3))]
+    at_tf = deviation[np.argmin(np.abs(t - optimal.tf))]
+    assert early < 1e-3            # the feedforward itself is right
+    assert at_tf > 1000 * early    # but every mismatch grows
+    assert at_tf > 0.5
 
 
 def test_kalman_filter_mode_swings_up_from_encoders(nominal):

@@ -39,9 +39,16 @@ from scipy.integrate import solve_bvp, solve_ivp
 from dip_env.model import ChainDynamics, PendulumParams
 
 from ._bvp import SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature
+from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
-__all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_costate"]
+__all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_costate",
+           "SOLVERS", "COLLOCATION_STAGES"]
+
+#: The TPBVP solvers: our Gauss-Legendre collocation (default) and scipy's solve_bvp.
+SOLVERS = ("collocation", "scipy")
+#: Gauss points per interval of the default solver (order 14 at the nodes, stage order 7).
+COLLOCATION_STAGES = 7
 
 
 class IndirectProblem:
@@ -126,6 +133,35 @@ class IndirectProblem:
                           bc_jac=lambda za, zb: (dza, dzb))
         return solve_bvp(lambda _t, zz: self.rhs(zz), self.bc, t, z, **kwargs)
 
+    def collocation(self, stages: int = COLLOCATION_STAGES) -> GaussCollocation:
+        """The Gauss-Legendre collocation solver of this TPBVP (built once per stage count)."""
+        cache = self.__dict__.setdefault("_collocations", {})
+        if stages not in cache:
+            n = self.n_state
+            dza, dzb = self.bc_jacobian()
+            cache[stages] = GaussCollocation(
+                lambda _t, z, _p: self.rhs(z), lambda _t, z, _p: (self.rhs_jacobian(z), None),
+                (dza, dzb, np.zeros((2 * n, 0)), np.concatenate([self.start, self.end])),
+                stages=stages)
+        return cache[stages]
+
+    def collocation_trajectory(self, tf, res, settings, extra) -> Trajectory:
+        """Trajectory of a converged collocation result.
+
+        Sampled at 3 (s + 1) equally spaced times per interval, so that the
+        Trajectory's cubic Hermite interpolation reproduces the degree-s
+        collocation polynomials to far below the solver's tolerance.
+        """
+        n = self.n_state
+        t = res.uniform_times(3 * (res.values.shape[1]))
+        z = res(t)
+        zp = self.rhs(z)
+        cost = effort_quadrature(res.mesh, lambda tq: self.control(res(tq)))
+        return Trajectory(t=t, x=z[:n].T, u=self.control(z), costate=z[n:].T, x_dot=zp[:n].T,
+                          costate_dot=zp[n:].T, params=self.params, tf=tf, cost=cost,
+                          max_residual=res.max_residual, method="indirect",
+                          settings=settings, extra=extra)
+
     def to_trajectory(self, tf, res, settings, extra) -> Trajectory:
         """Trajectory of a converged solve_bvp result (nodes and slopes of its spline)."""
         n = self.n_state
@@ -190,8 +226,25 @@ def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None) ->
 
 def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
                    tol: float = 1e-6, max_nodes: int = 10000, n_nodes: int = 101,
-                   exact_jacobian: bool = True, start: str | None = None) -> Trajectory:
+                   exact_jacobian: bool = True, start: str | None = None,
+                   solver: str = "collocation", n_intervals: int = 20,
+                   stages: int = COLLOCATION_STAGES) -> Trajectory:
     """Solve the Pontryagin TPBVP from a guess trajectory.
+
+    Two solvers of the same TPBVP (the same necessary conditions, the same
+    residual measure: the RMS relative ODE residual of the dense solution on
+    every interval, as scipy computes it):
+
+    ``"collocation"`` (default)
+        Gauss-Legendre collocation with ``stages`` points per interval
+        (:class:`controllers._collocation.GaussCollocation`): damped Newton with
+        the exact CasADi Jacobian, collocation unknowns eliminated interval by
+        interval, mesh refinement by splitting the intervals above ``tol``.
+        Starts on ``n_intervals`` uniform intervals.
+    ``"scipy"``
+        ``scipy.integrate.solve_bvp`` (the bvp4c analogue; 3-point Lobatto
+        collocation, C1 cubic spline) from ``n_nodes`` uniform nodes, with the
+        exact Jacobians or, ``exact_jacobian=False``, its finite differences.
 
     Parameters
     ----------
@@ -203,65 +256,93 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         Swing-up time (s); default ``guess.tf`` (the guess is stretched in time
         otherwise).
     costate : ndarray, shape (2(N+1), n_nodes), optional
-        Explicit costate guess on the uniform initial mesh.
+        Explicit costate guess on ``n_nodes`` uniform times in [0, tf].
     tol : float
-        solve_bvp's tolerance on the relative collocation residual.
+        Bound on the relative RMS residual of every interval.
     max_nodes : int
-        Mesh size limit.
+        Limit on the number of mesh nodes (collocation: nodes plus Gauss points).
     n_nodes : int
-        Size of the uniform initial mesh.
+        Size of scipy's uniform initial mesh (and of an explicit ``costate``).
     exact_jacobian : bool
-        Give solve_bvp the CasADi Jacobians (default) or let it use finite
-        differences (the bvp4c-like baseline).
+        scipy solver only: CasADi Jacobians (default) or finite differences.
     start : str, optional
         Label of the start, stored in ``extra["start"]``.
+    solver : {"collocation", "scipy"}
+    n_intervals : int
+        Collocation solver: intervals of the initial uniform mesh.
+    stages : int
+        Collocation solver: Gauss points per interval.
 
     Returns
     -------
     Trajectory
-        ``method="indirect"`` with costates.
+        ``method="indirect"`` with costates; ``settings["solver"]`` says which.
 
     Raises
     ------
     SolverDidNotConverge
-        If solve_bvp fails (diagnostics attached).
+        If the solver fails (diagnostics attached).
     """
     if not isinstance(guess, Trajectory):
         raise TypeError(f"guess must be a Trajectory, got {type(guess).__name__}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     tf = guess.tf if tf is None else check_tf(tf)
     if n_nodes < 3:
         raise ValueError(f"n_nodes must be at least 3, got {n_nodes}")
+    if int(n_intervals) != n_intervals or n_intervals < 1:
+        raise ValueError(f"n_intervals must be a positive integer, got {n_intervals!r}")
     prob = _problem(guess.params)
     n = prob.n_state
     t0 = time.perf_counter()
     scale = tf / guess.tf
     t = np.linspace(0.0, tf, n_nodes)
-    x = guess.state(t / scale).T
-    x[n // 2:] /= scale
     if costate is not None:
         lam = np.asarray(costate, float)
         if lam.shape != (n, n_nodes):
             raise ValueError(f"costate must have shape ({n}, {n_nodes}), got {lam.shape}")
         lam_source = "given"
     elif guess.costate is not None:
-        # lambda scales like J / state: under t -> s t, u -> u / s^2 roughly; keep it simple.
-        lam = guess.costate_at(t / scale).T
+        lam = None
         lam_source = "guess costate"
     else:
         lam = fit_costate(guess, t / scale, prob)
         lam_source = "least-squares fit"
-    res = prob.solve_bvp(t, np.vstack([x, lam]), tol=tol, max_nodes=max_nodes,
+
+    def z_guess(tt):
+        x = guess.state(tt / scale).T
+        x[n // 2:] /= scale
+        if lam is None:
+            return np.vstack([x, guess.costate_at(tt / scale).T])
+        return np.vstack([x, np.array([np.interp(tt, t, row) for row in lam])])
+
+    settings = {"solver": solver, "tol": tol, "max_nodes": max_nodes,
+                "costate_guess": lam_source, "guess_method": guess.method}
+    extra = {"start": start if start is not None else guess.method, "guess_cost": guess.cost}
+    if "p_inversion" in guess.extra:
+        extra["p_inversion"] = list(guess.extra["p_inversion"])
+    if solver == "collocation":
+        col = prob.collocation(stages)
+        max_intervals = max(1, (max_nodes - 1) // (stages + 1))
+        k0 = min(int(n_intervals), max_intervals)
+        res = col.solve(np.linspace(0.0, tf, k0 + 1), z_guess, tol=tol,
+                        max_intervals=max_intervals)
+        seconds = time.perf_counter() - t0
+        if not res.converged:
+            raise SolverDidNotConverge("indirect", tf, res.max_residual,
+                                       res.mesh.size, res.message)
+        settings.update(stages=stages, initial_intervals=k0, intervals=res.mesh.size - 1,
+                        mesh_nodes=int(res.sample_times().size),
+                        trajectory_samples=int(res.mesh.size - 1) * 3 * (stages + 1) + 1,
+                        newton_iterations=res.newton_iterations, meshes=res.meshes,
+                        solve_seconds=seconds)
+        return prob.collocation_trajectory(tf, res, settings, extra)
+    res = prob.solve_bvp(t, z_guess(t), tol=tol, max_nodes=max_nodes,
                          exact_jacobian=exact_jacobian)
     seconds = time.perf_counter() - t0
     if res.status != 0:
         resid = float(np.max(res.rms_residuals)) if res.rms_residuals is not None else float("nan")
         raise SolverDidNotConverge("indirect", tf, resid, res.x.size, res.message)
-    settings = {"tol": tol, "max_nodes": max_nodes, "initial_nodes": n_nodes,
-                "exact_jacobian": exact_jacobian, "costate_guess": lam_source,
-                "mesh_nodes": int(res.x.size), "solve_seconds": seconds,
-                "guess_method": guess.method}
-    extra = {"start": start if start is not None else guess.method,
-             "guess_cost": guess.cost}
-    if "p_inversion" in guess.extra:
-        extra["p_inversion"] = list(guess.extra["p_inversion"])
+    settings.update(initial_nodes=n_nodes, exact_jacobian=exact_jacobian,
+                    mesh_nodes=int(res.x.size), solve_seconds=seconds)
     return prob.to_trajectory(tf, res, settings, extra)

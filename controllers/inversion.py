@@ -37,13 +37,32 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 from scipy.integrate import solve_bvp
+from scipy.interpolate import CubicSpline
 
 from dip_env.model import PendulumParams, symbolic_terms
 
 from ._bvp import SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature
+from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
-__all__ = ["InversionProblem", "solve_inversion", "cart_basis", "GUESS_KINDS"]
+__all__ = ["InversionProblem", "solve_inversion", "cart_basis", "GUESS_KINDS", "SOLVERS"]
+
+#: The BVP solvers: Gauss-Legendre collocation (default) and scipy's solve_bvp.
+SOLVERS = ("collocation", "scipy")
+#: Gauss points per interval and initial uniform intervals of the collocation solver.
+COLLOCATION_STAGES, COLLOCATION_INTERVALS = 5, 16
+
+
+class _CollocationOutcome:
+    """A collocation result with the attributes of scipy's BVP result that are used here."""
+
+    def __init__(self, res, stages):
+        self.sol = res
+        self.p = res.p
+        self.x = res.uniform_times(3 * (stages + 1))
+        self.rms_residuals = res.rms_residuals
+        self.status = 0 if res.converged else 1
+        self.message = res.message
 
 #: The generic starting guesses, in the order they are tried.
 GUESS_KINDS = ("monotone", "preswing")
@@ -188,6 +207,29 @@ class InversionProblem:
             thd[-1] += 2 * w * np.cos(2 * w * t)
         return t, np.vstack([th, thd]), np.zeros(self.n_params)
 
+    def solve_collocation(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):
+        """Gauss-Legendre collocation from a sampled guess; a solve_bvp-like result object."""
+        fun, fun_jac, _, _ = self._functions(tf)
+        n, k = self.n_links, self.n_params
+        col = self.__dict__.get("_collocation")
+        if col is None:
+            eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
+            start = np.zeros(2 * n)
+            end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
+            col = self._collocation = GaussCollocation(
+                fun, fun_jac, (np.vstack([eye, zero]), np.vstack([zero, eye]),
+                               np.zeros((4 * n, k)), np.concatenate([start, end])),
+                stages=COLLOCATION_STAGES)
+        # One solver (and its cached sparsity patterns) serves every t_f: only the
+        # right-hand side depends on it.
+        col.rhs, col.jac = fun, fun_jac
+        spline = CubicSpline(np.asarray(t_guess, float), np.asarray(y_guess, float), axis=1)
+        max_intervals = max(1, (max_nodes - 1) // (COLLOCATION_STAGES + 1))
+        k0 = min(COLLOCATION_INTERVALS, max_intervals)
+        res = col.solve(np.linspace(0.0, tf, k0 + 1), spline, p_guess, tol=tol,
+                        max_intervals=max_intervals)
+        return _CollocationOutcome(res, COLLOCATION_STAGES)
+
     def solve_bvp(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):
         """One solve_bvp run; returns scipy's result object (check ``.status``)."""
         fun, fun_jac, bc, bc_jac = self._functions(tf)
@@ -235,7 +277,8 @@ CONTINUATION_ANCHORS = ((2.2, "monotone"), (2.8, "preswing"))
 
 def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: float = 1e-6,
                     max_nodes: int = 3000, select: str = "first",
-                    guess: Trajectory | None = None, continuation_step: float = 0.1) -> Trajectory:
+                    guess: Trajectory | None = None, continuation_step: float = 0.1,
+                    solver: str = "collocation") -> Trajectory:
     """Graichen's inversion-based swing-up for swing-up time ``tf``.
 
     Starts are tried in order: the generic guesses of
@@ -262,6 +305,10 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
         An inversion-based trajectory (any t_f) to start from instead, rescaled in time.
     continuation_step : float
         Largest t_f step (s) of the continuation.
+    solver : {"collocation", "scipy"}
+        Gauss-Legendre collocation (:mod:`controllers._collocation`, 5 points
+        per interval, the default) or scipy's ``solve_bvp`` with the exact
+        Jacobians; both bound the same relative RMS residual by ``tol``.
 
     Returns
     -------
@@ -275,6 +322,8 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
         If no start converged.
     """
     tf = check_tf(tf)
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     if select not in ("first", "best"):
         raise ValueError(f"select must be 'first' or 'best', got {select!r}")
     params = params if params is not None else PendulumParams()
@@ -284,7 +333,8 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
     last = [None]
 
     def attempt(tf_, start):
-        res = prob.solve_bvp(tf_, *start, tol=tol, max_nodes=max_nodes)
+        method = prob.solve_collocation if solver == "collocation" else prob.solve_bvp
+        res = method(tf_, *start, tol=tol, max_nodes=max_nodes)
         last[0] = res
         return res if res.status == 0 else None
 
@@ -324,7 +374,7 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
         raise SolverDidNotConverge("inversion", tf, float(np.max(res.rms_residuals))
                                    if res.rms_residuals is not None else float("nan"),
                                    res.x.size, res.message)
-    settings = {"tol": tol, "max_nodes": max_nodes, "select": select,
+    settings = {"solver": solver, "tol": tol, "max_nodes": max_nodes, "select": select,
                 "solve_seconds": time.perf_counter() - t0}
     candidates = []
     for res, start in found:

@@ -21,9 +21,19 @@ direct optima -> indirect):
     Graichen's inversion-based trajectory (the paper's start).
 ``"monotone"``, ``"preswing"``, ``"counterswing"``
     Smooth shape guesses, see :func:`shape_guess`.
+``"delayed"``
+    For t_f > ``DELAY_FROM_TF`` (2.5 s): the optimum for 2.5 s (solved with the
+    other starts), started late by t_f - 2.5 s (:func:`delayed`). Waiting while
+    hanging is free, so J*(t_f) <= J*(2.5); without this start a standalone
+    solve for long times can end on a worse extremal than :func:`sweep` finds.
 ``"continuation"``
     A given solution for a shorter time, started late (:func:`delayed`: free
     waiting while hanging), or for a longer time, squeezed; used by :func:`sweep`.
+
+``solve(tf)`` with the default starts is the robust call; the fast path (what
+``benchmarks/bench_solver.py`` times) is ``solve(tf, starts=("inversion",),
+coarse_intervals=50)``: the paper's start only, which at t_f = 2.2 s reaches
+the same extremal.
 """
 
 from __future__ import annotations
@@ -40,12 +50,17 @@ from .indirect import solve_indirect
 from .inversion import solve_inversion
 from .trajectory import Trajectory
 
-__all__ = ["solve", "sweep", "shape_guess", "delayed", "SHAPE_STARTS", "DEFAULT_STARTS"]
+__all__ = ["solve", "sweep", "shape_guess", "delayed", "SHAPE_STARTS", "DEFAULT_STARTS",
+           "SWEEP_STARTS", "DELAY_FROM_TF"]
 
 #: Shape guesses: the offset added to every link's monotone rise, per link.
 SHAPE_STARTS = ("monotone", "preswing", "counterswing")
 #: Starts tried by :func:`solve` by default, in order.
-DEFAULT_STARTS = ("inversion",) + SHAPE_STARTS
+DEFAULT_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
+#: Starts of :func:`sweep`: its continuation from the previous optimum replaces "delayed".
+SWEEP_STARTS = ("inversion",) + SHAPE_STARTS
+#: The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
+DELAY_FROM_TF = 2.5
 
 
 def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
@@ -108,8 +123,18 @@ def delayed(trajectory: Trajectory, tf: float) -> Trajectory:
                       extra={"delayed_from": trajectory.tf})
 
 
-def _guess_for(tf, params, start, seed):
+class _NotApplicable(Exception):
+    """A start that does not apply to this swing-up time."""
+
+
+def _guess_for(tf, params, start, seed, solve_kwargs):
     """The guess trajectory of one start, and the inversion-based trajectory if it is one."""
+    if start == "delayed":
+        if tf <= DELAY_FROM_TF:
+            raise _NotApplicable(f"only for tf > {DELAY_FROM_TF:g} s")
+        short = solve(DELAY_FROM_TF, params, starts=[s for s in DEFAULT_STARTS if s != "delayed"],
+                      **solve_kwargs)
+        return delayed(short, tf), None
     if start == "inversion":
         inversion = solve_inversion(tf, params)
         return inversion, inversion
@@ -142,7 +167,9 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
         The model (default: the paper's DIP).
     starts : sequence of str
         Which starts to run (see the module docstring); ``"continuation"`` is
-        added automatically when ``seed`` is given.
+        added automatically when ``seed`` is given. The default runs all of
+        them (robust; for t_f > 2.5 s it includes a solve at 2.5 s for the
+        ``"delayed"`` start); ``("inversion",)`` is the fast path.
     seed : Trajectory, optional
         A solution for a nearby t_f to continue from.
     coarse_intervals, refine_intervals : int
@@ -169,6 +196,12 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     tf = check_tf(tf)
     params = params if params is not None else PendulumParams()
     starts = list(starts)
+    known = DEFAULT_STARTS + ("continuation",)
+    unknown = [s for s in starts if s not in known]
+    if unknown:
+        raise ValueError(f"unknown starts {unknown}; known: {known}")
+    solve_kwargs = dict(coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
+                        tol=tol, max_nodes=max_nodes)
     if seed is not None and "continuation" not in starts:
         starts.append("continuation")
     if not starts:
@@ -177,10 +210,13 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     outcomes, candidates, inversion, last_error = {}, [], None, None
     for start in starts:
         try:
-            guess, inv = _guess_for(tf, params, start, seed)
+            guess, inv = _guess_for(tf, params, start, seed, solve_kwargs)
             inversion = inv if inv is not None else inversion
             direct = solve_direct(tf, params, guess=guess, n_intervals=coarse_intervals,
                                   start=start)
+        except _NotApplicable as exc:
+            outcomes[start] = f"skipped: {exc}"
+            continue
         except SolverDidNotConverge as exc:
             outcomes[start] = f"failed: {exc.method} solver ({exc.solver_message})"
             last_error = exc
@@ -235,7 +271,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     return best
 
 
-def sweep(tfs, params: PendulumParams | None = None, *, starts=DEFAULT_STARTS,
+def sweep(tfs, params: PendulumParams | None = None, *, starts=SWEEP_STARTS,
           progress=None, **kwargs) -> list[Trajectory]:
     """J*(t_f): :func:`solve` for each time, continuing from the previous optimum.
 

@@ -5,9 +5,9 @@ import pytest
 
 from controllers._bvp import SolverDidNotConverge
 from controllers.direct import solve_direct
-from controllers.indirect import IndirectProblem, solve_indirect
+from controllers.indirect import IndirectProblem, fit_costate, solve_indirect
 from controllers.inversion import solve_inversion
-from controllers.swingup import delayed, solve
+from controllers.swingup import DELAY_FROM_TF, delayed, solve
 from dip_env.model import ChainDynamics
 
 TF = 2.2
@@ -101,3 +101,36 @@ def test_delayed_start_is_feasible(optimum):
 def test_guess_type_checked():
     with pytest.raises(TypeError, match="Trajectory"):
         solve_indirect(np.zeros((3, 3)))
+
+
+def test_fit_costate_recovers_the_costate_of_an_extremal(optimum, problem):
+    # Along an extremal the costate solves the linear equation lambda' = -A' lambda
+    # exactly and u = -B' lambda, so the least-squares fit must give it back.
+    t = np.linspace(0.0, TF, 401)
+    lam = fit_costate(optimum, t, problem)
+    exact = optimum.costate_at(t).T
+    assert np.max(np.abs(lam - exact)) < 1e-4 * np.max(np.abs(exact))
+
+
+def test_scipy_solver_reaches_the_same_extremal(optimum):
+    seed = solve_direct(TF, optimum.params, guess=solve_inversion(TF), n_intervals=50)
+    ref = solve_indirect(seed, solver="scipy")
+    assert ref.settings["solver"] == "scipy" and optimum.settings["solver"] == "collocation"
+    assert ref.cost == pytest.approx(optimum.cost, rel=1e-7)
+    t = np.linspace(0.0, TF, 201)
+    np.testing.assert_allclose(ref.state(t), optimum.state(t), atol=1e-5)
+
+
+def test_unknown_solver_rejected(optimum):
+    with pytest.raises(ValueError, match="solver"):
+        solve_indirect(optimum, solver="shooting")
+
+
+def test_standalone_solve_is_not_worse_than_a_delayed_shorter_swing_up():
+    # Waiting while hanging is free, so J*(3.0) <= J*(2.5): the "delayed" start
+    # must give solve() that on its own.
+    short = solve(DELAY_FROM_TF)
+    long = solve(3.0)
+    assert long.cost <= short.cost * (1 + 1e-9)
+    assert long.extra["starts"]["delayed"]["J_direct"] > 0
+    assert "skipped" in short.extra["starts"]["delayed"]

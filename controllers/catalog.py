@@ -3,7 +3,8 @@
 =====================  ============================================================
 name                   what it is
 =====================  ============================================================
-tvlqr                  TVLQR on the optimal (indirect) trajectory, full state
+tvlqr                  TVLQR on the optimal (indirect) trajectory, full state, tuned weights
+tvlqr-initial          the same with the first, hand-picked weights
 tvlqr-kf               the same, reading only the encoders; rates from a Kalman filter
 feedforward            the optimal feedforward u*(t) alone, open loop
 tvlqr-inversion        TVLQR on the inversion-based trajectory (the paper's baseline)
@@ -22,7 +23,7 @@ from dip_env.model import PendulumParams
 
 __all__ = ["CONTROLLER_NAMES", "make_controller", "reference_trajectory"]
 
-CONTROLLER_NAMES = ("tvlqr", "tvlqr-kf", "feedforward", "tvlqr-inversion", "rl")
+CONTROLLER_NAMES = ("tvlqr", "tvlqr-initial", "tvlqr-kf", "feedforward", "tvlqr-inversion", "rl")
 
 
 @lru_cache(maxsize=16)
@@ -41,10 +42,11 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
 
 
 @lru_cache(maxsize=16)
-def _tvlqr_design(kind: str, tf: float, dt: float):
-    from .tvlqr import design_tvlqr
+def _tvlqr_design(kind: str, tf: float, dt: float, initial_weights: bool = False):
+    from .tvlqr import INITIAL_EXCURSIONS, bryson_weights, design_tvlqr
 
-    return design_tvlqr(reference_trajectory(kind, tf), dt=dt)
+    Q, R = bryson_weights(**INITIAL_EXCURSIONS) if initial_weights else (None, None)
+    return design_tvlqr(reference_trajectory(kind, tf), dt=dt, Q=Q, R=R)
 
 
 def make_controller(name: str, scenario: dict):
@@ -75,7 +77,7 @@ def make_controller(name: str, scenario: dict):
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     tf = float(scenario["tf"])
     trajectory = reference_trajectory(kind, tf)
-    design = _tvlqr_design(kind, tf, float(dt))
+    design = _tvlqr_design(kind, tf, float(dt), name == "tvlqr-initial")
     if name == "feedforward":
         return TVLQRController(trajectory, design=design, feedback=False)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)

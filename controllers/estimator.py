@@ -28,10 +28,13 @@ class PositionKalmanEstimator:
         Encoder resolution (same units); 0 for none.
     accel_std : float or array_like, shape (N+1,)
         Standard deviation of the unmodelled accelerations (m/s^2, rad/s^2) driving
-        the process noise: model error, friction and force noise.
+        the process noise: model error, friction and force noise. The default, 100,
+        is the best of 20, 50, 100 and 300 on the tuning trials (run seed 1000) of
+        the ``realistic`` and ``hard`` scenarios (32/32 and 28/32 successes); 2
+        trusts the model so much that Coulomb friction drives a 0.1 rad limit cycle.
     """
 
-    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=2.0):
+    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=100.0):
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2

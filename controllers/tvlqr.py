@@ -30,16 +30,23 @@ from dip_env.model import ChainDynamics, PendulumParams
 from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr, wrap_angle_error
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "state_from_observation",
-           "default_weights"]
+           "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
 
 _SUBSTEPS = 10
 
 
-def default_weights(n_links: int = 2):
-    """Bryson's-rule weights: Q = diag(1 / e_max^2), R = 1 / u_max^2.
+def bryson_weights(e_x, e_th, e_xd, e_thd, u, n_links: int = 2):
+    """Bryson's rule: Q = diag(1 / e_max^2), R = 1 / u_max^2.
 
-    Acceptable excursions: 5 cm of cart, 0.05 rad per angle, 0.5 m/s and 1 rad/s
-    of rate; 10 N of corrective force.
+    Parameters
+    ----------
+    e_x, e_th, e_xd, e_thd : float
+        Acceptable excursions of the cart (m), each angle (rad), the cart rate
+        (m/s) and each angular rate (rad/s).
+    u : float
+        Acceptable corrective force (N).
+    n_links : int
+        N.
 
     Returns
     -------
@@ -48,8 +55,24 @@ def default_weights(n_links: int = 2):
     R : float
         Force weight density (1/(N^2 s)).
     """
-    e_max = np.array([0.05] + [0.05] * n_links + [0.5] + [1.0] * n_links)
-    return np.diag(1.0 / e_max ** 2), 1.0 / 10.0 ** 2
+    e_max = np.array([e_x] + [e_th] * n_links + [e_xd] + [e_thd] * n_links, float)
+    if not np.all(np.isfinite(e_max) & (e_max > 0)) or not (np.isfinite(u) and u > 0):
+        raise ValueError(f"excursions must be positive and finite, got {e_max.tolist()} and u={u}")
+    return np.diag(1.0 / e_max ** 2), 1.0 / float(u) ** 2
+
+
+#: Excursions of the first design, picked by hand: 5 cm, 0.05 rad, 0.5 m/s, 1 rad/s, 10 N.
+#: Kept as the ``tvlqr-initial`` controller of the benchmark.
+INITIAL_EXCURSIONS = {"e_x": 0.05, "e_th": 0.05, "e_xd": 0.5, "e_thd": 1.0, "u": 10.0}
+
+#: Excursions of :func:`default_weights`, chosen by ``benchmarks/tune_tvlqr_weights.py``
+#: (results in ``benchmarks/results/tvlqr_weights.json``).
+DEFAULT_EXCURSIONS = {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307, "e_thd": 18.1308, "u": 2.2144}
+
+
+def default_weights(n_links: int = 2):
+    """The default TVLQR weights: :func:`bryson_weights` of :data:`DEFAULT_EXCURSIONS`."""
+    return bryson_weights(**DEFAULT_EXCURSIONS, n_links=n_links)
 
 
 def state_from_observation(observation, n_links: int = 2):

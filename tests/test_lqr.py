@@ -65,16 +65,24 @@ def test_closed_loop_cost_equals_quadratic_form(upright):
 
 
 def test_balance_lqr_stabilises_the_nonlinear_model_near_upright(upright):
+    """Near the upright the nonlinear closed loop follows the designed linear one and decays."""
     dyn, _, _ = upright
     Q, R = default_weights()
     bal = balance_lqr(dyn, Q, R, DT)
     from scipy.integrate import solve_ivp
 
-    x = dyn.upright_state + np.array([0.05, 0.05, -0.05, 0.0, 0.0, 0.0])
+    e0 = np.array([0.02, 0.01, -0.01, 0.0, 0.0, 0.0])
+    x, e_lin = dyn.upright_state + e0, e0.copy()
+    A_cl = bal.Ad - bal.Bd @ bal.K[None, :]
+    worst = 0.0
     for _ in range(500):
         u = bal(x)
-        x = solve_ivp(lambda t, s: dyn.f(s, u), (0, DT), x, rtol=1e-9, atol=1e-11).y[:, -1]
-    assert np.abs(wrap_angle_error(x - dyn.upright_state, dyn.n_dof)).max() < 1e-4
+        x = solve_ivp(lambda t, s: dyn.f(s, u), (0, DT), x, rtol=1e-10, atol=1e-12).y[:, -1]
+        e_lin = A_cl @ e_lin
+        worst = max(worst, np.abs(wrap_angle_error(x - dyn.upright_state, dyn.n_dof) - e_lin).max())
+    e_end = wrap_angle_error(x - dyn.upright_state, dyn.n_dof)
+    assert worst < 0.02 * np.abs(e0).max()
+    assert np.abs(e_end).max() < 0.5 * np.abs(e0).max()
 
 
 def test_wrap_angle_error_wraps_only_angles():

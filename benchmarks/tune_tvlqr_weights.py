@@ -1,0 +1,83 @@
+"""How the TVLQR weights were chosen: Bryson's rule with the excursions found by random search.
+
+Q = diag(1 / e^2) with e = [e_x, e_th, e_th, e_xd, e_thd, e_thd] and R = 1 / u^2,
+the five acceptable excursions drawn log-uniformly from wide ranges; each
+candidate is scored by its success count on the ``hard`` scenario over *tuning*
+trials (run seed 1000, disjoint from the benchmark's seed 0), stopping early when
+it is clearly worse than a coin flip. A count over 32 trials is noisy (a binomial
+standard deviation of about 2), so the best ``--finalists`` are scored again on
+``--final-trials`` trials, and the best of those becomes
+:data:`controllers.tvlqr.DEFAULT_EXCURSIONS`. Deterministic for a given ``--seed``.
+
+Run: ``python benchmarks/tune_tvlqr_weights.py [--candidates 70] [--trials 32]
+[--finalists 6] [--final-trials 120] [--seed 2] [--json benchmarks/results/tvlqr_weights.json]``
+(about 30 min on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from controllers.catalog import reference_trajectory
+from controllers.tvlqr import TVLQRController, bryson_weights
+from dip_env.robustness import load_scenario, run_trial
+
+RANGES = {"e_x": (0.05, 0.6), "e_th": (0.01, 0.3), "e_xd": (0.2, 3.0), "e_thd": (0.3, 20.0),
+          "u": (0.2, 10.0)}
+TUNING_SEED = 1000
+
+
+def score(trajectory, scenario, excursions, trials, early_stop=True):
+    Q, R = bryson_weights(**excursions)
+    controller = TVLQRController(trajectory, dt=scenario["control_period"], Q=Q, R=R,
+                                 delay_steps=int(round(scenario["delay"] / scenario["control_period"])))
+    successes = 0
+    for i in range(trials):
+        successes += run_trial(controller, scenario, TUNING_SEED, i).success
+        if early_stop and i == trials // 3 and successes < (i + 1) / 2:
+            break
+    return successes
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--candidates", type=int, default=70)
+    parser.add_argument("--trials", type=int, default=32)
+    parser.add_argument("--finalists", type=int, default=6)
+    parser.add_argument("--final-trials", type=int, default=120)
+    parser.add_argument("--seed", type=int, default=2)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+
+    scenario = load_scenario("hard")
+    trajectory = reference_trajectory("optimal", scenario["tf"])
+    rng = np.random.default_rng(args.seed)
+    results = []
+    for c in range(args.candidates):
+        excursions = {k: float(np.round(np.exp(rng.uniform(np.log(lo), np.log(hi))), 4))
+                      for k, (lo, hi) in RANGES.items()}
+        s = score(trajectory, scenario, excursions, args.trials)
+        results.append({"successes": s, "trials": args.trials, **excursions})
+        print(f"{c:3d}: {s:2d}/{args.trials}  {excursions}", flush=True)
+    results.sort(key=lambda r: -r["successes"])
+    finals = []
+    for r in results[:args.finalists]:
+        excursions = {k: r[k] for k in RANGES}
+        s = score(trajectory, scenario, excursions, args.final_trials, early_stop=False)
+        finals.append({"successes": s, "trials": args.final_trials, **excursions})
+        print(f"final: {s:3d}/{args.final_trials}  {excursions}", flush=True)
+    finals.sort(key=lambda r: -r["successes"])
+    print("best:", finals[0])
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"scenario": "hard", "tuning_seed": TUNING_SEED,
+                                               "search_seed": args.seed, "finalists": finals,
+                                               "search": results}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -19,8 +19,12 @@ with C[r, j] = l_r'(tau_j), E[r] = l_r(1) for the Lagrange basis l_r on
 stage order s. All unknowns stay in the system (no condensing), so the Jacobian
 is the constant sparse matrix of the linear terms plus n x n (and n x n_p)
 blocks h_k dF/dy, h_k dF/dp at the collocation points; it is assembled into a
-fixed CSC pattern and factorised by SuperLU. Newton is damped by the
-affine-invariant natural monotonicity test (as in scipy's ``solve_bvp``).
+fixed CSC pattern and factorised by SuperLU (after the collocation unknowns
+of every interval are eliminated with its LAPACK-factorised dense block).
+Newton is damped by the affine-invariant natural monotonicity test (as in
+scipy's ``solve_bvp``); a factorisation is reused (chord steps) while the
+iteration contracts fast, and a mesh that will be refined is only solved to a
+loose tolerance.
 
 Accuracy is judged on the dense solution the way ``solve_bvp`` does: the RMS
 over each interval of the relative ODE residual (y' - F) / (1 + |F|) (summed
@@ -34,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg.lapack import dgetrf, dgetrs
 from scipy.sparse import csc_matrix
 from scipy.sparse.linalg import splu
 
@@ -90,7 +95,9 @@ class CollocationResult:
         Newton converged and every interval met the tolerance.
     message : str
     newton_iterations : int
-        Total over all meshes.
+        Newton steps, total over all meshes.
+    jacobian_evaluations : int
+        Jacobian evaluations and factorisations, total (the other steps reuse one).
     meshes : list of int
         Number of intervals of every mesh tried.
     """
@@ -103,6 +110,7 @@ class CollocationResult:
     converged: bool
     message: str
     newton_iterations: int
+    jacobian_evaluations: int = 0
     meshes: list = field(default_factory=list)
     basis: _Basis = field(default=None, repr=False)
 
@@ -160,9 +168,13 @@ class GaussCollocation:
         boundary conditions A y(0) + B y(T) + P p = c.
     stages : int
         s, collocation points per interval.
+    jac_sparsity : tuple of ndarray, optional
+        (rows, cols), each of shape (nnz,): the structural nonzeros of dF/dy.
+        If given, ``jac`` returns dF/dy as its nonzeros only, shape (nnz, m)
+        (in this order), which saves converting mostly-zero dense blocks.
     """
 
-    def __init__(self, rhs, jac, bc, stages: int = 5):
+    def __init__(self, rhs, jac, bc, stages: int = 5, jac_sparsity=None):
         if int(stages) != stages or not 1 <= stages <= 10:
             raise ValueError(f"stages must be an integer in 1..10, got {stages!r}")
         self.rhs, self.jac = rhs, jac
@@ -183,6 +195,19 @@ class GaussCollocation:
         self._ckron = np.kron(self.C[1:, :].T, eye)  # (n s, n s): coefficient of Y_kr in row j
         self._c0kron = np.kron(self.C[0, :][:, None], eye)  # (n s, n)
         self._ekron = np.kron(self.E[1:][None, :], eye)  # (n, n s)
+        if jac_sparsity is None:
+            rows, cols = np.divmod(np.arange(n * n), n)
+            self._jac_dense = True
+        else:
+            rows, cols = (np.asarray(a, int).ravel() for a in jac_sparsity)
+            if rows.shape != cols.shape or rows.size and (rows.max() >= n or cols.max() >= n):
+                raise ValueError("jac_sparsity must be two equal-length index arrays below n")
+            self._jac_dense = False
+        self._jac_nnz = rows.size
+        ns = n * self.s
+        j = np.arange(self.s)[:, None]
+        # Flat positions in the (n s) x (n s) interval block of point j's entry (row, col).
+        self._jac_flat = ((j * n + rows[None, :]) * ns + (j * n + cols[None, :])).ravel()
         self._patterns = {}
 
     # --- structure --------------------------------------------------------------------
@@ -292,42 +317,61 @@ class GaussCollocation:
         """Factorise the Newton system at the current iterate; returns step(R) -> dw.
 
         The collocation unknowns of every interval are eliminated with its dense
-        (n s) x (n s) block (LAPACK LU), leaving the sparse condensed system in the
+        (n s) x (n s) block (one LAPACK LU per block, kept for every later
+        step with this Jacobian), leaving the sparse condensed system in the
         node values and parameters (SuperLU).
         """
         n, n_p, s = self.n, self.n_p, self.s
         K = h.size
         ns = n * s
         dFy, dFp = self.jac(t_pts, y_pts, p)
-        Jy = np.moveaxis(dFy, 2, 0).reshape(K, s, n, n)
-        M = np.tile(self._ckron, (K, 1, 1))
-        Mv = M.reshape(K, s, n, s, n)
-        for j in range(s):
-            Mv[:, j, :, j, :] -= h[:, None, None] * Jy[:, j]
+        if self._jac_dense:
+            vals = np.moveaxis(np.asarray(dFy), 2, 0).reshape(K, s * n * n)
+        else:
+            vals = np.asarray(dFy).reshape(self._jac_nnz, K, s).transpose(1, 2, 0).reshape(K, -1)
+        M = np.tile(self._ckron.ravel(), (K, 1))
+        M[:, self._jac_flat] -= h[:, None] * vals
+        M = M.reshape(K, ns, ns)
+        # M[k] is C-contiguous, so M[k].T is its Fortran-ordered transpose: LAPACK
+        # factorises it in place and solves with trans=1.
+        factors = []
+        for k in range(K):
+            lu, piv, info = dgetrf(M[k].T, overwrite_a=1)
+            if info > 0:
+                raise np.linalg.LinAlgError(f"singular collocation block in interval {k}")
+            factors.append((lu, piv))
         rhs = np.empty((K, ns, n + n_p))
         rhs[:, :, :n] = -self._c0kron
         if n_p:
             rhs[:, :, n:] = (h[:, None, None, None]
                              * np.moveaxis(dFp, 2, 0).reshape(K, s, n, n_p)).reshape(K, ns, n_p)
-        # numpy's batched solve: one LAPACK call per block, no threaded BLAS-3 on tiny
-        # right-hand sides (which is very slow on a busy machine).
-        X = np.linalg.solve(M, rhs)
+        # One right-hand side per call: LAPACK's multi-column solve goes through
+        # threaded BLAS-3, which stalls for milliseconds on a busy machine.
+        X = np.empty((K, n + n_p, ns))
+        cols = np.ascontiguousarray(rhs.transpose(0, 2, 1))
+        for k, (lu, piv) in enumerate(factors):
+            for c in range(n + n_p):
+                X[k, c] = dgetrs(lu, piv, cols[k, c], trans=1)[0]
+        X = X.transpose(0, 2, 1)
         X1, X2 = X[:, :, :n], X[:, :, n:]
         G = self.E[0] * np.eye(n)[None] + self._ekron @ X1  # (K, n, n)
         data = pat["base"].copy()
         data[pat["pos_g"]] = -G.ravel()
         if n_p:
             data[pat["pos_h"]] = -(self._ekron @ X2).ravel()
-        lu = splu(csc_matrix((data, pat["indices"], pat["indptr"]), shape=(pat["n_red"],) * 2),
-                  permc_spec="COLAMD")
+        lu_red = splu(csc_matrix((data, pat["indices"], pat["indptr"]),
+                                 shape=(pat["n_red"],) * 2), permc_spec="COLAMD")
         nb, blk = pat["nb"], pat["blk"]
 
         def step(R):
             Rb = R[:nb]
             Rk = R[nb:].reshape(K, blk)
-            X0 = np.linalg.solve(M, -Rk[:, :ns, None])[:, :, 0]
+            X0 = np.empty((K, ns))
+            for k, (lu, piv) in enumerate(factors):
+                X0[k] = dgetrs(lu, piv, Rk[k, :ns], trans=1)[0]
+            X0 = -X0
             r_red = np.concatenate([-Rb, (-Rk[:, ns:] + X0 @ self._ekron.T).ravel()])
-            d = lu.solve(r_red)
+            d = lu_red.solve(r_red)
             dY = d[:n * (K + 1)].reshape(K + 1, n)
             dp = d[n * (K + 1):]
             dYc = X0 + np.einsum("kab,kb->ka", X1, dY[:-1])
@@ -344,8 +388,20 @@ class GaussCollocation:
         return step
 
     # --- solving ----------------------------------------------------------------------
-    def _newton(self, w, mesh, newton_tol, bc_tol, max_iter):
-        """Damped Newton on one mesh; returns (w, converged, iterations, message)."""
+    def _newton(self, w, mesh, newton_tol, bc_tol, max_iter, chord=None, reuse=0.3):
+        """Damped Newton on one mesh, reusing the Jacobian while it contracts well.
+
+        After a full step whose simplified (next-step) norm is at most ``reuse``
+        times the step's, that simplified step, already computed with the old
+        factorisation, is taken as the next step (a chord step); the Jacobian is
+        re-evaluated as soon as a chord step fails the monotonicity test.
+
+        Returns
+        -------
+        w, converged, steps, jacobians, message, chord
+            ``chord`` is the (factorisation, pending step) to continue with on
+            the same mesh (pass it back in), or None.
+        """
         pat = self._pattern(mesh.size - 1)
         t_pts, h = self._points(mesh)
         nb, s = pat["nb"], self.s
@@ -358,31 +414,51 @@ class GaussCollocation:
 
         R, F, y_pts, p = self._residual(w, mesh, pat, t_pts, h)
         if not np.all(np.isfinite(R)):
-            return w, False, 0, "non-finite residual at the initial guess"
+            return w, False, 0, 0, "non-finite residual at the initial guess", None
+        if small(R, F):
+            return w, True, 0, 0, "converged", chord
+        solve_step, pending = chord if chord is not None else (None, None)
+        jacobians = 0
         for it in range(1, max_iter + 1):
-            try:
-                solve_step = self._linearize(pat, t_pts, y_pts, p, h)
-            except (RuntimeError, np.linalg.LinAlgError) as exc:  # exactly singular
-                return w, False, it, f"singular Jacobian ({exc})"
-            step = solve_step(R)
+            fresh = pending is None
+            if fresh:
+                try:
+                    solve_step = self._linearize(pat, t_pts, y_pts, p, h)
+                except (RuntimeError, np.linalg.LinAlgError) as exc:  # exactly singular
+                    return w, False, it, jacobians, f"singular Jacobian ({exc})", None
+                jacobians += 1
+                step = solve_step(R)
+            else:
+                step = pending
+            pending = None
             norm0 = np.linalg.norm(step)
-            alpha, accepted = 1.0, False
+            alpha, accepted, finite = 1.0, False, False
             for _ in range(8):
                 w_try = w + alpha * step
                 R_try, F_try, y_try, p_try = self._residual(w_try, mesh, pat, t_pts, h)
-                if np.all(np.isfinite(R_try)):
-                    simplified = np.linalg.norm(solve_step(R_try))
-                    if simplified <= (1.0 - 0.2 * alpha) * norm0 or norm0 < 1e-12:
+                finite = np.all(np.isfinite(R_try))
+                if finite:
+                    simplified = solve_step(R_try)
+                    norm1 = np.linalg.norm(simplified)
+                    if norm1 <= (1.0 - 0.2 * alpha) * norm0 or norm0 < 1e-12:
                         accepted = True
                         break
+                if not fresh:
+                    break  # a stale Jacobian is refreshed, not damped
                 alpha *= 0.5
-            if not accepted and not np.all(np.isfinite(R_try)):
-                return w, False, it, "Newton iterate left the domain (non-finite residual)"
+            if not fresh and not accepted:
+                continue
+            if not accepted and not finite:
+                return w, False, it, jacobians, ("Newton iterate left the domain "
+                                                 "(non-finite residual)"), None
             # As in solve_bvp, the shortest trial step is taken even if the test failed.
             w, R, F, y_pts, p = w_try, R_try, F_try, y_try, p_try
+            if accepted and alpha == 1.0 and norm1 <= reuse * norm0:
+                pending = simplified
             if small(R, F):
-                return w, True, it, "converged"
-        return w, False, max_iter, f"Newton did not converge in {max_iter} iterations"
+                return (w, True, it, jacobians, "converged",
+                        None if pending is None else (solve_step, pending))
+        return w, False, max_iter, jacobians, f"Newton did not converge in {max_iter} iterations", None
 
     def rms_residuals(self, mesh, V, p):
         """Relative RMS ODE residual of the dense solution on every interval, shape (K,)."""
@@ -409,7 +485,8 @@ class GaussCollocation:
         return np.concatenate([y.T.ravel(), end, p])
 
     def solve(self, mesh, guess, p_guess=None, *, tol=1e-6, newton_tol=1e-10, bc_tol=1e-10,
-              max_iter=30, max_intervals=2000, max_refinements=6, safety=0.5):
+              max_iter=30, max_intervals=2000, max_refinements=6, safety=0.5,
+              coarse_newton_tol=1e-2):
         """Solve on ``mesh``, splitting intervals until every RMS residual is <= ``tol``.
 
         Parameters
@@ -432,6 +509,11 @@ class GaussCollocation:
             Mesh refinements allowed.
         safety : float
             Split so that the predicted residual is ``safety * tol``.
+        coarse_newton_tol : float
+            Newton on a mesh first stops at ``coarse_newton_tol * tol`` (if that is
+            looser than ``newton_tol``): enough to judge the mesh and to start a
+            refined one from; only a mesh that passes is solved to ``newton_tol``
+            (and judged again).
 
         Returns
         -------
@@ -440,17 +522,26 @@ class GaussCollocation:
         """
         mesh = np.asarray(mesh, float)
         w = self.initial_unknowns(mesh, guess, p_guess)
-        total, meshes = 0, []
+        total, jacobians, meshes = 0, 0, []
+        loose = max(newton_tol, coarse_newton_tol * tol)
         for refinement in range(max_refinements + 1):
             K = mesh.size - 1
             meshes.append(K)
-            w, ok, its, message = self._newton(w, mesh, newton_tol, bc_tol, max_iter)
-            total += its
+            w, ok, its, jacs, message, chord = self._newton(w, mesh, loose, bc_tol, max_iter)
+            total, jacobians = total + its, jacobians + jacs
+            if ok and loose > newton_tol:
+                V, _, p = self._split(w, K)
+                rms = self.rms_residuals(mesh, V, p)
+                if np.all(rms <= tol):
+                    w, ok, its, jacs, message, _ = self._newton(w, mesh, newton_tol, bc_tol,
+                                                                max_iter, chord=chord)
+                    total, jacobians = total + its, jacobians + jacs
             V, end, p = self._split(w, K)
             result = CollocationResult(mesh=mesh, values=V.copy(), end=end.copy(), p=p.copy(),
                                        rms_residuals=np.full(K, np.nan), converged=False,
                                        message=message, newton_iterations=total,
-                                       meshes=meshes, basis=self.basis)
+                                       jacobian_evaluations=jacobians, meshes=meshes,
+                                       basis=self.basis)
             if not ok:
                 return result
             rms = self.rms_residuals(mesh, V, p)

@@ -2,9 +2,64 @@
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import tempfile
+import time
+
+import casadi as ca
 import numpy as np
 
-__all__ = ["SolverDidNotConverge", "effort_quadrature", "batch_jacobian", "check_tf"]
+__all__ = ["SolverDidNotConverge", "effort_quadrature", "batch_jacobian", "check_tf",
+           "jit_compiled", "JIT_ENV", "JIT_BUILD_SECONDS"]
+
+#: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
+#: virtual machine instead of compiling them.
+JIT_ENV = "DIP_SWINGUP_JIT"
+#: Wall time (s) spent compiling each JIT function in this process, by name.
+JIT_BUILD_SECONDS: dict = {}
+_JIT_DIR = []
+
+
+def _jit_directory() -> str:
+    if not _JIT_DIR:
+        path = tempfile.mkdtemp(prefix="dip_swingup_jit_")
+        atexit.register(shutil.rmtree, path, True)
+        _JIT_DIR.append(path)
+    return _JIT_DIR[0]
+
+
+def jit_compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` compiled to machine code by CasADi's JIT, or ``fn`` itself if that is not possible.
+
+    The solvers evaluate their right-hand sides and Jacobians on hundreds of
+    points per call, 3-4 times faster compiled than in CasADi's SX virtual
+    machine. Compiling needs a C compiler (``gcc``) and takes a few tenths of
+    a second per function, once per process (the callers cache the result;
+    the time is recorded in ``JIT_BUILD_SECONDS``). Without a compiler, with
+    ``DIP_SWINGUP_JIT=0``, or if compilation fails for any reason, the
+    uncompiled function is returned: same results, slower.
+    """
+    if os.environ.get(JIT_ENV, "1") == "0" or shutil.which("gcc") is None:
+        return fn
+    t0 = time.perf_counter()
+    try:
+        inputs = fn.sx_in()
+        compiled = ca.Function(fn.name() + "_jit", inputs, fn.call(inputs),
+                               fn.name_in(), fn.name_out(),
+                               {"jit": True, "compiler": "shell", "jit_name": fn.name() + "_jit",
+                                # The process's temporary directory is removed at exit
+                                # (CasADi's own clean-up would run after that and warn).
+                                "jit_cleanup": False,
+                                "jit_options": {"flags": ["-O2"], "compiler": "gcc",
+                                                "directory": _jit_directory(),
+                                                "cleanup": False}})
+        compiled(*[np.zeros(x.shape) for x in inputs])
+    except Exception:  # noqa: BLE001 - any failure means: use the VM version
+        return fn
+    JIT_BUILD_SECONDS[fn.name()] = time.perf_counter() - t0
+    return compiled
 
 # 6-point Gauss-Legendre on [0, 1]: exact for polynomials of degree 11, so the
 # quadrature error of J on a cubic-spline solution is far below the solver's.

@@ -458,7 +458,8 @@ class GaussCollocation:
             if small(R, F):
                 return (w, True, it, jacobians, "converged",
                         None if pending is None else (solve_step, pending))
-        return w, False, max_iter, jacobians, f"Newton did not converge in {max_iter} iterations", None
+        return (w, False, max_iter, jacobians, f"Newton did not converge in {max_iter} iterations",
+                None)
 
     def rms_residuals(self, mesh, V, p):
         """Relative RMS ODE residual of the dense solution on every interval, shape (K,)."""

@@ -20,11 +20,14 @@ costate equation with u frozen is linear, lambda' = -A(t)' lambda with
 A = df/dx(x_g, u_g), so every candidate costate is lambda(t) = Phi(t) lambda_0
 with Phi' = -A' Phi, Phi(0) = I. lambda_0 is the least-squares fit of the
 optimality condition u_g(t) = -B(t)' Phi(t) lambda_0 over [0, t_f]
-(:func:`fit_costate`). This is not only a heuristic: for the problem linearised
-about the guess, (d x)' = A dx + B du with dx(0) = dx(t_f) = 0, the
-minimum-effort control is exactly the L2 projection of u_g onto
-{-B' Phi lambda_0}, i.e. this fit, so the initial (x_g, lambda) is one
-Newton-like step from the guess towards the optimum and consistent with it.
+(:func:`fit_costate`; Phi by fixed-step Runge-Kutta, vectorised). This is not
+only a heuristic: for the problem linearised about the guess,
+(d x)' = A dx + B du with dx(0) = dx(t_f) = 0, the minimum-effort control is
+exactly the L2 projection of u_g onto {-B' Phi lambda_0}, i.e. this fit, so
+the initial (x_g, lambda) is one Newton-like step from the guess towards the
+optimum and consistent with it. The collocation solver converges from it at
+t_f = 2.2 s (scipy's solve_bvp does not: it needs the direct seed, see
+:mod:`controllers.swingup`).
 """
 
 from __future__ import annotations
@@ -34,11 +37,12 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_bvp, solve_ivp
+from scipy.integrate import solve_bvp
 
 from dip_env.model import ChainDynamics, PendulumParams
 
-from ._bvp import SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature
+from ._bvp import (SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature,
+                   jit_compiled)
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
@@ -80,12 +84,20 @@ class IndirectProblem:
         z = ca.vertcat(x, lam)
         rhs = ca.substitute(ca.vertcat(f, lam_dot), u, u_opt)
         self._rhs = ca.Function("tpbvp_rhs", [z], [rhs])
-        self._rhs_jac = ca.Function("tpbvp_jac", [z], [ca.jacobian(rhs, z)])
+        jac = ca.jacobian(rhs, z)
+        self._rhs_jac = ca.Function("tpbvp_jac", [z], [jac])
+        # The Jacobian is sparse (about a third of its entries): the solvers take its
+        # structural nonzeros as a dense (nnz, m) array, much cheaper to convert.
+        self.jacobian_sparsity = tuple(np.array(a, dtype=int)
+                                       for a in jac.sparsity().get_triplet())
+        self._rhs_jac_nz = ca.Function("tpbvp_jac_nz", [z], [jac.nz[:]])
         self._u = ca.Function("u_opt", [z], [u_opt])
         self._hamiltonian = ca.Function("H", [z], [ca.substitute(hamiltonian, u, u_opt)])
         # dH/du at an arbitrary u, to check the stationarity condition along a solution.
         self._dH_du = ca.Function("dH_du", [z, u], [ca.gradient(hamiltonian, u)])
         self._jac_xu = ca.Function("AB", [x, u], [ca.jacobian(f, x), B])
+        self._jac_xu_dense = ca.Function("AB_dense", [x, u],
+                                         [ca.densify(ca.vec(ca.jacobian(f, x))), ca.densify(B)])
         self.start = self.dynamics.hanging_state
         self.end = self.dynamics.upright_state
 
@@ -97,6 +109,11 @@ class IndirectProblem:
     def rhs_jacobian(self, z):
         """Exact d(rhs)/dz, shape (2n, 2n, m)."""
         return batch_jacobian(self._rhs_jac(z), n_rows=2 * self.n_state, n_cols=2 * self.n_state)
+
+    def rhs_jacobian_nonzeros(self, z):
+        """The structural nonzeros of d(rhs)/dz, shape (nnz, m), in the order of
+        ``jacobian_sparsity`` (rows, cols)."""
+        return np.asarray(self._rhs_jac_nz(z))
 
     def control(self, z):
         """u* = -B(x)' lambda (N), shape (m,)."""
@@ -136,13 +153,19 @@ class IndirectProblem:
     def collocation(self, stages: int = COLLOCATION_STAGES) -> GaussCollocation:
         """The Gauss-Legendre collocation solver of this TPBVP (built once per stage count)."""
         cache = self.__dict__.setdefault("_collocations", {})
+        if not cache:
+            # Compiled once per model and process (see jit_compiled); rhs() and the
+            # Jacobian below then use the compiled versions.
+            self._rhs = jit_compiled(self._rhs)
+            self._rhs_jac_nz = jit_compiled(self._rhs_jac_nz)
         if stages not in cache:
             n = self.n_state
             dza, dzb = self.bc_jacobian()
             cache[stages] = GaussCollocation(
-                lambda _t, z, _p: self.rhs(z), lambda _t, z, _p: (self.rhs_jacobian(z), None),
+                lambda _t, z, _p: self.rhs(z),
+                lambda _t, z, _p: (self.rhs_jacobian_nonzeros(z), None),
                 (dza, dzb, np.zeros((2 * n, 0)), np.concatenate([self.start, self.end])),
-                stages=stages)
+                stages=stages, jac_sparsity=self.jacobian_sparsity)
         return cache[stages]
 
     def collocation_trajectory(self, tf, res, settings, extra) -> Trajectory:
@@ -179,17 +202,27 @@ def _problem(params: PendulumParams) -> IndirectProblem:
     return IndirectProblem(params)
 
 
-def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None) -> np.ndarray:
+def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None,
+                max_step: float | None = None) -> np.ndarray:
     """Costates consistent with a state-control guess, by the linearised least-squares fit.
+
+    The transition matrix of lambda' = -A(t)' lambda along the guess is
+    integrated by the classical Runge-Kutta method with steps of at most
+    ``max_step`` between the requested times (A evaluated at all stage times in
+    one vectorised call, the step propagators formed in one batch), then
+    lambda_0 is the weighted least-squares fit of the guess's control.
 
     Parameters
     ----------
     guess : Trajectory
         Any trajectory with a control (e.g. the inversion-based one).
     t : ndarray, shape (m,)
-        Times (s) at which the costate is wanted; also the fit's sample points.
+        Increasing times (s) in [0, guess.tf] at which the costate is wanted;
+        also the fit's sample points.
     problem : IndirectProblem, optional
         Reused if given.
+    max_step : float, optional
+        Largest Runge-Kutta step (s); default ``guess.tf / 400``.
 
     Returns
     -------
@@ -200,21 +233,37 @@ def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None) ->
     prob = problem if problem is not None else _problem(guess.params)
     n = prob.n_state
     t = np.asarray(t, float)
-
-    def A_B(tt):
-        A, B = prob._jac_xu(guess.state(tt), guess.control(tt))
-        return np.asarray(A), np.asarray(B).ravel()
-
-    def phi_rhs(tt, phi):
-        A, _ = A_B(tt)
-        return (-A.T @ phi.reshape(n, n)).ravel()
-
-    ivp = solve_ivp(phi_rhs, (0.0, guess.tf), np.eye(n).ravel(), t_eval=t, rtol=1e-8,
-                    atol=1e-10, method="DOP853")
-    if not ivp.success:
-        raise RuntimeError(f"costate transition matrix integration failed: {ivp.message}")
-    phis = ivp.y.T.reshape(-1, n, n)
-    rows = np.array([A_B(tt)[1] @ phi for tt, phi in zip(t, phis)])  # B' Phi, (m, n)
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must be an increasing 1-D array of at least two times")
+    max_step = guess.tf / 400 if max_step is None else float(max_step)
+    if not max_step > 0:
+        raise ValueError(f"max_step must be positive, got {max_step!r}")
+    # Runge-Kutta grid: every requested time is a grid point.
+    sub = np.maximum(1, np.ceil(np.diff(t) / max_step).astype(int))
+    grid = np.concatenate([np.linspace(a, b, q + 1)[:-1] for a, b, q in zip(t[:-1], t[1:], sub)]
+                          + [t[-1:]])
+    h = np.diff(grid)
+    stage_t = np.concatenate([grid, grid[:-1] + 0.5 * h])
+    A_vec, B_all = prob._jac_xu_dense(guess.state(stage_t).T, guess.control(stage_t)[None, :])
+    # Column c of A_vec is vec(A) (column-major), so reshaping it row-major gives A'.
+    L = -np.asarray(A_vec).T.reshape(-1, n, n)  # lambda' = L lambda, L = -A'
+    B_all = np.asarray(B_all)
+    n_grid = grid.size
+    L0, L1, Lm = L[:n_grid - 1], L[1:n_grid], L[n_grid:]
+    eye = np.eye(n)[None]
+    hh = h[:, None, None]
+    K1 = L0
+    K2 = Lm @ (eye + 0.5 * hh * K1)
+    K3 = Lm @ (eye + 0.5 * hh * K2)
+    K4 = L1 @ (eye + hh * K3)
+    P = eye + hh / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)  # one-step propagators
+    phis = np.empty((n_grid, n, n))
+    phis[0] = np.eye(n)
+    for k in range(n_grid - 1):
+        phis[k + 1] = P[k] @ phis[k]
+    at_t = np.concatenate([[0], np.cumsum(sub)])
+    phis = phis[at_t]
+    rows = np.einsum("im,mij->mj", B_all[:, at_t], phis)  # B' Phi, (m, n)
     weights = np.zeros(t.size)
     dt = np.diff(t)
     weights[:-1] += 0.5 * dt
@@ -306,7 +355,8 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         lam = None
         lam_source = "guess costate"
     else:
-        lam = fit_costate(guess, t / scale, prob)
+        # Only a starting guess: a coarse Runge-Kutta step is plenty.
+        lam = fit_costate(guess, t / scale, prob, max_step=guess.tf / 100)
         lam_source = "least-squares fit"
 
     def z_guess(tt):
@@ -334,7 +384,8 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         settings.update(stages=stages, initial_intervals=k0, intervals=res.mesh.size - 1,
                         mesh_nodes=int(res.sample_times().size),
                         trajectory_samples=int(res.mesh.size - 1) * 3 * (stages + 1) + 1,
-                        newton_iterations=res.newton_iterations, meshes=res.meshes,
+                        newton_iterations=res.newton_iterations,
+                        jacobian_evaluations=res.jacobian_evaluations, meshes=res.meshes,
                         solve_seconds=seconds)
         return prob.collocation_trajectory(tf, res, settings, extra)
     res = prob.solve_bvp(t, z_guess(t), tol=tol, max_nodes=max_nodes,

@@ -41,7 +41,8 @@ from scipy.interpolate import CubicSpline
 
 from dip_env.model import PendulumParams, symbolic_terms
 
-from ._bvp import SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature
+from ._bvp import (SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature,
+                   jit_compiled)
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
@@ -50,7 +51,7 @@ __all__ = ["InversionProblem", "solve_inversion", "cart_basis", "GUESS_KINDS", "
 #: The BVP solvers: Gauss-Legendre collocation (default) and scipy's solve_bvp.
 SOLVERS = ("collocation", "scipy")
 #: Gauss points per interval and initial uniform intervals of the collocation solver.
-COLLOCATION_STAGES, COLLOCATION_INTERVALS = 5, 16
+COLLOCATION_STAGES, COLLOCATION_INTERVALS = 7, 8
 
 
 class _CollocationOutcome:
@@ -88,23 +89,18 @@ def cart_basis(t, tf: float, n_params: int, derivative: int = 0) -> np.ndarray:
         Row i-1 is phi_i (m per unit p_i), or its derivative.
     """
     t = np.atleast_1d(np.asarray(t, float))
+    if derivative not in (0, 1, 2):
+        raise ValueError(f"derivative must be 0, 1 or 2, got {derivative}")
     w = np.pi / tf
-    rows = []
-    for i in range(1, n_params + 1):
-        k = 1 + i
-        if derivative == 0:
-            main = np.cos(k * w * t)
-            offset = np.ones_like(t) if i % 2 else np.cos(w * t)
-        elif derivative == 1:
-            main = -k * w * np.sin(k * w * t)
-            offset = np.zeros_like(t) if i % 2 else -w * np.sin(w * t)
-        elif derivative == 2:
-            main = -(k * w) ** 2 * np.cos(k * w * t)
-            offset = np.zeros_like(t) if i % 2 else -w ** 2 * np.cos(w * t)
-        else:
-            raise ValueError(f"derivative must be 0, 1 or 2, got {derivative}")
-        rows.append(main - offset)
-    return np.array(rows)
+    i = np.arange(1, n_params + 1)
+    k = (1 + i)[:, None] * w  # angular frequencies (rad/s), (n_params, 1)
+    odd = (i % 2 == 1)[:, None]
+    kt, wt = k * t[None, :], w * t[None, :]
+    if derivative == 0:
+        return np.cos(kt) - np.where(odd, 1.0, np.cos(wt))
+    if derivative == 1:
+        return -k * np.sin(kt) - np.where(odd, 0.0, -w * np.sin(wt))
+    return -k ** 2 * np.cos(kt) - np.where(odd, 0.0, -w ** 2 * np.cos(wt))
 
 
 class InversionProblem:
@@ -213,6 +209,9 @@ class InversionProblem:
         n, k = self.n_links, self.n_params
         col = self.__dict__.get("_collocation")
         if col is None:
+            # Compiled once per model and process (see jit_compiled).
+            self._rhs = jit_compiled(self._rhs)
+            self._jac = jit_compiled(self._jac)
             eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
             start = np.zeros(2 * n)
             end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
@@ -251,7 +250,10 @@ class InversionProblem:
         t = res.x
         x, u, xdd, y = state_force(t)
         x_dot = np.vstack([x[n + 1:], xdd, np.asarray(self._rhs(y, self.cart_motion(t, p, tf)))[n:]])
-        cost = effort_quadrature(t, lambda tq: state_force(tq)[1])
+        # Gauss quadrature on the solver's mesh: inside a mesh interval the solution
+        # is smooth (a collocation polynomial, or solve_bvp's cubic on its nodes).
+        mesh = res.sol.mesh if hasattr(res.sol, "mesh") else t
+        cost = effort_quadrature(mesh, lambda tq: state_force(tq)[1])
         return Trajectory(t=t, x=x.T, u=u, x_dot=x_dot.T, params=self.params, tf=tf, cost=cost,
                           max_residual=float(np.max(res.rms_residuals)), method="inversion",
                           settings=settings, extra={"p_inversion": [float(v) for v in p]})
@@ -306,7 +308,7 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
     continuation_step : float
         Largest t_f step (s) of the continuation.
     solver : {"collocation", "scipy"}
-        Gauss-Legendre collocation (:mod:`controllers._collocation`, 5 points
+        Gauss-Legendre collocation (:mod:`controllers._collocation`, 7 points
         per interval, the default) or scipy's ``solve_bvp`` with the exact
         Jacobians; both bound the same relative RMS residual by ``tol``.
 

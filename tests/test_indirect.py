@@ -134,3 +134,34 @@ def test_standalone_solve_is_not_worse_than_a_delayed_shorter_swing_up():
     assert long.cost <= short.cost * (1 + 1e-9)
     assert long.extra["starts"]["delayed"]["J_direct"] > 0
     assert "skipped" in short.extra["starts"]["delayed"]
+
+
+def test_fit_costate_rejects_bad_times(optimum, problem):
+    with pytest.raises(ValueError, match="increasing"):
+        fit_costate(optimum, np.array([0.0, 1.0, 0.5]), problem)
+    with pytest.raises(ValueError, match="max_step"):
+        fit_costate(optimum, np.linspace(0.0, TF, 11), problem, max_step=0.0)
+
+
+def test_jit_falls_back_to_the_uncompiled_function(monkeypatch, problem):
+    import controllers._bvp as bvp
+
+    monkeypatch.setattr(bvp.shutil, "which", lambda _name: None)
+    assert bvp.jit_compiled(problem._rhs) is problem._rhs
+    monkeypatch.undo()
+    monkeypatch.setenv(bvp.JIT_ENV, "0")
+    assert bvp.jit_compiled(problem._rhs) is problem._rhs
+
+
+def test_jit_compiled_function_agrees_with_casadi(problem):
+    import shutil
+
+    import controllers._bvp as bvp
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    z = np.random.default_rng(0).normal(size=(2 * problem.n_state, 7))
+    fast = bvp.jit_compiled(problem._rhs_jac_nz)
+    assert fast.name().endswith("_jit") and "tpbvp_jac_nz" in bvp.JIT_BUILD_SECONDS
+    np.testing.assert_allclose(np.asarray(fast(z)), np.asarray(problem._rhs_jac_nz(z)),
+                               rtol=1e-12, atol=1e-12)

@@ -313,45 +313,68 @@ class GaussCollocation:
         R[idx] -= F * np.repeat(h, s)[None, :]
         return R, F, y_pts, p
 
-    def _linearize(self, pat, t_pts, y_pts, p, h):
+    def _linearize(self, pat, t_pts, y_pts, p, h, mesh=None, previous=None):
         """Factorise the Newton system at the current iterate; returns step(R) -> dw.
 
         The collocation unknowns of every interval are eliminated with its dense
         (n s) x (n s) block (one LAPACK LU per block, kept for every later
         step with this Jacobian), leaving the sparse condensed system in the
         node values and parameters (SuperLU).
+
+        ``previous`` (the ``step.blocks`` of a linearisation on an earlier mesh,
+        with ``mesh`` given) supplies the factorised blocks of the intervals both
+        meshes share; only the other intervals are evaluated and factorised (a
+        chord approximation where the iterate has moved since).
         """
         n, n_p, s = self.n, self.n_p, self.s
         K = h.size
         ns = n * s
-        dFy, dFp = self.jac(t_pts, y_pts, p)
-        if self._jac_dense:
-            vals = np.moveaxis(np.asarray(dFy), 2, 0).reshape(K, s * n * n)
-        else:
-            vals = np.asarray(dFy).reshape(self._jac_nnz, K, s).transpose(1, 2, 0).reshape(K, -1)
-        M = np.tile(self._ckron.ravel(), (K, 1))
-        M[:, self._jac_flat] -= h[:, None] * vals
-        M = M.reshape(K, ns, ns)
-        # M[k] is C-contiguous, so M[k].T is its Fortran-ordered transpose: LAPACK
-        # factorises it in place and solves with trans=1.
-        factors = []
-        for k in range(K):
-            lu, piv, info = dgetrf(M[k].T, overwrite_a=1)
-            if info > 0:
-                raise np.linalg.LinAlgError(f"singular collocation block in interval {k}")
-            factors.append((lu, piv))
-        rhs = np.empty((K, ns, n + n_p))
-        rhs[:, :, :n] = -self._c0kron
-        if n_p:
-            rhs[:, :, n:] = (h[:, None, None, None]
-                             * np.moveaxis(dFp, 2, 0).reshape(K, s, n, n_p)).reshape(K, ns, n_p)
-        # One right-hand side per call: LAPACK's multi-column solve goes through
-        # threaded BLAS-3, which stalls for milliseconds on a busy machine.
+        new = np.arange(K)
+        old_index = None
+        if previous is not None and mesh is not None:
+            old_mesh = previous["mesh"]
+            j = np.clip(np.searchsorted(old_mesh, mesh[:-1]), 0, old_mesh.size - 2)
+            same = (old_mesh[j] == mesh[:-1]) & (old_mesh[j + 1] == mesh[1:])
+            old_index = np.where(same, j, -1)
+            new = np.flatnonzero(~same)
+        factors = [None] * K
         X = np.empty((K, n + n_p, ns))
-        cols = np.ascontiguousarray(rhs.transpose(0, 2, 1))
-        for k, (lu, piv) in enumerate(factors):
-            for c in range(n + n_p):
-                X[k, c] = dgetrs(lu, piv, cols[k, c], trans=1)[0]
+        if old_index is not None:
+            for k in np.flatnonzero(old_index >= 0):
+                factors[k] = previous["factors"][old_index[k]]
+            X[old_index >= 0] = previous["X"][old_index[old_index >= 0]]
+        if new.size:
+            Kn = new.size
+            pts = (new[:, None] * s + np.arange(s)[None, :]).ravel()
+            dFy, dFp = self.jac(t_pts[pts], y_pts[:, pts], p)
+            hn = h[new]
+            if self._jac_dense:
+                vals = np.moveaxis(np.asarray(dFy), 2, 0).reshape(Kn, s * n * n)
+            else:
+                vals = np.asarray(dFy).reshape(self._jac_nnz, Kn, s).transpose(1, 2, 0)
+                vals = vals.reshape(Kn, -1)
+            M = np.tile(self._ckron.ravel(), (Kn, 1))
+            M[:, self._jac_flat] -= hn[:, None] * vals
+            M = M.reshape(Kn, ns, ns)
+            # M[i] is C-contiguous, so M[i].T is its Fortran-ordered transpose: LAPACK
+            # factorises it in place and solves with trans=1.
+            for i, k in enumerate(new):
+                lu, piv, info = dgetrf(M[i].T, overwrite_a=1)
+                if info > 0:
+                    raise np.linalg.LinAlgError(f"singular collocation block in interval {k}")
+                factors[k] = (lu, piv)
+            # Right-hand sides column by column: LAPACK's multi-column solve goes
+            # through threaded BLAS-3, which stalls for milliseconds on a busy machine.
+            cols = np.empty((Kn, n + n_p, ns))
+            cols[:, :n, :] = -self._c0kron.T[None]
+            if n_p:
+                cols[:, n:, :] = (hn[:, None, None, None] * np.moveaxis(dFp, 2, 0).reshape(
+                    Kn, s, n, n_p)).reshape(Kn, ns, n_p).transpose(0, 2, 1)
+            for i, k in enumerate(new):
+                lu, piv = factors[k]
+                for c in range(n + n_p):
+                    X[k, c] = dgetrs(lu, piv, cols[i, c], trans=1)[0]
+        blocks = {"mesh": mesh, "factors": factors, "X": X}
         X = X.transpose(0, 2, 1)
         X1, X2 = X[:, :, :n], X[:, :, n:]
         G = self.E[0] * np.eye(n)[None] + self._ekron @ X1  # (K, n, n)
@@ -385,10 +408,13 @@ class GaussCollocation:
             dw[K * blk + n:] = dp
             return dw
 
+        step.blocks = blocks
+        step.reused = K - new.size
         return step
 
     # --- solving ----------------------------------------------------------------------
-    def _newton(self, w, mesh, newton_tol, bc_tol, max_iter, chord=None, reuse=0.3):
+    def _newton(self, w, mesh, newton_tol, bc_tol, max_iter, chord=None, reuse=0.3,
+                previous=None):
         """Damped Newton on one mesh, reusing the Jacobian while it contracts well.
 
         After a full step whose simplified (next-step) norm is at most ``reuse``
@@ -396,11 +422,16 @@ class GaussCollocation:
         factorisation, is taken as the next step (a chord step); the Jacobian is
         re-evaluated as soon as a chord step fails the monotonicity test.
 
+        ``previous``: the blocks of the last linearisation on the previous mesh;
+        the first linearisation here reuses those of the shared intervals, and
+        counts as stale (refreshed, not damped, if its step fails the test).
+
         Returns
         -------
-        w, converged, steps, jacobians, message, chord
+        w, converged, steps, jacobians, message, chord, blocks
             ``chord`` is the (factorisation, pending step) to continue with on
-            the same mesh (pass it back in), or None.
+            the same mesh (pass it back in), or None; ``blocks`` those of the
+            last linearisation (for the next mesh), or None.
         """
         pat = self._pattern(mesh.size - 1)
         t_pts, h = self._points(mesh)
@@ -414,20 +445,22 @@ class GaussCollocation:
 
         R, F, y_pts, p = self._residual(w, mesh, pat, t_pts, h)
         if not np.all(np.isfinite(R)):
-            return w, False, 0, 0, "non-finite residual at the initial guess", None
+            return w, False, 0, 0, "non-finite residual at the initial guess", None, None
         if small(R, F):
-            return w, True, 0, 0, "converged", chord
+            return (w, True, 0, 0, "converged", chord,
+                    None if chord is None else chord[0].blocks)
         solve_step, pending = chord if chord is not None else (None, None)
         jacobians = 0
         for it in range(1, max_iter + 1):
             fresh = pending is None
             if fresh:
                 try:
-                    solve_step = self._linearize(pat, t_pts, y_pts, p, h)
+                    solve_step = self._linearize(pat, t_pts, y_pts, p, h, mesh, previous)
                 except (RuntimeError, np.linalg.LinAlgError) as exc:  # exactly singular
-                    return w, False, it, jacobians, f"singular Jacobian ({exc})", None
+                    return w, False, it, jacobians, f"singular Jacobian ({exc})", None, None
                 jacobians += 1
                 step = solve_step(R)
+                fresh, previous = solve_step.reused == 0, None
             else:
                 step = pending
             pending = None
@@ -450,16 +483,16 @@ class GaussCollocation:
                 continue
             if not accepted and not finite:
                 return w, False, it, jacobians, ("Newton iterate left the domain "
-                                                 "(non-finite residual)"), None
+                                                 "(non-finite residual)"), None, None
             # As in solve_bvp, the shortest trial step is taken even if the test failed.
             w, R, F, y_pts, p = w_try, R_try, F_try, y_try, p_try
             if accepted and alpha == 1.0 and norm1 <= reuse * norm0:
                 pending = simplified
             if small(R, F):
                 return (w, True, it, jacobians, "converged",
-                        None if pending is None else (solve_step, pending))
+                        None if pending is None else (solve_step, pending), solve_step.blocks)
         return (w, False, max_iter, jacobians, f"Newton did not converge in {max_iter} iterations",
-                None)
+                None, None)
 
     def rms_residuals(self, mesh, V, p):
         """Relative RMS ODE residual of the dense solution on every interval, shape (K,)."""
@@ -523,19 +556,20 @@ class GaussCollocation:
         """
         mesh = np.asarray(mesh, float)
         w = self.initial_unknowns(mesh, guess, p_guess)
-        total, jacobians, meshes = 0, 0, []
+        total, jacobians, meshes, blocks = 0, 0, [], None
         loose = max(newton_tol, coarse_newton_tol * tol)
         for refinement in range(max_refinements + 1):
             K = mesh.size - 1
             meshes.append(K)
-            w, ok, its, jacs, message, chord = self._newton(w, mesh, loose, bc_tol, max_iter)
+            w, ok, its, jacs, message, chord, blocks = self._newton(
+                w, mesh, loose, bc_tol, max_iter, previous=blocks)
             total, jacobians = total + its, jacobians + jacs
             if ok and loose > newton_tol:
                 V, _, p = self._split(w, K)
                 rms = self.rms_residuals(mesh, V, p)
                 if np.all(rms <= tol):
-                    w, ok, its, jacs, message, _ = self._newton(w, mesh, newton_tol, bc_tol,
-                                                                max_iter, chord=chord)
+                    w, ok, its, jacs, message, _, _ = self._newton(
+                        w, mesh, newton_tol, bc_tol, max_iter, chord=chord)
                     total, jacobians = total + its, jacobians + jacs
             V, end, p = self._split(w, K)
             result = CollocationResult(mesh=mesh, values=V.copy(), end=end.copy(), p=p.copy(),

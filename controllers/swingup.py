@@ -5,14 +5,17 @@ indirect (Pontryagin) extremal of lowest effort; :func:`sweep` does so over a
 range of times, each time adding the previous time's optimum as a
 continuation start.
 
-Why the direct method sits between the inversion guess and the indirect solve:
+Why the direct method sits, by default, between a guess and the indirect solve:
 the TPBVP is violently unstable (the costate equations run the linearised
-dynamics backwards), and neither the inversion trajectory with least-squares
-costates (:func:`controllers.indirect.fit_costate`) nor a homotopy in the
-tolerance converges at t_f = 2.2 s. A coarse Hermite-Simpson solution
-(100 intervals by default, 50 suffice at t_f = 2.2 s) started from the
-inversion trajectory gives states and, through its defect multipliers, costates close enough for
-solve_bvp's Newton iteration; the indirect solve then makes them exact.
+dynamics backwards). A coarse Hermite-Simpson solution (100 intervals by
+default) started from any guess gives states and, through its defect
+multipliers, costates close enough for every indirect solver. scipy's
+``solve_bvp`` needs it: from the inversion trajectory with least-squares
+costates (:func:`controllers.indirect.fit_costate`) it does not converge at
+t_f = 2.2 s. The package's Gauss-Legendre collocation solver (the default)
+does converge from there, to the same extremal, so ``direct_seed=False``
+skips the direct step for the inversion start (the fast path below) and
+falls back to it if the indirect solve fails.
 
 Starts (each: guess -> direct with ``coarse_intervals``; the best distinct
 direct optima -> indirect):
@@ -32,8 +35,8 @@ direct optima -> indirect):
 
 ``solve(tf)`` with the default starts is the robust call; the fast path (what
 ``benchmarks/bench_solver.py`` times) is ``solve(tf, starts=("inversion",),
-coarse_intervals=50)``: the paper's start only, which at t_f = 2.2 s reaches
-the same extremal.
+direct_seed=False)``: the paper's start only, straight into the indirect
+solver, which at t_f = 2.2 s reaches the same extremal.
 """
 
 from __future__ import annotations
@@ -149,7 +152,8 @@ def _guess_for(tf, params, start, seed, solve_kwargs):
 
 def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STARTS,
           seed: Trajectory | None = None, coarse_intervals: int = 100,
-          refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000) -> Trajectory:
+          refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
+          direct_seed: bool = True) -> Trajectory:
     """The minimum-effort swing-up for time ``tf``: best indirect extremal over several starts.
 
     Every start's guess is first solved by the direct method on
@@ -158,6 +162,14 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     and the first that converges is returned (so the result is the lowest-J
     extremal found). A direct optimum whose indirect refinement fails is
     re-solved on ``refine_intervals`` intervals and refined again.
+
+    With ``direct_seed=False`` the indirect solver first starts from every
+    guess itself, with least-squares costates
+    (:func:`controllers.indirect.fit_costate`); only the starts for which that
+    fails go through the direct method as above, and the lowest-J extremal of
+    all is returned. That suits guesses with a realistic control (the
+    inversion-based one; the shape guesses have u = 0, hence zero costates):
+    ``solve(tf, starts=("inversion",), direct_seed=False)`` is the fast path.
 
     Parameters
     ----------
@@ -178,6 +190,9 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
         solve_bvp tolerance of the indirect solve.
     max_nodes : int
         Indirect mesh limit per attempt.
+    direct_seed : bool
+        Seed the indirect solver with direct solutions (default), or first try
+        it from the guesses themselves (see above).
 
     Returns
     -------
@@ -208,10 +223,22 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
         raise ValueError("starts must name at least one start")
     t0 = time.perf_counter()
     outcomes, candidates, inversion, last_error = {}, [], None, None
+    extremals = []  # indirect solutions started from the guesses (direct_seed=False)
     for start in starts:
+        from_guess = None
         try:
             guess, inv = _guess_for(tf, params, start, seed, solve_kwargs)
             inversion = inv if inv is not None else inversion
+            if not direct_seed:
+                try:
+                    extremals.append(solve_indirect(guess, tol=tol, max_nodes=max_nodes,
+                                                    start=start))
+                    outcomes[start] = {"indirect": "converged from the guess "
+                                                   "(least-squares costates)"}
+                    continue
+                except SolverDidNotConverge as exc:
+                    from_guess = f"failed ({exc.solver_message})"
+                    last_error = exc
             direct = solve_direct(tf, params, guess=guess, n_intervals=coarse_intervals,
                                   start=start)
         except _NotApplicable as exc:
@@ -222,6 +249,8 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
             last_error = exc
             continue
         outcomes[start] = {"J_direct": direct.cost}
+        if from_guess is not None:
+            outcomes[start]["indirect_from_guess"] = from_guess
         candidates.append(direct)
     # Starts reaching the same direct optimum count as one; the first in start order
     # keeps it, the others are listed as reaching it too.
@@ -251,6 +280,8 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
                 last_error = exc
         if best is not None:
             break
+    if extremals:
+        best = min(extremals + ([best] if best is not None else []), key=lambda tr: tr.cost)
     if best is None:
         resid = last_error.max_residual if last_error is not None else float("nan")
         mesh = last_error.mesh_size if last_error is not None else 0
@@ -261,6 +292,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     best.settings["starts"] = starts
     best.settings["coarse_intervals"] = coarse_intervals
     best.settings["refine_intervals"] = refine_intervals
+    best.settings["direct_seed"] = direct_seed
     best.extra["starts"] = outcomes
     if inversion is not None:
         best.extra["inversion"] = {"p_inversion": inversion.extra["p_inversion"],

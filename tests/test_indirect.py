@@ -15,7 +15,8 @@ TF = 2.2
 
 @pytest.fixture(scope="module")
 def optimum():
-    return solve(TF, starts=("inversion",), coarse_intervals=50)
+    # The fast path: the inversion-based guess straight into the indirect solver.
+    return solve(TF, starts=("inversion",), direct_seed=False)
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +39,15 @@ def test_boundary_conditions(optimum):
     assert np.max(np.abs(optimum.x[-1] - dyn.upright_state)) < 1e-8
     assert optimum.max_residual <= 1e-6
     assert optimum.extra["start"] == "inversion"
+    assert optimum.settings["direct_seed"] is False
+    assert "from the guess" in optimum.extra["starts"]["inversion"]["indirect"]
+
+
+def test_direct_seed_reaches_the_same_extremal(optimum):
+    seeded = solve(TF, starts=("inversion",), coarse_intervals=50)
+    assert seeded.settings["direct_seed"] is True
+    assert "J_direct" in seeded.extra["starts"]["inversion"]
+    assert seeded.cost == pytest.approx(optimum.cost, rel=1e-8)
 
 
 def test_stationarity_against_the_direct_control(optimum, problem, direct_fine):

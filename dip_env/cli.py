@@ -305,18 +305,21 @@ def _add_solve_parser(sub):
     p.add_argument("--out", metavar="NPZ", help="save the optimal trajectory (NPZ + JSON metadata)")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the paper's Figs. 3-9 as PNG files")
-    p.add_argument("--starts", default=",".join(("inversion", "monotone", "preswing",
-                                                 "counterswing")),
-                   help="comma-separated starts (default: all)")
+    # Resolved to controllers.swingup.DEFAULT_STARTS when run (importing it here would
+    # load CasADi for every subcommand).
+    p.add_argument("--starts", default=None,
+                   help="comma-separated starts (default: all of swingup.DEFAULT_STARTS: "
+                        "inversion, monotone, preswing, counterswing, delayed)")
     return p
 
 
 def _run_solve(args) -> int:
     from controllers._bvp import SolverDidNotConverge
-    from controllers.swingup import report
+    from controllers.swingup import DEFAULT_STARTS, report
 
     try:
-        starts = [s.strip() for s in args.starts.split(",") if s.strip()]
+        text = ",".join(DEFAULT_STARTS) if args.starts is None else args.starts
+        starts = [s.strip() for s in text.split(",") if s.strip()]
         summary, optimum, inversion, _ = report(args.tf, starts=starts)
     except (SolverDidNotConverge, ValueError, TypeError) as exc:
         print(f"dip-swingup solve: {exc}", file=sys.stderr)

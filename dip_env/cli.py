@@ -50,8 +50,9 @@ def _run_info(args) -> int:
         print(json.dumps(info, indent=2))
         return 0
     print(f"Cart with {params.n_links} pendulum links (absolute angles from the downward vertical)")
+    units = {"M": "kg", "m": "kg", "a": "m", "l": "m", "I": "kg m^2", "c": "N m s/rad"}
     for key, value in params.symbols().items():
-        print(f"  {key:>3} = {value:g}")
+        print(f"  {key:>3} = {value:g} {units[key[0]]}")
     print(f"  g = {params.gravity:g} m/s^2, |u| <= {params.force_limit:g} N, "
           f"|x| <= {params.track_half_length:g} m")
     print("Environment:")

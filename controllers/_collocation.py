@@ -285,6 +285,8 @@ class GaussCollocation:
                    base=base, pos_g=inverse[n_static:n_static + g_rows.size],
                    pos_h=inverse[n_static + g_rows.size:],
                    pt_rows=nb + np.repeat(k * blk, s) + np.tile(np.arange(s) * n, K))
+        # Rows of the collocation residuals, (n, K s): component by point.
+        pat["pt_idx"] = pat["pt_rows"][None, :] + np.arange(n)[:, None]
         if len(self._patterns) > 16:
             self._patterns.clear()
         self._patterns[K] = pat
@@ -302,15 +304,14 @@ class GaussCollocation:
         p = w[K * blk + n:]
         return V, end, p
 
-    def _residual(self, w, mesh, pat, t_pts, h):
+    def _residual(self, w, mesh, pat, t_pts, h, hh=None):
         K, n, s = mesh.size - 1, self.n, self.s
         V, _, p = self._split(w, K)
         y_pts = V[:, 1:, :].reshape(K * s, n).T
         F = self.rhs(t_pts, y_pts, p)  # (n, K s)
         R = pat["linear"] @ w
         R[:pat["nb"]] -= self.bc_c
-        idx = pat["pt_rows"][None, :] + np.arange(n)[:, None]  # (n, K s)
-        R[idx] -= F * np.repeat(h, s)[None, :]
+        R[pat["pt_idx"]] -= F * (np.repeat(h, s) if hh is None else hh)[None, :]
         return R, F, y_pts, p
 
     def _linearize(self, pat, t_pts, y_pts, p, h, mesh=None, previous=None):
@@ -439,11 +440,11 @@ class GaussCollocation:
         hh = np.repeat(h, s)
 
         def small(R, F):
-            col = R[pat["pt_rows"][None, :] + np.arange(self.n)[:, None]] / hh[None, :]
+            col = R[pat["pt_idx"]] / hh[None, :]
             return (np.all(np.abs(col) <= newton_tol * (1.0 + np.abs(F)))
                     and np.all(np.abs(R[:nb]) <= bc_tol))
 
-        R, F, y_pts, p = self._residual(w, mesh, pat, t_pts, h)
+        R, F, y_pts, p = self._residual(w, mesh, pat, t_pts, h, hh)
         if not np.all(np.isfinite(R)):
             return w, False, 0, 0, "non-finite residual at the initial guess", None, None
         if small(R, F):
@@ -468,7 +469,7 @@ class GaussCollocation:
             alpha, accepted, finite = 1.0, False, False
             for _ in range(8):
                 w_try = w + alpha * step
-                R_try, F_try, y_try, p_try = self._residual(w_try, mesh, pat, t_pts, h)
+                R_try, F_try, y_try, p_try = self._residual(w_try, mesh, pat, t_pts, h, hh)
                 finite = np.all(np.isfinite(R_try))
                 if finite:
                     simplified = solve_step(R_try)

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = ["SolverDidNotConverge", "effort_quadrature", "batch_jacobian", "check_tf",
-           "jit_compiled", "JIT_ENV", "JIT_BUILD_SECONDS"]
+           "jit_compiled", "JIT_ENV", "JIT_BUILD_SECONDS", "BatchEvaluator"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
 #: virtual machine instead of compiling them.
@@ -135,3 +135,80 @@ def batch_jacobian(stacked, n_rows: int, n_cols: int):
     out = np.asarray(stacked)
     m = out.shape[1] // n_cols
     return out.reshape(n_rows, m, n_cols).transpose(0, 2, 1)
+
+
+class BatchEvaluator:
+    """Evaluate a CasADi function on m columns at once, straight into numpy arrays.
+
+    Calling a CasADi function on numpy arrays converts them to and from DM
+    element by element, which costs 5-10 times more than the evaluation
+    itself for the solvers' few hundred points. This wraps ``fn`` mapped over
+    m columns (``fn.map(m)``, built once per m and cached) with a
+    ``FunctionBuffer`` bound to contiguous numpy buffers. The result is what
+    ``np.asarray(fn(*args))`` gives: output i of shape (rows_i, m cols_i).
+
+    Every argument must be a 2-D array with the function's input rows and the
+    same number m of columns (other calls are passed to ``fn`` unchanged).
+    Not thread-safe (one buffer per m); processes are fine.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Dense inputs; any output sparsity.
+    """
+
+    _MAX_SIZES = 64
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self._rows_in = [fn.size1_in(i) for i in range(fn.n_in())]
+        self._ok = all(fn.sparsity_in(i).is_dense() and fn.size2_in(i) == 1
+                       for i in range(fn.n_in()))
+        self._out = []
+        for i in range(fn.n_out()):
+            sp = fn.sparsity_out(i)
+            rows, cols = (np.array(a, dtype=int) for a in sp.get_triplet())
+            self._out.append((sp.size1(), sp.size2(), sp.nnz(), sp.is_dense(), rows, cols))
+        self._buffers = {}
+
+    def name(self):
+        return self.fn.name()
+
+    def _buffer(self, m):
+        entry = self._buffers.get(m)
+        if entry is None:
+            if len(self._buffers) >= self._MAX_SIZES:
+                self._buffers.clear()
+            entry = self._buffers[m] = self.fn.map(m).buffer()
+        return entry
+
+    def __call__(self, *args):
+        arrays = [np.asarray(a, dtype=float) for a in args]
+        m = arrays[0].shape[1] if arrays and arrays[0].ndim == 2 else None
+        if (not self._ok or m is None or len(arrays) != len(self._rows_in)
+                or any(a.ndim != 2 or a.shape != (r, m) for a, r in zip(arrays, self._rows_in))):
+            out = self.fn(*args)
+            return out
+        fb, evaluate = self._buffer(m)
+        # Column-major data of an (r, m) array is the row-major data of its transpose.
+        inputs = [np.ascontiguousarray(a.T).ravel() for a in arrays]
+        for i, a in enumerate(inputs):
+            fb.set_arg(i, memoryview(a))
+        results = []
+        for i, (_, _, nnz, _, _, _) in enumerate(self._out):
+            results.append(np.empty(nnz * m))
+            fb.set_res(i, memoryview(results[i]))
+        evaluate()
+        if fb.ret() != 0:
+            raise RuntimeError(f"evaluation of {self.fn.name()} failed (code {fb.ret()})")
+        outs = []
+        for res, (n_rows, n_cols, nnz, dense, rows, cols) in zip(results, self._out):
+            nz = res.reshape(m, nnz)
+            if dense:
+                # nonzeros of one evaluation: column-major (n_rows, n_cols)
+                block = nz.reshape(m, n_cols, n_rows)
+            else:
+                block = np.zeros((m, n_cols, n_rows))
+                block[:, cols, rows] = nz
+            outs.append(block.transpose(2, 0, 1).reshape(n_rows, m * n_cols))
+        return outs[0] if len(outs) == 1 else tuple(outs)

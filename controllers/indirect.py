@@ -41,8 +41,8 @@ from scipy.integrate import solve_bvp
 
 from dip_env.model import ChainDynamics, PendulumParams
 
-from ._bvp import (SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature,
-                   jit_compiled)
+from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_tf,
+                   effort_quadrature, jit_compiled)
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
@@ -96,8 +96,8 @@ class IndirectProblem:
         # dH/du at an arbitrary u, to check the stationarity condition along a solution.
         self._dH_du = ca.Function("dH_du", [z, u], [ca.gradient(hamiltonian, u)])
         self._jac_xu = ca.Function("AB", [x, u], [ca.jacobian(f, x), B])
-        self._jac_xu_dense = ca.Function("AB_dense", [x, u],
-                                         [ca.densify(ca.vec(ca.jacobian(f, x))), ca.densify(B)])
+        self._jac_xu_dense = BatchEvaluator(ca.Function(
+            "AB_dense", [x, u], [ca.densify(ca.vec(ca.jacobian(f, x))), ca.densify(B)]))
         self.start = self.dynamics.hanging_state
         self.end = self.dynamics.upright_state
 
@@ -156,8 +156,9 @@ class IndirectProblem:
         if not cache:
             # Compiled once per model and process (see jit_compiled); rhs() and the
             # Jacobian below then use the compiled versions.
-            self._rhs = jit_compiled(self._rhs)
-            self._rhs_jac_nz = jit_compiled(self._rhs_jac_nz)
+            self._rhs = BatchEvaluator(jit_compiled(self._rhs))
+            self._rhs_jac_nz = BatchEvaluator(jit_compiled(self._rhs_jac_nz))
+            self._u = BatchEvaluator(self._u)
         if stages not in cache:
             n = self.n_state
             dza, dzb = self.bc_jacobian()

@@ -41,8 +41,8 @@ from scipy.interpolate import CubicSpline
 
 from dip_env.model import PendulumParams, symbolic_terms
 
-from ._bvp import (SolverDidNotConverge, batch_jacobian, check_tf, effort_quadrature,
-                   jit_compiled)
+from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_tf,
+                   effort_quadrature, jit_compiled)
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
@@ -210,8 +210,9 @@ class InversionProblem:
         col = self.__dict__.get("_collocation")
         if col is None:
             # Compiled once per model and process (see jit_compiled).
-            self._rhs = jit_compiled(self._rhs)
-            self._jac = jit_compiled(self._jac)
+            self._rhs = BatchEvaluator(jit_compiled(self._rhs))
+            self._jac = BatchEvaluator(jit_compiled(self._jac))
+            self._force = BatchEvaluator(self._force)
             eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
             start = np.zeros(2 * n)
             end = np.concatenate([np.full(n, np.pi), np.zeros(n)])

@@ -175,3 +175,15 @@ def test_jit_compiled_function_agrees_with_casadi(problem):
     assert fast.name().endswith("_jit") and "tpbvp_jac_nz" in bvp.JIT_BUILD_SECONDS
     np.testing.assert_allclose(np.asarray(fast(z)), np.asarray(problem._rhs_jac_nz(z)),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_batch_evaluator_matches_casadi(problem):
+    # Dense and sparse outputs, and the fallback for a call it does not handle.
+    from controllers._bvp import BatchEvaluator
+
+    z = np.random.default_rng(1).normal(size=(2 * problem.n_state, 9))
+    for fn in (problem._rhs, problem._rhs_jac_nz, problem._rhs_jac):
+        fast = BatchEvaluator(fn)
+        np.testing.assert_array_equal(fast(z), np.asarray(fn(z)))
+    fast = BatchEvaluator(problem._rhs)
+    np.testing.assert_array_equal(np.asarray(fast(z[:, 0])), np.asarray(problem._rhs(z[:, 0])))

@@ -38,7 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.lapack import dgetrf, dgetrs
+from scipy.linalg.lapack import dgesv, dgetrs
 from scipy.sparse import csc_matrix
 from scipy.sparse.linalg import splu
 
@@ -206,8 +206,9 @@ class GaussCollocation:
         self._jac_nnz = rows.size
         ns = n * self.s
         j = np.arange(self.s)[:, None]
-        # Flat positions in the (n s) x (n s) interval block of point j's entry (row, col).
-        self._jac_flat = ((j * n + rows[None, :]) * ns + (j * n + cols[None, :])).ravel()
+        # Flat positions of point j's entry (row, col) in the transposed (n s) x (n s)
+        # interval block (C order).
+        self._jac_flat_t = ((j * n + cols[None, :]) * ns + (j * n + rows[None, :])).ravel()
         self._patterns = {}
 
     # --- structure --------------------------------------------------------------------
@@ -354,27 +355,26 @@ class GaussCollocation:
             else:
                 vals = np.asarray(dFy).reshape(self._jac_nnz, Kn, s).transpose(1, 2, 0)
                 vals = vals.reshape(Kn, -1)
-            M = np.tile(self._ckron.ravel(), (Kn, 1))
-            M[:, self._jac_flat] -= hn[:, None] * vals
-            M = M.reshape(Kn, ns, ns)
-            # M[i] is C-contiguous, so M[i].T is its Fortran-ordered transpose: LAPACK
-            # factorises it in place and solves with trans=1.
+            # The blocks are assembled transposed (C order), i.e. each Mt[i].T is the
+            # Fortran-ordered block itself, which LAPACK factorises in place.
+            Mt = np.tile(self._ckron.T.ravel(), (Kn, 1))
+            Mt[:, self._jac_flat_t] -= hn[:, None] * vals
+            Mt = Mt.reshape(Kn, ns, ns)
+            rhs = np.empty((Kn, n + n_p, ns))  # right-hand sides, one per row
+            rhs[:, :n, :] = -self._c0kron.T[None]
+            if n_p:
+                rhs[:, n:, :] = (hn[:, None, None, None] * np.moveaxis(dFp, 2, 0).reshape(
+                    Kn, s, n, n_p)).reshape(Kn, ns, n_p).transpose(0, 2, 1)
+            # One LAPACK gesv per block factorises it and solves all n + n_p right-hand
+            # sides (LAPACK's separate multi-column getrs goes through threaded BLAS-3,
+            # which stalls for milliseconds on a busy machine; gesv on blocks this small
+            # does not).
             for i, k in enumerate(new):
-                lu, piv, info = dgetrf(M[i].T, overwrite_a=1)
+                lu, piv, x, info = dgesv(Mt[i].T, rhs[i].T, overwrite_a=1, overwrite_b=1)
                 if info > 0:
                     raise np.linalg.LinAlgError(f"singular collocation block in interval {k}")
                 factors[k] = (lu, piv)
-            # Right-hand sides column by column: LAPACK's multi-column solve goes
-            # through threaded BLAS-3, which stalls for milliseconds on a busy machine.
-            cols = np.empty((Kn, n + n_p, ns))
-            cols[:, :n, :] = -self._c0kron.T[None]
-            if n_p:
-                cols[:, n:, :] = (hn[:, None, None, None] * np.moveaxis(dFp, 2, 0).reshape(
-                    Kn, s, n, n_p)).reshape(Kn, ns, n_p).transpose(0, 2, 1)
-            for i, k in enumerate(new):
-                lu, piv = factors[k]
-                for c in range(n + n_p):
-                    X[k, c] = dgetrs(lu, piv, cols[i, c], trans=1)[0]
+                X[k] = x.T
         blocks = {"mesh": mesh, "factors": factors, "X": X}
         X = X.transpose(0, 2, 1)
         X1, X2 = X[:, :, :n], X[:, :, n:]
@@ -392,7 +392,7 @@ class GaussCollocation:
             Rk = R[nb:].reshape(K, blk)
             X0 = np.empty((K, ns))
             for k, (lu, piv) in enumerate(factors):
-                X0[k] = dgetrs(lu, piv, Rk[k, :ns], trans=1)[0]
+                X0[k] = dgetrs(lu, piv, Rk[k, :ns])[0]
             X0 = -X0
             r_red = np.concatenate([-Rb, (-Rk[:, ns:] + X0 @ self._ekron.T).ravel()])
             d = lu_red.solve(r_red)

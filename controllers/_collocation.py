@@ -357,7 +357,14 @@ class GaussCollocation:
                 vals = vals.reshape(Kn, -1)
             # The blocks are assembled transposed (C order), i.e. each Mt[i].T is the
             # Fortran-ordered block itself, which LAPACK factorises in place.
-            Mt = np.tile(self._ckron.T.ravel(), (Kn, 1))
+            # Filled in a buffer kept per mesh size: a fresh array this large costs its
+            # page faults every time. LAPACK factorises in place, so the factors live
+            # in it until the next linearisation on a mesh of this size.
+            buf = pat.get("blocks")
+            if buf is None:
+                buf = pat["blocks"] = np.empty((K, ns * ns))
+            Mt = buf[:Kn]
+            Mt[:] = self._ckron.T.ravel()[None, :]
             Mt[:, self._jac_flat_t] -= hn[:, None] * vals
             Mt = Mt.reshape(Kn, ns, ns)
             rhs = np.empty((Kn, n + n_p, ns))  # right-hand sides, one per row

@@ -21,6 +21,8 @@ control_period         controller sample period (s)
 param_scales           fixed factors by paper symbol, e.g. {"m1": 1.1}
 param_spread           every physical parameter scaled independently by
                        U(1 - s, 1 + s) per trial
+start_noise            half-width of the uniform noise on the hanging start state
+                       (m, rad, m/s, rad/s)
 cart_friction          Coulomb friction of the cart (N)
 joint_friction         Coulomb friction of each joint (N m)
 extra_cart_damping     viscous (N s/m)
@@ -69,6 +71,7 @@ SCENARIO_DEFAULTS = {
     "control_period": 0.005,
     "param_scales": {},
     "param_spread": 0.0,
+    "start_noise": 0.01,
     "cart_friction": 0.0,
     "joint_friction": 0.0,
     "extra_cart_damping": 0.0,
@@ -120,8 +123,9 @@ def validate_scenario(data: dict) -> dict:
     for key in ("tf", "hold_seconds", "success_window", "control_period", "pulse_duration"):
         if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] > 0):
             raise ValueError(f"scenario key {key!r} must be a positive number, got {sc[key]!r}")
-    for key in ("param_spread", "cart_friction", "joint_friction", "extra_cart_damping",
-                "extra_joint_damping", "action_noise", "force_lag", "delay", "pulse_force"):
+    for key in ("param_spread", "start_noise", "cart_friction", "joint_friction",
+                "extra_cart_damping", "extra_joint_damping", "action_noise", "force_lag", "delay",
+                "pulse_force"):
         if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] >= 0):
             raise ValueError(f"scenario key {key!r} must be a non-negative number, got {sc[key]!r}")
     if sc["param_spread"] >= 1:
@@ -214,7 +218,7 @@ def env_kwargs(scenario: dict, scales: dict) -> dict:
     kwargs = dict(
         control_period=dt,
         param_scales=scales,
-        reset_noise_scale=0.0,
+        reset_noise_scale=scenario["start_noise"],
         cart_friction=scenario["cart_friction"],
         joint_friction=scenario["joint_friction"],
         extra_cart_damping=scenario["extra_cart_damping"],
@@ -355,7 +359,8 @@ def summarise(results) -> dict:
 #: Criteria of the sweep: name -> (scenario key, levels). ``param_<sym>`` keys
 #: set one parameter's scale factor; the others add to the nominal scenario.
 CRITERIA = {
-    **{f"param_{s}": ("param_scales", [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4])
+    **{f"param_{s}": ("param_scales",
+                      [0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4])
        for s in _SYMBOLS},
     "param_spread": ("param_spread", [0.0, 0.05, 0.1, 0.15, 0.2, 0.3]),
     "cart_friction": ("cart_friction", [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0]),

@@ -187,7 +187,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     coarse_intervals, refine_intervals : int
         Intervals of the direct solves.
     tol : float
-        solve_bvp tolerance of the indirect solve.
+        Tolerance of the indirect solve (relative RMS residual of every interval).
     max_nodes : int
         Indirect mesh limit per attempt.
     direct_seed : bool

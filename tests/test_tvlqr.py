@@ -47,10 +47,11 @@ def test_swing_up_and_hold_on_nominal_env(nominal):
 
 
 def test_feedforward_alone_fails_on_the_same_env(nominal, optimal):
-    """The swing passes through unstable motions: the open-loop optimal force amplifies the
-    tiny zero-order-hold mismatch until the pendulum is lost."""
+    """The swing passes through unstable motions: even from an exact start, the open-loop
+    optimal force amplifies the tiny zero-order-hold mismatch until the pendulum is lost."""
+    exact_start = validate_scenario(dict(nominal, start_noise=0.0))
     record = []
-    result = run_trial(make_controller("feedforward", nominal), nominal, seed=0, trial=0,
+    result = run_trial(make_controller("feedforward", exact_start), exact_start, seed=0, trial=0,
                        record=record)
     assert not result.success
     t = np.array([r[0] for r in record])

@@ -14,9 +14,10 @@ internal dynamics, rows 1..N of D q'' + b + h = 0 with x'' given (Eq. (26)),
     D_tt(th) th'' = -(b_t + h_t + D_t0 x''(t)),
 
 a 2N-dimensional ODE with 4N boundary conditions (hanging at rest at t = 0,
-upright at rest at t = t_f): a BVP with 2N unknown parameters, solved with
-scipy's ``solve_bvp`` and exact CasADi Jacobians. The cart force realising the
-motion comes from row 0 of the full dynamics, cart mass included.
+upright at rest at t = t_f): a BVP with 2N unknown parameters, solved by
+Gauss-Legendre collocation (:mod:`controllers._collocation`, the default) or
+scipy's ``solve_bvp``, both with exact CasADi Jacobians. The cart force
+realising the motion comes from row 0 of the full dynamics, cart mass included.
 
 Starting guess
 --------------

@@ -152,16 +152,21 @@ def _add_robustness_parser(sub):
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     p.add_argument("--jobs", type=int, default=2, help="parallel workers (joblib loky; default 2)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--merge", metavar="FILE",
+                   help="add the controllers of an earlier result file of the same run "
+                        "(scenario or criteria, seed, trials) to this one")
     p.add_argument("--plots", metavar="DIR", help="write the success-rate plot here (sweeps)")
     return p
 
 
 def _run_robustness(args) -> int:
+    from pathlib import Path
+
     from tqdm import tqdm
 
     from controllers.catalog import CONTROLLER_NAMES, make_controller
-    from dip_env.robustness import (CRITERIA, criterion_scenarios, load_scenario, run_trials,
-                                    summarise)
+    from dip_env.robustness import (CRITERIA, criterion_scenarios, load_scenario, merge_results,
+                                    run_trials, summarise)
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in names if c not in CONTROLLER_NAMES]
@@ -183,6 +188,14 @@ def _run_robustness(args) -> int:
         print(f"dip-swingup robustness: {exc}", file=sys.stderr)
         return 2
 
+    earlier = None
+    if args.merge:
+        try:
+            earlier = json.loads(Path(args.merge).read_text())
+        except (OSError, ValueError) as exc:
+            print(f"dip-swingup robustness: cannot read --merge file: {exc}", file=sys.stderr)
+            return 2
+
     if not args.criteria:
         total = args.trials * len(names)
         out = {"scenario": scenario["name"], "seed": args.seed, "controllers": {}}
@@ -191,9 +204,6 @@ def _run_robustness(args) -> int:
                 res = run_trials(make_controller(name, scenario), scenario, trials=args.trials,
                                  seed=args.seed, n_jobs=args.jobs, progress=bar.update)
                 out["controllers"][name] = summarise(res)
-        for name, st in out["controllers"].items():
-            print(f"{name:>16}: {st['successes']}/{st['trials']} = {st['success_rate']:.3f} "
-                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}]")
     else:
         total = sum(len(v) for v in plan.values()) * args.trials * len(names)
         out = {"seed": args.seed, "trials": args.trials, "criteria": {}}
@@ -208,14 +218,24 @@ def _run_robustness(args) -> int:
                         stats.append(summarise(res))
                     entry["controllers"][name] = stats
                 out["criteria"][crit] = entry
+    if earlier is not None:
+        try:
+            out = merge_results(earlier, out)
+        except (ValueError, KeyError, TypeError) as exc:
+            print(f"dip-swingup robustness: cannot merge {args.merge}: {exc}", file=sys.stderr)
+            return 2
+
+    if "controllers" in out:
+        for name, st in out["controllers"].items():
+            print(f"{name:>16}: {st['successes']}/{st['trials']} = {st['success_rate']:.3f} "
+                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}]")
+    else:
         for crit, entry in out["criteria"].items():
             print(crit)
             for name, stats in entry["controllers"].items():
                 rates = " ".join(f"{s['success_rate']:.2f}" for s in stats)
                 print(f"  {name:>16}: levels {entry['levels']} -> {rates}")
         if args.plots:
-            from pathlib import Path
-
             from dip_env.plots import plot_robustness
 
             path = Path(args.plots) / "robustness.png"

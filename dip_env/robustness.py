@@ -56,7 +56,7 @@ import numpy as np
 from dip_env.model import PendulumParams
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
-           "run_trial", "run_trials", "CRITERIA", "criterion_scenarios", "TrialResult",
+           "run_trial", "run_trials", "merge_results", "CRITERIA", "criterion_scenarios", "TrialResult",
            "ANGLE_TOLERANCE", "RATE_TOLERANCE"]
 
 ANGLE_TOLERANCE = 0.1  # rad from upright
@@ -391,6 +391,50 @@ def criterion_scenarios(criterion: str, base: dict | None = None):
         sc["name"] = f"{criterion}={level}"
         out.append((level, validate_scenario(sc)))
     return out
+
+
+def merge_results(earlier: dict, later: dict) -> dict:
+    """Combine two result files of the same run (scenario or sweep) for more controllers.
+
+    Parameters
+    ----------
+    earlier, later : dict
+        As written by ``dip-swingup robustness --json``; ``later`` wins where both
+        have a controller.
+
+    Raises
+    ------
+    ValueError
+        If the two were not run with the same scenario or criteria levels, seed and
+        number of trials: their success rates would not be comparable.
+    """
+    def kind(d):
+        return "sweep" if "criteria" in d else "scenario"
+
+    if kind(earlier) != kind(later):
+        raise ValueError("cannot merge a scenario result with a criteria sweep")
+    if earlier.get("seed") != later.get("seed"):
+        raise ValueError(f"seeds differ ({earlier.get('seed')} vs {later.get('seed')})")
+    if kind(later) == "scenario":
+        if earlier["scenario"] != later["scenario"]:
+            raise ValueError(f"scenarios differ ({earlier['scenario']} vs {later['scenario']})")
+        trials = {st["trials"] for st in [*earlier["controllers"].values(),
+                                          *later["controllers"].values()]}
+        if len(trials) > 1:
+            raise ValueError(f"numbers of trials differ: {sorted(trials)}")
+        return {**later, "controllers": {**earlier["controllers"], **later["controllers"]}}
+    if earlier.get("trials") != later.get("trials"):
+        raise ValueError(f"numbers of trials differ ({earlier.get('trials')} vs {later.get('trials')})")
+    merged = {**later, "criteria": {}}
+    for name in list(earlier["criteria"]) + [c for c in later["criteria"] if c not in earlier["criteria"]]:
+        a, b = earlier["criteria"].get(name), later["criteria"].get(name)
+        if a and b and a["levels"] != b["levels"]:
+            raise ValueError(f"levels of {name} differ: {a['levels']} vs {b['levels']}")
+        entry = a or b
+        merged["criteria"][name] = {"levels": entry["levels"],
+                                    "controllers": {**(a or {}).get("controllers", {}),
+                                                    **(b or {}).get("controllers", {})}}
+    return merged
 
 
 def rollouts_per_second(controller, scenario: dict, *, trials: int, n_jobs: int) -> float:

@@ -126,3 +126,18 @@ def test_robustness_cli_rejects_unknown_controller(capsys):
 
     assert main(["robustness", "--controllers", "pid"]) == 2
     assert "unknown controllers" in capsys.readouterr().err
+
+
+def test_results_of_the_same_run_merge_and_others_refuse(tmp_path):
+    from dip_env.cli import main
+
+    a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
+    base = ["robustness", "--criteria", "delay", "--trials", "1", "--jobs", "1"]
+    assert main(base + ["--controllers", "feedforward", "--json", str(a)]) == 0
+    assert main(base + ["--controllers", "tvlqr", "--merge", str(a), "--json", str(b),
+                        "--plots", str(tmp_path)]) == 0
+    merged = json.loads(b.read_text())["criteria"]["delay"]["controllers"]
+    assert set(merged) == {"feedforward", "tvlqr"}
+    assert (tmp_path / "robustness.png").stat().st_size > 0
+    assert main(["robustness", "--criteria", "delay", "--trials", "2", "--jobs", "1",
+                 "--controllers", "tvlqr", "--merge", str(a), "--json", str(c)]) == 2

@@ -321,11 +321,18 @@ def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None,
                        effort=float(effort), max_force=float(max_force), swing_up_time=float(swing_up))
 
 
+def _run_chunk(controller, scenario, seed, trials):
+    return [run_trial(controller, scenario, seed, i) for i in trials]
+
+
 def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs: int = 1,
                progress=None) -> list[TrialResult]:
     """Many seeded trials, in parallel with joblib's loky backend when ``n_jobs != 1``.
 
-    ``progress`` is an optional callable taking the number of finished trials.
+    The trials are sent to the workers in a few chunks, so the controller is
+    pickled a few times rather than once per trial. Results are in trial order and
+    identical to a serial run. ``progress`` is an optional callable taking the
+    number of finished trials.
     """
     if n_jobs == 1:
         out = []
@@ -334,14 +341,17 @@ def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs
             if progress:
                 progress(1)
         return out
-    from joblib import Parallel, delayed
+    from joblib import Parallel, cpu_count, delayed
 
+    workers = cpu_count() if n_jobs < 0 else n_jobs
+    chunks = [c for c in np.array_split(np.arange(trials), 4 * workers) if c.size]
     results = []
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")
-    for r in parallel(delayed(run_trial)(controller, scenario, seed, i) for i in range(trials)):
-        results.append(r)
+    for part in parallel(delayed(_run_chunk)(controller, scenario, seed, c.tolist())
+                         for c in chunks):
+        results.extend(part)
         if progress:
-            progress(1)
+            progress(len(part))
     return results
 
 

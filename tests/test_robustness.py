@@ -141,3 +141,16 @@ def test_results_of_the_same_run_merge_and_others_refuse(tmp_path):
     assert (tmp_path / "robustness.png").stat().st_size > 0
     assert main(["robustness", "--criteria", "delay", "--trials", "2", "--jobs", "1",
                  "--controllers", "tvlqr", "--merge", str(a), "--json", str(c)]) == 2
+
+
+def test_parallel_trials_equal_the_serial_ones():
+    import dataclasses
+
+    from dip_env.robustness import run_trials
+
+    sc = load_scenario("realistic")
+    ctrl = make_controller("tvlqr", sc)
+    serial = run_trials(ctrl, sc, trials=4, seed=5, n_jobs=1)
+    parallel = run_trials(ctrl, sc, trials=4, seed=5, n_jobs=2)
+    as_array = [np.array([dataclasses.astuple(r) for r in rs], float) for rs in (serial, parallel)]
+    assert np.array_equal(*as_array, equal_nan=True)

@@ -145,7 +145,8 @@ def load_hyperparams(algo: str, path=None) -> dict:
         text = path.read_text()
     hp = yaml.safe_load(text)
     if not isinstance(hp, dict):
-        raise ValueError(f"hyperparameters of {algo} must be a YAML mapping, got {type(hp).__name__}")
+        raise ValueError(f"hyperparameters of {algo} must be a YAML mapping, "
+                         f"got {type(hp).__name__}")
     env = dict(ENV_DEFAULTS)
     unknown = set(hp.get("env") or {}) - set(ENV_DEFAULTS)
     if unknown:
@@ -452,9 +453,11 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
 
     Parameters
     ----------
-    controller : PolicyController, str, Path or None
-        A controller, or a policy directory for :func:`load_policy_controller`
-        (None: the committed policy).
+    controller : object, str, Path or None
+        A controller with ``reset()`` and ``act(t, observation)`` (a
+        :class:`PolicyController`, or any benchmark controller such as TVLQR for a
+        side-by-side figure), or a policy directory for
+        :func:`load_policy_controller` (None: the committed policy).
     episodes : int
         Seeded trials (trial i uses environment seed ``seed + i``).
     seed : int
@@ -478,16 +481,21 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
-    if not isinstance(controller, PolicyController):
+    if controller is None or isinstance(controller, (str, os.PathLike)):
         controller = load_policy_controller(controller)
-    sc = validate_scenario(dict(scenario)) if isinstance(scenario, dict) else load_scenario(scenario)
+    elif not (callable(getattr(controller, "act", None))
+              and callable(getattr(controller, "reset", None))):
+        raise TypeError(f"controller must have reset() and act(t, observation), or be a policy "
+                        f"path; got {type(controller).__name__}")
+    sc = (validate_scenario(dict(scenario)) if isinstance(scenario, dict)
+          else load_scenario(scenario))
     results = run_trials(controller, sc, trials=episodes, seed=seed, n_jobs=n_jobs,
                          progress=progress)
     return {"scenario": sc["name"], "seed": seed, **_summary(results)}
 
 
 # --- training ----------------------------------------------------------------------------
-def _callbacks_module():
+def _callback_classes():
     from stable_baselines3.common.callbacks import BaseCallback
 
     class WallClockStop(BaseCallback):
@@ -686,7 +694,7 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
 
     eval_cfg = hp.get("eval") or {}
     eval_freq = int(eval_cfg.get("eval_freq", 10_000))
-    WallClockStop, BenchmarkEval, SaveNormalization = _callbacks_module()
+    WallClockStop, BenchmarkEval, SaveNormalization = _callback_classes()
     callbacks = [EvalCallback(eval_venv, n_eval_episodes=int(eval_cfg.get("n_eval_episodes", 5)),
                               eval_freq=max(1, eval_freq // n_envs),
                               callback_on_new_best=SaveNormalization(out / "eval", vec_normalize),
@@ -737,7 +745,8 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         if (out / sub / "model.zip").is_file():
             (out / sub / "rl_config.json").write_text(json.dumps(config, indent=2) + "\n")
     try:
-        plot_learning_curve(out, out / "learning_curve.png", title=f"{algo.upper()} on DIPSwingUp-v0")
+        plot_learning_curve(out, out / "learning_curve.png",
+                            title=f"{algo.upper()} on DIPSwingUp-v0")
     except Exception as exc:  # a failed plot must not lose a finished run
         print(f"learning curve not drawn: {exc}", file=sys.stderr)
     venv.close()
@@ -802,7 +811,8 @@ def plot_learning_curve(run_dir, path, title: str = "learning curve"):
     fig, ax = plt.subplots(figsize=(7, 4))
     steps = logs["timesteps"]
     per_step = logs["reward"] / np.maximum(logs["length"], 1)
-    ax.plot(steps, per_step, ".", ms=2, alpha=0.3, color="C0", label="episode (mean reward per step)")
+    ax.plot(steps, per_step, ".", ms=2, alpha=0.3, color="C0",
+            label="episode (mean reward per step)")
     window = max(1, min(50, len(per_step) // 10))
     if len(per_step) >= window:
         smooth = np.convolve(per_step, np.ones(window) / window, mode="valid")

@@ -1,4 +1,4 @@
-"""The Stable-Baselines3 baseline: training end to end, the policy controller, the committed policy."""
+"""The Stable-Baselines3 baseline: training end to end, policy controller, committed policy."""
 
 from __future__ import annotations
 
@@ -68,7 +68,8 @@ def test_saved_policy_acts_like_the_trained_model(short_run):
     for _ in range(20):
         expected, _ = model.predict(stats.normalize_obs(obs.astype(np.float32)), deterministic=True)
         controller.reset()
-        assert controller.act(0.0, obs) == pytest.approx(80.0 * float(expected[0]), rel=1e-6, abs=1e-4)
+        assert controller.act(0.0, obs) == pytest.approx(80.0 * float(expected[0]),
+                                                         rel=1e-6, abs=1e-4)
         obs, *_ = env.step(env.action_space.sample())
 
 
@@ -120,9 +121,9 @@ def test_balance_bonus_only_near_upright_at_rest():
     env.reset(seed=0, options={"state": [0, np.pi, np.pi, 0, 0, 0]})
     _, reward, *_, info = env.step(np.array([0.0], np.float32))
     assert info["reward_terms"]["balance"] == pytest.approx(1.0, abs=1e-3)
-    assert reward == pytest.approx(1.0 + info["reward_terms"]["upright"] * info["reward_terms"]["centered"]
-                                   * info["reward_terms"]["small_control"]
-                                   * info["reward_terms"]["small_velocity"])
+    terms = info["reward_terms"]
+    assert reward == pytest.approx(1.0 + terms["upright"] * terms["centered"]
+                                   * terms["small_control"] * terms["small_velocity"])
     env.reset(seed=0, options={"state": [0, np.pi + 0.3, np.pi, 0, 0, 0]})
     *_, info = env.step(np.array([0.0], np.float32))
     assert info["reward_terms"]["balance"] == pytest.approx(0.1, abs=0.02)  # at the angle margin

@@ -535,11 +535,16 @@ def _callback_classes():
             return True
 
         def evaluate_now(self):
-            from dip_env.robustness import load_scenario, run_trial
+            from dip_env.robustness import run_trial
 
             controller = PolicyController.from_model(self.model, self.vec_normalize,
                                                      control_period=self.control_period)
-            result = run_trial(controller, load_scenario("nominal"), 0, 0)
+            try:
+                result = run_trial(controller, self.scenario, 0, 0)
+            except Exception as exc:  # a failed check must not end hours of training
+                print(f"[benchmark] {self.num_timesteps} steps: evaluation failed: {exc!r}",
+                      file=sys.stderr, flush=True)
+                return
             row = {"timesteps": self.num_timesteps, "success": int(result.success),
                    "final_angle_error": result.final_angle_error,
                    "swing_up_time": result.swing_up_time, "J": result.effort,
@@ -566,7 +571,11 @@ def _callback_classes():
                       f"{result.final_angle_error:.3f} rad", flush=True)
 
         def _on_training_start(self) -> None:
+            from dip_env.robustness import load_scenario
+
             self._t0 = time.monotonic()
+            # Read once: the scenario file may change on disk during a long run.
+            self.scenario = load_scenario("nominal")
 
     class SaveNormalization(BaseCallback):
         """On EvalCallback's new best model, saves the observation statistics it was run with."""
@@ -711,8 +720,13 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         callbacks.append(clock)
 
     start = time.perf_counter()
-    model.learn(total_timesteps=steps, callback=CallbackList(callbacks),
-                progress_bar=progress_bar, tb_log_name=algo)
+    try:
+        model.learn(total_timesteps=steps, callback=CallbackList(callbacks),
+                    progress_bar=progress_bar, tb_log_name=algo)
+    except BaseException:
+        # Keep what was learnt (interrupt, or an error in a callback) before re-raising.
+        _save_policy(out / "interrupted", model, vec_normalize)
+        raise
     wall = time.perf_counter() - start
     if bench is not None and (not bench.rows or bench.rows[-1]["timesteps"] != model.num_timesteps):
         bench.evaluate_now()

@@ -8,6 +8,9 @@ import numpy as np
 
 __all__ = ["plot_tracking", "plot_robustness"]
 
+_STYLES = ("-", "--", "-.", ":")
+_MARKERS = ("o", "s", "^", "v", "D", "x")
+
 
 def _pyplot():
     import matplotlib
@@ -82,15 +85,19 @@ def plot_robustness(sweep: dict, path):
             rate = np.array([s["success_rate"] for s in stats])
             low = np.array([s["ci_low"] for s in stats])
             high = np.array([s["ci_high"] for s in stats])
-            ax.plot(levels, rate, "o-", color=f"C{j}", label=ctrl, ms=3)
-            ax.fill_between(levels, low, high, color=f"C{j}", alpha=0.15)
+            # Curves often coincide: thicker lines first and distinct styles keep each visible.
+            ax.plot(levels, rate, linestyle=_STYLES[j % len(_STYLES)],
+                    marker=_MARKERS[j % len(_MARKERS)], color=f"C{j}", label=ctrl, ms=4,
+                    lw=max(0.8, 3.0 - 0.6 * j))
+            ax.fill_between(levels, low, high, color=f"C{j}", alpha=0.07)
         ax.set_title(name, fontsize=9)
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(criteria):]:
         ax.axis("off")
     axes[0, 0].legend(fontsize=7)
-    axes[0, 0].set_ylabel("success rate")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success rate (Wilson 95%)")
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -370,17 +370,18 @@ def summarise(results) -> dict:
 #: set one parameter's scale factor; the others add to the nominal scenario.
 CRITERIA = {
     **{f"param_{s}": ("param_scales",
-                      [0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4])
+                      [0.4, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4,
+                       1.7, 2.0])
        for s in _SYMBOLS},
     "param_spread": ("param_spread", [0.0, 0.05, 0.1, 0.15, 0.2, 0.3]),
     "cart_friction": ("cart_friction", [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0]),
-    "joint_friction": ("joint_friction", [0.0, 0.005, 0.01, 0.02, 0.04, 0.08]),
-    "extra_joint_damping": ("extra_joint_damping", [0.0, 0.01, 0.02, 0.05, 0.1]),
-    "position_noise": ("position_noise", [0.0, 0.001, 0.002, 0.005, 0.01, 0.02]),
+    "joint_friction": ("joint_friction", [0.0, 0.005, 0.01, 0.015, 0.02, 0.04, 0.08]),
+    "extra_joint_damping": ("extra_joint_damping", [0.0, 0.005, 0.01, 0.015, 0.02, 0.05, 0.1]),
+    "position_noise": ("position_noise", [0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1]),
     "velocity_noise": ("velocity_noise", [0.0, 0.02, 0.05, 0.1, 0.2, 0.5]),
     "action_noise": ("action_noise", [0.0, 1.0, 2.0, 5.0, 10.0, 20.0]),
-    "force_lag": ("force_lag", [0.0, 0.005, 0.01, 0.02, 0.04]),
-    "delay": ("delay", [0.0, 0.005, 0.01, 0.015, 0.02, 0.03]),
+    "force_lag": ("force_lag", [0.0, 0.005, 0.01, 0.02, 0.04, 0.08, 0.15]),
+    "delay": ("delay", [0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.08]),
     "pulse_force": ("pulse_force", [0.0, 5.0, 10.0, 20.0, 40.0, 80.0]),
 }
 

@@ -33,9 +33,9 @@ class PositionKalmanEstimator:
         and ``hard`` scenarios among 2, 5, 10, 20, 50, 100 and 300: it is the smallest
         with every realistic trial a success (32/32; hard 26/32, against 28/32 at 100,
         within the binomial noise), and larger values pass encoder noise on to the
-        force (mean effort on realistic 125 N^2 s at 10, 554 at 100). At 2 or 5 the
+        force (mean effort on realistic 125 N^2 s at 10, 554 at 100). At 2 the
         filter trusts the model so much that Coulomb friction drives a 0.1 rad limit
-        cycle.
+        cycle (0/16 realistic trials; 15/32 at 5).
     """
 
     def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=10.0):

@@ -28,17 +28,16 @@ class PositionKalmanEstimator:
         Encoder resolution (same units); 0 for none.
     accel_std : float or array_like, shape (N+1,)
         Standard deviation of the unmodelled accelerations (m/s^2, rad/s^2) driving
-        the process noise: model error, friction and force noise. The default, 10,
-        was chosen on the tuning trials (run seed 1000, 32 each) of the ``realistic``
-        and ``hard`` scenarios among 2, 5, 10, 20, 50, 100 and 300: it is the smallest
-        with every realistic trial a success (32/32; hard 26/32, against 28/32 at 100,
-        within the binomial noise), and larger values pass encoder noise on to the
-        force (mean effort on realistic 125 N^2 s at 10, 554 at 100). At 2 the
-        filter trusts the model so much that Coulomb friction drives a 0.1 rad limit
-        cycle (0/16 realistic trials; 15/32 at 5).
+        the process noise: model error, friction and force noise. The default, 30,
+        was chosen on tuning trials (run seed 1000) of the ``realistic`` scenario:
+        on 100 trials, 10, 30 and 100 succeed in 97, 98 and 98 (the same within the
+        binomial noise) with a mean effort of 144, 186 and 547 N^2 s: larger values
+        pass encoder noise on to the force. 30 is the lowest with the best count.
+        At 2 the filter trusts the model so much that Coulomb friction drives a
+        0.1 rad limit cycle (0/16 trials; 15/32 at 5).
     """
 
-    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=10.0):
+    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=30.0):
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2

@@ -356,14 +356,18 @@ def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs
 
 
 def summarise(results) -> dict:
-    """Success counts with the Wilson interval, and effort statistics."""
+    """Success counts with the Wilson interval, effort and force statistics over all trials,
+    and the mean swing-up time (s) of the successful ones."""
     n = len(results)
     k = sum(r.success for r in results)
     low, high = wilson_interval(k, n)
+    times = [r.swing_up_time for r in results if r.success]
     return {"trials": n, "successes": k, "success_rate": k / n if n else 0.0,
             "ci_low": low, "ci_high": high,
-            "J_mean": float(np.mean([r.effort for r in results])) if n else float("nan"),
-            "max_force_mean": float(np.mean([r.max_force for r in results])) if n else float("nan")}
+            "J_mean": float(np.mean([r.effort for r in results])) if n else None,
+            "max_force_mean": float(np.mean([r.max_force for r in results])) if n else None,
+            # Over the successful trials only; None (JSON null) when there is none.
+            "swing_up_time_mean": float(np.mean(times)) if times else None}
 
 
 #: Criteria of the sweep: name -> (scenario key, levels). ``param_<sym>`` keys

@@ -805,7 +805,7 @@ def read_monitor_logs(directory) -> dict:
     return {"reward": r, "length": lengths, "time": t, "timesteps": np.cumsum(lengths)}
 
 
-def plot_learning_curve(run_dir, path, title: str = "learning curve"):
+def plot_learning_curve(run_dir, path, title: str = "learning curve", selected=None):
     """Episode return vs env steps from the Monitor logs, with the benchmark evaluations.
 
     Parameters
@@ -814,6 +814,10 @@ def plot_learning_curve(run_dir, path, title: str = "learning curve"):
         A directory written by :func:`train` (``monitor/``, ``benchmark_evals.csv``).
     path : str or Path
         PNG to write.
+    title : str
+        Figure title.
+    selected : int, optional
+        Timesteps of the snapshot kept as the policy: drawn as a vertical line.
     """
     import matplotlib
 
@@ -831,6 +835,9 @@ def plot_learning_curve(run_dir, path, title: str = "learning curve"):
     if len(per_step) >= window:
         smooth = np.convolve(per_step, np.ones(window) / window, mode="valid")
         ax.plot(steps[window - 1:], smooth, color="C0", label=f"running mean of {window}")
+    if selected is not None:
+        ax.axvline(int(selected), color="k", ls="--", lw=1,
+                   label=f"kept snapshot ({selected} steps)")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("training reward per step")
     ax.grid(alpha=0.3)

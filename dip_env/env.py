@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from .model.mjcf import build_mjcf, mujoco_from_state, state_from_mujoco
-from .model.params import PendulumParams
+from .model.params import PendulumParams, non_negative_float
 from .rewards import sigmoid_scale
 
 __all__ = ["DIPSwingUpEnv"]
@@ -28,18 +28,8 @@ _CENTER_FLOOR = 0.5             # centered lies in [0.5, 1]
 _VELOCITY_FLOOR = 0.5           # small_velocity lies in [0.5, 1]
 
 
-def _non_negative_float(name, value) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a number, got {value!r}") from exc
-    if not (math.isfinite(out) and out >= 0.0):
-        raise ValueError(f"{name} must be finite and non-negative, got {value!r}")
-    return out
-
-
 def _positive_float(name, value) -> float:
-    out = _non_negative_float(name, value)
+    out = non_negative_float(name, value)
     if out == 0.0:
         raise ValueError(f"{name} must be positive, got {value!r}")
     return out
@@ -215,23 +205,23 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         self._n_substeps = int(substeps)
         self._dt = control_period
 
-        self.reset_noise_scale = _non_negative_float("reset_noise_scale", reset_noise_scale)
-        self.cart_friction = _non_negative_float("cart_friction", cart_friction)
+        self.reset_noise_scale = non_negative_float("reset_noise_scale", reset_noise_scale)
+        self.cart_friction = non_negative_float("cart_friction", cart_friction)
         self.joint_friction = _non_negative_vector("joint_friction", joint_friction, n, "one per joint")
-        self.extra_cart_damping = _non_negative_float("extra_cart_damping", extra_cart_damping)
+        self.extra_cart_damping = non_negative_float("extra_cart_damping", extra_cart_damping)
         self.extra_joint_damping = _non_negative_vector("extra_joint_damping", extra_joint_damping,
                                                         n, "one per joint")
         self.obs_noise = _non_negative_vector("obs_noise", obs_noise, 2 * nq,
                                               "one per state [x, th.., x', th'..]")
         self.obs_quantization = _non_negative_vector("obs_quantization", obs_quantization, nq,
                                                      "one per position [x, th..]")
-        self.action_noise = _non_negative_float("action_noise", action_noise)
+        self.action_noise = non_negative_float("action_noise", action_noise)
         if (isinstance(action_delay, bool) or not isinstance(action_delay, numbers.Integral)
                 or action_delay < 0):
             raise ValueError(f"action_delay must be a non-negative integer number of control "
                              f"steps, got {action_delay!r}")
         self.action_delay = int(action_delay)
-        self.force_lag = _non_negative_float("force_lag", force_lag)
+        self.force_lag = non_negative_float("force_lag", force_lag)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import PendulumParams
+from .params import PendulumParams, non_negative_float
 
 __all__ = ["build_mjcf", "asset_path", "state_from_mujoco", "mujoco_from_state",
            "relative_to_absolute"]
@@ -61,25 +61,15 @@ def _vis(value: float) -> str:
     return _num(round(float(value), 4))
 
 
-def _non_negative(name: str, value) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a number, got {value!r}") from exc
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name} must be finite and non-negative, got {value}")
-    return value
-
-
 def _per_joint(name: str, value, n_links: int) -> tuple[float, ...]:
     """A scalar broadcast to all N hinges, or a sequence of N non-negative values."""
     if np.ndim(value) == 0:
-        return (_non_negative(name, value),) * n_links
+        return (non_negative_float(name, value),) * n_links
     items = list(np.asarray(value, dtype=object).ravel())
     if len(items) != n_links:
         raise ValueError(f"{name} must be a scalar or have {n_links} entries (one per joint), "
                          f"got {len(items)}: {value!r}")
-    return tuple(_non_negative(f"{name}[{i}]", v) for i, v in enumerate(items))
+    return tuple(non_negative_float(f"{name}[{i}]", v) for i, v in enumerate(items))
 
 
 def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
@@ -127,10 +117,10 @@ def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
         raise ValueError(f"timestep must be a number, got {timestep!r}") from exc
     if not (math.isfinite(timestep) and timestep > 0.0):
         raise ValueError(f"timestep must be positive and finite, got {timestep}")
-    force_lag = _non_negative("force_lag", force_lag)
+    force_lag = non_negative_float("force_lag", force_lag)
     n = p.n_links
-    cart_friction = _non_negative("cart_frictionloss", cart_frictionloss)
-    cart_damping = p.cart_damping + _non_negative("extra_cart_damping", extra_cart_damping)
+    cart_friction = non_negative_float("cart_frictionloss", cart_frictionloss)
+    cart_damping = p.cart_damping + non_negative_float("extra_cart_damping", extra_cart_damping)
     joint_friction = _per_joint("joint_frictionloss", joint_frictionloss, n)
     extra_damping = _per_joint("extra_joint_damping", extra_joint_damping, n)
     joint_damping = [c + e for c, e in zip(p.joint_damping, extra_damping)]

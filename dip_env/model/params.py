@@ -11,12 +11,23 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["PendulumParams", "SCALABLE_PARAMETERS"]
+__all__ = ["PendulumParams", "SCALABLE_PARAMETERS", "non_negative_float"]
 
 #: Names accepted by :meth:`PendulumParams.scaled`, in the paper's symbols.
 #: ``m<i>``, ``a<i>``, ``I<i>``, ``c<i>`` exist for i = 1..N and ``l<i>`` for
 #: i = 1..N-1; ``M`` is the cart mass.
 SCALABLE_PARAMETERS = ("M", "m", "a", "l", "I", "c")
+
+
+def non_negative_float(name: str, value) -> float:
+    """``value`` as a float, or ValueError naming ``name`` if it is not a finite number >= 0."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number, got {value!r}") from exc
+    if not (math.isfinite(out) and out >= 0.0):
+        raise ValueError(f"{name} must be finite and non-negative, got {value!r}")
+    return out
 
 
 def _as_float_tuple(name: str, value) -> tuple[float, ...]:

@@ -47,7 +47,8 @@ from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_t
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
 
-__all__ = ["InversionProblem", "solve_inversion", "cart_basis", "GUESS_KINDS", "SOLVERS"]
+__all__ = ["InversionProblem", "solve_inversion", "cart_basis", "link_rise", "GUESS_KINDS",
+           "SOLVERS"]
 
 #: The BVP solvers: Gauss-Legendre collocation (default) and scipy's solve_bvp.
 SOLVERS = ("collocation", "scipy")
@@ -68,6 +69,46 @@ class _CollocationOutcome:
 
 #: The generic starting guesses, in the order they are tried.
 GUESS_KINDS = ("monotone", "preswing")
+
+
+def link_rise(t, tf: float, n_links: int, kind: str = "monotone"):
+    """Smooth, model-independent link angles from hanging to upright, and their derivatives.
+
+    Every link rises as th(t) = pi (1 - cos(w t)) / 2, w = pi / tf; then
+
+    * ``"monotone"``: nothing more;
+    * ``"preswing"``: the outermost link adds + sin(2 w t) rad (swings out ahead, then lags),
+      the shape the solutions take for longer swing-up times;
+    * ``"counterswing"``: the innermost link adds - sin(2 w t) rad (first swings back).
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Times (s) in [0, tf].
+    tf : float
+        Swing-up time (s).
+    n_links : int
+        N.
+    kind : {"monotone", "preswing", "counterswing"}
+
+    Returns
+    -------
+    th, thd, thdd : ndarray, shape (N, m)
+        Angles (rad), rates (rad/s) and accelerations (rad/s^2).
+    """
+    shifts = {"monotone": None, "preswing": (n_links - 1, 1.0), "counterswing": (0, -1.0)}
+    if kind not in shifts:
+        raise ValueError(f"kind must be one of {tuple(shifts)}, got {kind!r}")
+    w = np.pi / tf
+    th = np.tile(0.5 * np.pi * (1.0 - np.cos(w * t)), (n_links, 1))
+    thd = np.tile(0.5 * np.pi * w * np.sin(w * t), (n_links, 1))
+    thdd = np.tile(0.5 * np.pi * w ** 2 * np.cos(w * t), (n_links, 1))
+    if shifts[kind] is not None:
+        i, sign = shifts[kind]
+        th[i] += sign * np.sin(2 * w * t)
+        thd[i] += sign * 2 * w * np.cos(2 * w * t)
+        thdd[i] -= sign * 4 * w ** 2 * np.sin(2 * w * t)
+    return th, thd, thdd
 
 
 def cart_basis(t, tf: float, n_params: int, derivative: int = 0) -> np.ndarray:
@@ -181,10 +222,7 @@ class InversionProblem:
         tf : float
             Swing-up time (s).
         kind : {"monotone", "preswing"}
-            ``"monotone"``: every link rises as th_i = pi (1 - cos(w t)) / 2,
-            w = pi / tf. ``"preswing"``: the outermost link additionally swings
-            out and back, + sin(2 w t) rad, the shape the solutions take for
-            longer swing-up times.
+            The shape of :func:`link_rise`.
         n_nodes : int
             Uniform mesh size.
 
@@ -194,14 +232,8 @@ class InversionProblem:
         """
         if kind not in GUESS_KINDS:
             raise ValueError(f"kind must be one of {GUESS_KINDS}, got {kind!r}")
-        n = self.n_links
         t = np.linspace(0.0, tf, n_nodes)
-        w = np.pi / tf
-        th = np.tile(0.5 * np.pi * (1.0 - np.cos(w * t)), (n, 1))
-        thd = np.tile(0.5 * np.pi * w * np.sin(w * t), (n, 1))
-        if kind == "preswing":
-            th[-1] += np.sin(2 * w * t)
-            thd[-1] += 2 * w * np.cos(2 * w * t)
+        th, thd, _ = link_rise(t, tf, self.n_links, kind)
         return t, np.vstack([th, thd]), np.zeros(self.n_params)
 
     def solve_collocation(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):

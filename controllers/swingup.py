@@ -50,7 +50,7 @@ from dip_env.model import PendulumParams
 from ._bvp import SolverDidNotConverge, check_tf
 from .direct import solve_direct
 from .indirect import solve_indirect
-from .inversion import solve_inversion
+from .inversion import link_rise, solve_inversion
 from .trajectory import Trajectory
 
 __all__ = ["solve", "sweep", "shape_guess", "delayed", "SHAPE_STARTS", "DEFAULT_STARTS",
@@ -68,13 +68,8 @@ DELAY_FROM_TF = 2.5
 
 def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
                 n_nodes: int = 81) -> Trajectory:
-    """A smooth, model-independent guess trajectory (cart at rest, u = 0).
-
-    Every link rises as th(t) = pi (1 - cos(w t)) / 2, w = pi / tf; then
-
-    * ``"monotone"``: nothing more;
-    * ``"preswing"``: the outermost link adds + sin(2 w t) (swings out ahead, then lags);
-    * ``"counterswing"``: the innermost link adds - sin(2 w t) (first swings back).
+    """A smooth, model-independent guess trajectory (cart at rest, u = 0), with the link
+    angles of :func:`controllers.inversion.link_rise` of the given ``kind``.
 
     Returns
     -------
@@ -83,18 +78,8 @@ def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
     """
     if kind not in SHAPE_STARTS:
         raise ValueError(f"kind must be one of {SHAPE_STARTS}, got {kind!r}")
-    n = params.n_links
     t = np.linspace(0.0, tf, n_nodes)
-    w = np.pi / tf
-    th = np.tile(0.5 * np.pi * (1 - np.cos(w * t)), (n, 1))
-    thd = np.tile(0.5 * np.pi * w * np.sin(w * t), (n, 1))
-    thdd = np.tile(0.5 * np.pi * w ** 2 * np.cos(w * t), (n, 1))
-    link = {"preswing": (n - 1, 1.0), "counterswing": (0, -1.0)}.get(kind)
-    if link is not None:
-        i, sign = link
-        th[i] += sign * np.sin(2 * w * t)
-        thd[i] += sign * 2 * w * np.cos(2 * w * t)
-        thdd[i] -= sign * 4 * w ** 2 * np.sin(2 * w * t)
+    th, thd, thdd = link_rise(t, tf, params.n_links, kind)
     zeros = np.zeros((1, t.size))
     x = np.vstack([zeros, th, zeros, thd])
     x_dot = np.vstack([zeros, thd, zeros, thdd])

@@ -1,6 +1,8 @@
 """The cart-pendulum model in one place: parameters, equations of motion, MJCF."""
 
-from .dynamics import ChainDynamics, symbolic_terms
+from .dynamics import (ChainDynamics, lumped_parameter_names, lumped_parameters, lumped_terms,
+                       params_from_lumped, symbolic_terms)
 from .params import PendulumParams
 
-__all__ = ["ChainDynamics", "PendulumParams", "symbolic_terms"]
+__all__ = ["ChainDynamics", "PendulumParams", "symbolic_terms", "lumped_terms", "lumped_parameters",
+           "lumped_parameter_names", "params_from_lumped"]

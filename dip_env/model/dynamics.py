@@ -24,6 +24,7 @@ and numeric evaluation is vectorised over columns.
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cached_property
 
 import casadi as ca
@@ -31,23 +32,150 @@ import numpy as np
 
 from .params import PendulumParams
 
-__all__ = ["ChainDynamics", "symbolic_terms"]
+__all__ = ["ChainDynamics", "symbolic_terms", "lumped_terms", "lumped_parameters",
+           "lumped_parameter_names", "params_from_lumped"]
 
 
-def _moments(p: PendulumParams):
+def lumped_parameter_names(n_links: int) -> list[str]:
+    """Names of the lumped parameters of an N-link chain, in the order of :func:`lumped_parameters`.
+
+    ``D00`` total mass; ``beta<i>`` first moments; ``J<i>`` link inertias about
+    their joints (with the outer links' masses at the next joint); ``gamma<i><j>``
+    couplings l_i beta_j (i < j); ``c<i>`` joint damping; ``c_cart`` cart damping.
+    """
+    n = int(n_links)
+    names = ["D00"] + [f"beta{i + 1}" for i in range(n)] + [f"J{i + 1}" for i in range(n)]
+    names += [f"gamma{i + 1}{j + 1}" for i in range(n) for j in range(i + 1, n)]
+    names += [f"c{i + 1}" for i in range(n)] + ["c_cart"]
+    return names
+
+
+def lumped_parameters(p: PendulumParams) -> np.ndarray:
+    """The combinations of physical parameters the equations of motion depend on.
+
+    The equations are linear in these (which is what makes least-squares
+    identification possible); many physical parameter sets share one lumped set.
+
+    Returns
+    -------
+    ndarray, shape (3N + N(N-1)/2 + 2,)
+        In the order of :func:`lumped_parameter_names` (kg, kg m, kg m^2, N m s/rad, N s/m).
+    """
     n = p.n_links
     l = list(p.joint_distances) + [0.0]
     outer_mass = [sum(p.link_masses[i + 1:]) for i in range(n)]
     beta = [p.link_masses[i] * p.com_distances[i] + l[i] * outer_mass[i] for i in range(n)]
-    d_diag = [p.inertias[i] + p.link_masses[i] * p.com_distances[i] ** 2 + l[i] ** 2 * outer_mass[i]
-              for i in range(n)]
-    gamma = np.zeros((n, n))
+    inertia = [p.inertias[i] + p.link_masses[i] * p.com_distances[i] ** 2 + l[i] ** 2 * outer_mass[i]
+               for i in range(n)]
+    gamma = [l[i] * beta[j] for i in range(n) for j in range(i + 1, n)]
+    return np.array([p.cart_mass + sum(p.link_masses), *beta, *inertia, *gamma,
+                     *p.joint_damping, p.cart_damping], float)
+
+
+def params_from_lumped(theta, template: PendulumParams) -> PendulumParams:
+    """A physical parameter set with the given lumped parameters.
+
+    The lumped set fixes the joint distances but not how mass and inertia split
+    along each link; the centres of mass a_i (and the drawn lengths, gravity,
+    limits) are kept from ``template``.
+
+    Parameters
+    ----------
+    theta : array_like, shape (3N + N(N-1)/2 + 2,)
+        As :func:`lumped_parameters`.
+    template : PendulumParams
+        Supplies N, a_i and everything the lumped set does not contain.
+
+    Raises
+    ------
+    ValueError
+        If no physical set with the template's a_i matches (a mass or an
+        inertia would be negative, or a joint distance not positive).
+    """
+    n = template.n_links
+    names = lumped_parameter_names(n)
+    theta = np.asarray(theta, float).reshape(-1)
+    if theta.shape != (len(names),) or not np.all(np.isfinite(theta)):
+        raise ValueError(f"theta must hold {len(names)} finite lumped parameters "
+                         f"({', '.join(names)}), got {theta!r}")
+    val = dict(zip(names, theta))
+    a = template.com_distances
+    l = [val[f"gamma{i + 1}{n}"] / val[f"beta{n}"] for i in range(n - 1)] + [0.0]
+    masses = [0.0] * n
+    inertias = [0.0] * n
+    for i in reversed(range(n)):
+        outer = sum(masses[i + 1:])
+        masses[i] = (val[f"beta{i + 1}"] - l[i] * outer) / a[i]
+        inertias[i] = val[f"J{i + 1}"] - masses[i] * a[i] ** 2 - l[i] ** 2 * outer
+    cart = val["D00"] - sum(masses)
+    bad = [f"m{i + 1} = {m:.4g}" for i, m in enumerate(masses) if not m > 0]
+    bad += [f"I{i + 1} = {v:.4g}" for i, v in enumerate(inertias) if not v > 0]
+    bad += [f"l{i + 1} = {v:.4g}" for i, v in enumerate(l[:-1]) if not v > 0]
+    bad += [] if cart > 0 else [f"M = {cart:.4g}"]
+    if bad:
+        raise ValueError("the lumped parameters have no physical realisation with the template's "
+                         "centres of mass: " + ", ".join(bad))
+    damping = [max(0.0, val[f"c{i + 1}"]) for i in range(n)]
+    return dataclasses.replace(template, cart_mass=cart, link_masses=tuple(masses),
+                               joint_distances=tuple(l[:-1]), inertias=tuple(inertias),
+                               joint_damping=tuple(damping), cart_damping=max(0.0, val["c_cart"]))
+
+
+def lumped_terms(theta, q, qd, gravity: float, n_links: int):
+    """D(q), b(q, q') and h(q) from lumped parameters, which may be CasADi symbols.
+
+    Parameters
+    ----------
+    theta : array_like or casadi.SX/MX, shape (3N + N(N-1)/2 + 2,)
+        As :func:`lumped_parameters`.
+    q, qd : casadi.SX or casadi.MX, shape (N+1, 1)
+    gravity : float
+        g (m/s^2).
+    n_links : int
+        N.
+
+    Returns
+    -------
+    D, b, h
+        As :func:`symbolic_terms`.
+    """
+    n = int(n_links)
+    if not isinstance(theta, (ca.SX, ca.MX)):
+        theta = [float(v) for v in np.asarray(theta, float).reshape(-1)]
+    total = theta[0]
+    beta = [theta[1 + i] for i in range(n)]
+    inertia = [theta[1 + n + i] for i in range(n)]
+    gamma = {}
+    k = 1 + 2 * n
     for i in range(n):
-        for j in range(n):
-            if i != j:
-                lo, hi = min(i, j), max(i, j)
-                gamma[i, j] = l[lo] * beta[hi]
-    return beta, d_diag, gamma
+        for j in range(i + 1, n):
+            gamma[i, j] = gamma[j, i] = theta[k]
+            k += 1
+    c = [theta[k + i] for i in range(n)]
+    c_cart = theta[k + n]
+    th = [q[i + 1] for i in range(n)]
+    thd = [qd[i + 1] for i in range(n)]
+
+    sym = ca.MX if isinstance(q, ca.MX) or isinstance(theta, ca.MX) else ca.SX
+    D = sym.zeros(n + 1, n + 1)
+    D[0, 0] = total
+    for i in range(n):
+        D[0, i + 1] = D[i + 1, 0] = beta[i] * ca.cos(th[i])
+        D[i + 1, i + 1] = inertia[i]
+        for j in range(i + 1, n):
+            D[i + 1, j + 1] = D[j + 1, i + 1] = gamma[i, j] * ca.cos(th[i] - th[j])
+
+    rel_rate = [thd[0]] + [thd[i] - thd[i - 1] for i in range(1, n)]
+    b = [-sum(beta[i] * thd[i] ** 2 * ca.sin(th[i]) for i in range(n)) + c_cart * qd[0]]
+    h = [0]
+    for i in range(n):
+        bi = sum(gamma[i, j] * ca.sin(th[i] - th[j]) * thd[j] ** 2 for j in range(n) if j != i)
+        bi = bi + c[i] * rel_rate[i]
+        if i + 1 < n:
+            bi = bi - c[i + 1] * rel_rate[i + 1]
+        b.append(bi)
+        h.append(beta[i] * gravity * ca.sin(th[i]))
+    return D, ca.vertcat(*b), ca.vertcat(*h)
 
 
 def symbolic_terms(p: PendulumParams, q, qd):
@@ -68,31 +196,7 @@ def symbolic_terms(p: PendulumParams, q, qd):
     h : shape (N+1,)
         Gravity forces (N, N m).
     """
-    n = p.n_links
-    beta, d_diag, gamma = _moments(p)
-    th = [q[i + 1] for i in range(n)]
-    thd = [qd[i + 1] for i in range(n)]
-
-    D = ca.SX.zeros(n + 1, n + 1) if isinstance(q, ca.SX) else ca.MX.zeros(n + 1, n + 1)
-    D[0, 0] = p.cart_mass + sum(p.link_masses)
-    for i in range(n):
-        D[0, i + 1] = D[i + 1, 0] = beta[i] * ca.cos(th[i])
-        D[i + 1, i + 1] = d_diag[i]
-        for j in range(i + 1, n):
-            D[i + 1, j + 1] = D[j + 1, i + 1] = gamma[i, j] * ca.cos(th[i] - th[j])
-
-    rel_rate = [thd[0]] + [thd[i] - thd[i - 1] for i in range(1, n)]
-    c = list(p.joint_damping)
-    b = [-sum(beta[i] * thd[i] ** 2 * ca.sin(th[i]) for i in range(n)) + p.cart_damping * qd[0]]
-    h = [0]
-    for i in range(n):
-        bi = sum(gamma[i, j] * ca.sin(th[i] - th[j]) * thd[j] ** 2 for j in range(n) if j != i)
-        bi = bi + c[i] * rel_rate[i]
-        if i + 1 < n:
-            bi = bi - c[i + 1] * rel_rate[i + 1]
-        b.append(bi)
-        h.append(beta[i] * p.gravity * ca.sin(th[i]))
-    return D, ca.vertcat(*b), ca.vertcat(*h)
+    return lumped_terms(lumped_parameters(p), q, qd, p.gravity, p.n_links)
 
 
 class ChainDynamics:

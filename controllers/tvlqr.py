@@ -143,6 +143,11 @@ class TVLQRResult:
         return self.K[k] if 0 <= k < self.steps else self.balance.K
 
 
+def _mv(A, v):
+    """Batched matrix-vector product: (k, n, n) by (k, n)."""
+    return np.einsum("kij,kj->ki", A, v)
+
+
 def _sampled_linearisation(dynamics, trajectory, dt, steps):
     """Exact ZOH linearisation along the reference; RK4 on the variational equations."""
     n = dynamics.n_state
@@ -152,27 +157,24 @@ def _sampled_linearisation(dynamics, trajectory, dt, steps):
     stage_x = trajectory.state(stage_t)
     stage_u = trajectory.control(stage_t)
     A_all, B_all = dynamics.linearisations(stage_x, stage_u)
-    Ad = np.empty((steps, n, n))
-    Bd = np.empty((steps, n, 1))
-    u_avg = np.empty(steps)
-    for k in range(steps):
-        phi = np.eye(n)
-        gam = np.zeros(n)
-        base = k * 2 * _SUBSTEPS
-        for s in range(_SUBSTEPS):
-            i = base + 2 * s
-            A0, Am, A1 = A_all[i], A_all[i + 1], A_all[i + 2]
-            B0, Bm, B1 = B_all[i], B_all[i + 1], B_all[i + 2]
-            k1p, k1g = A0 @ phi, A0 @ gam + B0
-            k2p, k2g = Am @ (phi + 0.5 * h * k1p), Am @ (gam + 0.5 * h * k1g) + Bm
-            k3p, k3g = Am @ (phi + 0.5 * h * k2p), Am @ (gam + 0.5 * h * k2g) + Bm
-            k4p, k4g = A1 @ (phi + h * k3p), A1 @ (gam + h * k3g) + B1
-            phi = phi + h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
-            gam = gam + h / 6 * (k1g + 2 * k2g + 2 * k3g + k4g)
-        Ad[k], Bd[k, :, 0] = phi, gam
-        seg = stage_u[base:base + 2 * _SUBSTEPS + 1]
-        # Composite Simpson over the interval: the mean of the reference force.
-        u_avg[k] = (seg[0] + seg[-1] + 4 * seg[1:-1:2].sum() + 2 * seg[2:-1:2].sum()) / (6 * _SUBSTEPS)
+    # Every interval starts from Phi = I, Gamma = 0, so all intervals integrate at once.
+    phi = np.broadcast_to(np.eye(n), (steps, n, n)).copy()
+    gam = np.zeros((steps, n))
+    base = np.arange(steps) * 2 * _SUBSTEPS
+    for s in range(_SUBSTEPS):
+        i = base + 2 * s
+        A0, Am, A1 = A_all[i], A_all[i + 1], A_all[i + 2]
+        B0, Bm, B1 = B_all[i], B_all[i + 1], B_all[i + 2]
+        k1p, k1g = A0 @ phi, _mv(A0, gam) + B0
+        k2p, k2g = Am @ (phi + 0.5 * h * k1p), _mv(Am, gam + 0.5 * h * k1g) + Bm
+        k3p, k3g = Am @ (phi + 0.5 * h * k2p), _mv(Am, gam + 0.5 * h * k2g) + Bm
+        k4p, k4g = A1 @ (phi + h * k3p), _mv(A1, gam + h * k3g) + B1
+        phi = phi + h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
+        gam = gam + h / 6 * (k1g + 2 * k2g + 2 * k3g + k4g)
+    Ad, Bd = phi, gam[:, :, None]
+    seg = stage_u[base[:, None] + np.arange(2 * _SUBSTEPS + 1)[None, :]]
+    # Composite Simpson over each interval: the mean of the reference force.
+    u_avg = (seg[:, 0] + seg[:, -1] + 4 * seg[:, 1:-1:2].sum(1) + 2 * seg[:, 2:-1:2].sum(1)) / (6 * _SUBSTEPS)
     return Ad, Bd, u_avg
 
 

@@ -1,0 +1,219 @@
+"""Least-squares identification of the lumped parameters from a measured swing.
+
+The equations of motion are linear in the lumped parameters theta
+(:func:`dip_env.model.lumped_parameters`). Writing them for the generalised
+momentum p = D(q) q' avoids accelerations, which noisy encoders cannot give:
+
+    dp/dt = tau - b - h + D'(q) q' = tau + Y_f(q, q') theta,   p = Y_p(q, q') theta,
+
+so over any window [t_a, t_b]
+
+    (Y_p(x_b) - Y_p(x_a) - int Y_f dt) theta + F_c int sign(x') dt e_0 = int tau dt,
+
+with the cart's Coulomb friction F_c as one more unknown. Every window gives
+N + 1 linear equations; the controller's held (zero-order-hold) force makes
+int tau dt exact. The estimate is the maximum a-posteriori one of a Gaussian
+prior centred on the nominal model and the window equations weighted by their
+residual scatter (one weight per equation row, from a first unweighted fit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
+
+__all__ = ["MomentumRegressor", "IdentificationResult", "identify_lumped"]
+
+
+class MomentumRegressor:
+    """Y_p(x) and Y_f(x) of the momentum form for an N-link chain, built once.
+
+    Parameters
+    ----------
+    n_links : int
+        N.
+    gravity : float
+        g (m/s^2).
+    """
+
+    def __init__(self, n_links: int, gravity: float):
+        self.n_links = n = int(n_links)
+        self.names = lumped_parameter_names(n)
+        nq = n + 1
+        theta = ca.SX.sym("theta", len(self.names))
+        x = ca.SX.sym("x", 2 * nq)
+        q, qd = x[:nq], x[nq:]
+        D, b, h = lumped_terms(theta, q, qd, float(gravity), n)
+        momentum = ca.mtimes(D, qd)
+        # D'(q) q' = (dp/dq) q' with q' held: the part of dp/dt the equations do not give.
+        force = ca.jtimes(momentum, q, qd) - b - h
+        self._yp_yf = ca.Function("momentum_regressor", [x],
+                                  [ca.jacobian(momentum, theta), ca.jacobian(force, theta)])
+
+    def __call__(self, states):
+        """Regressors at many states.
+
+        Parameters
+        ----------
+        states : ndarray, shape (m, 2(N+1))
+
+        Returns
+        -------
+        Yp, Yf : ndarray, shape (m, N+1, n_theta)
+        """
+        states = np.atleast_2d(np.asarray(states, float))
+        m, nx = states.shape
+        nq, nt = self.n_links + 1, len(self.names)
+        yp, yf = self._yp_yf.map(m)(states.T)
+        # CasADi stacks the mapped (nq, nt) blocks side by side.
+        yp = np.asarray(yp).reshape(nq, m, nt).transpose(1, 0, 2)
+        yf = np.asarray(yf).reshape(nq, m, nt).transpose(1, 0, 2)
+        return yp, yf
+
+
+@lru_cache(maxsize=4)
+def _regressor(n_links: int, gravity: float) -> MomentumRegressor:
+    return MomentumRegressor(n_links, gravity)
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Outcome of :func:`identify_lumped`.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (n_theta,)
+        Estimated lumped parameters, ordered as ``names``.
+    theta_std : ndarray, shape (n_theta,)
+        Their posterior standard deviations.
+    cart_coulomb : float
+        Estimated Coulomb friction of the cart (N).
+    names : list of str
+    windows : int
+        Number of windows used.
+    residual_rms : ndarray, shape (N+1,)
+        RMS of the weighted fit's residuals per equation (N s, N m s).
+    """
+
+    theta: np.ndarray
+    theta_std: np.ndarray
+    cart_coulomb: float
+    names: list
+    windows: int
+    residual_rms: np.ndarray
+
+
+def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window: int = 20,
+                    stride: int = 4, prior_relative_std: float = 0.3,
+                    coulomb_prior_std: float = 2.0) -> IdentificationResult:
+    """Estimate the lumped parameters from sampled states and the held forces.
+
+    Parameters
+    ----------
+    states : ndarray, shape (m+1, 2(N+1))
+        Measured (or estimated) states at the sample times k dt, k = 0..m.
+    forces : ndarray, shape (m,)
+        Force held on the cart over each interval [k dt, (k+1) dt) (N).
+    dt : float
+        Sample period (s).
+    prior : PendulumParams
+        The nominal model: the prior mean, N and g.
+    window : int
+        Samples per window (the equations hold over any window; short ones keep
+        the trapezoidal quadrature accurate, long ones average the noise).
+    stride : int
+        Samples between the starts of consecutive windows.
+    prior_relative_std : float
+        Prior standard deviation of each lumped parameter relative to its
+        nominal value (for a zero nominal value, relative to the largest
+        damping).
+    coulomb_prior_std : float
+        Prior standard deviation of the cart's Coulomb friction (N), mean zero.
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    ValueError
+        For inconsistent shapes, non-finite data, or too few samples for one window.
+    """
+    states = np.asarray(states, float)
+    forces = np.asarray(forces, float).reshape(-1)
+    n = prior.n_links
+    nq = n + 1
+    if states.ndim != 2 or states.shape[1] != 2 * nq:
+        raise ValueError(f"states must have shape (m+1, {2 * nq}), got {states.shape}")
+    m = forces.shape[0]
+    if states.shape[0] != m + 1:
+        raise ValueError(f"states must have one more sample than forces, got {states.shape[0]} and {m}")
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(forces))):
+        raise ValueError("states and forces must be finite")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+    window, stride = int(window), int(stride)
+    if window < 2 or stride < 1:
+        raise ValueError(f"window must be >= 2 and stride >= 1, got {window} and {stride}")
+    if m < window:
+        raise ValueError(f"{m} intervals are fewer than one window of {window}")
+
+    reg = _regressor(n, float(prior.gravity))
+    yp, yf = reg(states)
+    nt = len(reg.names)
+    sgn = np.sign(states[:, nq])
+    # Modulating function phi = sin^2(pi s / T) on each window: it vanishes at both ends, so
+    # int phi dp/dt = -int phi' p, and the noisy momentum is averaged over the window.
+    if window % 2:
+        raise ValueError(f"window must be an even number of samples (Simpson's rule), got {window}")
+    span = window * dt
+    s = np.arange(window + 1) * dt
+    # Simpson's rule: the trapezoidal rule's O((pi dt / T)^2) error would bias theta by ~1%.
+    simpson = np.ones(window + 1)
+    simpson[1:-1:2], simpson[2:-1:2] = 4.0, 2.0
+    simpson *= dt / 3
+    phi = simpson * np.sin(np.pi * s / span) ** 2
+    phi_dot = simpson * (np.pi / span) * np.sin(2 * np.pi * s / span)
+    # Exact integral of phi over each interval, for the held force.
+    cum = s / 2 - span / (4 * np.pi) * np.sin(2 * np.pi * s / span)
+    phi_interval = np.diff(cum)
+    starts = np.arange(0, m - window + 1, stride)
+    A = np.zeros((starts.size, nq, nt + 1))
+    rhs = np.zeros((starts.size, nq))
+    for r, a in enumerate(starts):
+        sl = slice(a, a + window + 1)
+        A[r, :, :nt] = -(np.einsum("k,kij->ij", phi_dot, yp[sl]) + np.einsum("k,kij->ij", phi, yf[sl]))
+        A[r, 0, nt] = np.dot(phi, sgn[sl])
+        rhs[r, 0] = np.dot(phi_interval, forces[a:a + window])
+
+    theta0 = lumped_parameters(prior)
+    scale = np.abs(theta0)
+    damping_idx = [i for i, name in enumerate(reg.names) if name.startswith("c")]
+    floor = max(np.max(scale[damping_idx]), 1e-3)
+    scale[damping_idx] = np.maximum(scale[damping_idx], floor)
+    prior_mean = np.append(theta0, 0.0)
+    prior_std = np.append(prior_relative_std * scale, coulomb_prior_std)
+
+    def solve(row_std):
+        W = A / row_std[None, :, None]
+        r = rhs / row_std[None, :]
+        H = np.einsum("kri,krj->ij", W, W) + np.diag(1.0 / prior_std ** 2)
+        g = np.einsum("kri,kr->i", W, r) + prior_mean / prior_std ** 2
+        est = np.linalg.solve(H, g)
+        res = rhs - np.einsum("kri,i->kr", A, est)
+        return est, H, res
+
+    # Rows have different units (N s, N m s); weight each by its own residual scatter.
+    est, _, res = solve(np.ones(nq))
+    row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
+    est, H, res = solve(row_std)
+    row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
+    std = np.sqrt(np.diag(np.linalg.inv(H)))
+    return IdentificationResult(theta=est[:nt], theta_std=std[:nt], cart_coulomb=float(est[nt]),
+                                names=list(reg.names), windows=int(starts.size),
+                                residual_rms=row_std)

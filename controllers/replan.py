@@ -1,0 +1,211 @@
+"""Re-planning the rest of a swing-up from a measured state for an identified model.
+
+The same minimum-effort problem as :mod:`controllers.direct`, min int 0.5 u^2 dt,
+but from an arbitrary state x0 to the upright over a horizon T, with the model's
+lumped parameters theta (:func:`dip_env.model.lumped_parameters`) as NLP
+parameters, so one NLP, built once per mesh, serves every identified model.
+The force is bounded by the actuator limit and the cart by a margin inside the
+track, which the unconstrained optimum need not respect once the model changes.
+Hermite-Simpson collocation, solved by IPOPT with exact CasADi derivatives and
+warm-started from the remainder of the current reference.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
+
+from ._bvp import SolverDidNotConverge
+from .trajectory import Trajectory
+
+__all__ = ["ReplanProblem", "replan", "shifted_guess"]
+
+
+class ReplanProblem:
+    """Hermite-Simpson NLP from a free start state, for parametric lumped dynamics.
+
+    Parameters
+    ----------
+    n_links : int
+        N.
+    gravity : float
+        g (m/s^2).
+    n_intervals : int
+        K, collocation intervals over the horizon.
+    """
+
+    def __init__(self, n_links: int, gravity: float, n_intervals: int):
+        if int(n_intervals) != n_intervals or n_intervals < 2:
+            raise ValueError(f"n_intervals must be an integer >= 2, got {n_intervals!r}")
+        self.n_links = n = int(n_links)
+        self.n_intervals = K = int(n_intervals)
+        nq = n + 1
+        self.n_state = nx = 2 * nq
+        self.n_theta = nt = len(lumped_parameter_names(n))
+
+        xs = ca.SX.sym("x", nx)
+        us = ca.SX.sym("u")
+        ths = ca.SX.sym("theta", nt)
+        D, b, h = lumped_terms(ths, xs[:nq], xs[nq:], float(gravity), n)
+        tau = ca.vertcat(us, ca.SX.zeros(n))
+        f = ca.Function("f_lumped", [xs, us, ths], [ca.vertcat(xs[nq:], ca.solve(D, tau - b - h))])
+
+        T = ca.MX.sym("T")
+        x0 = ca.MX.sym("x0", nx)
+        theta = ca.MX.sym("theta", nt)
+        X = ca.MX.sym("X", nx, K + 1)
+        U = ca.MX.sym("U", 1, K + 1)
+        Xm = ca.MX.sym("Xm", nx, K)
+        Um = ca.MX.sym("Um", 1, K)
+        hstep = T / K
+        F = f.map(K + 1)(X, U, ca.repmat(theta, 1, K + 1))
+        Fm = f.map(K)(Xm, Um, ca.repmat(theta, 1, K))
+        mid = Xm - (0.5 * (X[:, :-1] + X[:, 1:]) + hstep / 8 * (F[:, :-1] - F[:, 1:]))
+        simpson = X[:, 1:] - X[:, :-1] - hstep / 6 * (F[:, :-1] + 4 * Fm + F[:, 1:])
+        cost = hstep / 6 * ca.sum2(0.5 * U[:, :-1] ** 2 + 2 * Um ** 2 + 0.5 * U[:, 1:] ** 2)
+        w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(Xm), ca.vec(Um))
+        g = ca.vertcat(X[:, 0] - x0, ca.vec(simpson), ca.vec(mid))
+        self._sizes = (nx * (K + 1), K + 1, nx * K, K)
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-8, "ipopt.max_iter": 200,
+                "ipopt.warm_start_init_point": "yes"}
+        self._solver = ca.nlpsol("replan", "ipopt",
+                                 {"x": w, "p": ca.vertcat(T, x0, theta), "f": cost, "g": g}, opts)
+
+    def _pack(self, X, U, Xm, Um):
+        return np.concatenate([X.T.ravel(), U, Xm.T.ravel(), Um])
+
+    def _unpack(self, w):
+        nx, K = self.n_state, self.n_intervals
+        a, b, c, _ = self._sizes
+        return (w[:a].reshape(K + 1, nx).T, w[a:a + b], w[a + b:a + b + c].reshape(K, nx).T,
+                w[a + b + c:])
+
+    def solve(self, x0, horizon: float, params: PendulumParams, guess, *, cart_limit: float,
+              force_limit: float) -> Trajectory:
+        """Minimum-effort transfer from ``x0`` to the upright in ``horizon`` seconds.
+
+        Parameters
+        ----------
+        x0 : ndarray, shape (2(N+1),)
+            Start state; angles unwrapped to the branch of the guess.
+        horizon : float
+            T (s).
+        params : PendulumParams
+            The model (only its lumped parameters enter).
+        guess : callable
+            ``guess(t) -> (x of shape (k, 2(N+1)), u of shape (k,))`` on [0, T].
+        cart_limit : float
+            |x| bound on the cart over the plan (m).
+        force_limit : float
+            |u| bound (N).
+
+        Returns
+        -------
+        Trajectory
+            ``method="replan"`` on [0, T], its ``params`` = ``params``.
+
+        Raises
+        ------
+        SolverDidNotConverge
+            If IPOPT does not report success.
+        """
+        if params.n_links != self.n_links:
+            raise ValueError(f"the problem is built for {self.n_links} links, params have {params.n_links}")
+        nx, K = self.n_state, self.n_intervals
+        x0 = np.asarray(x0, float)
+        if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be a finite state of shape ({nx},), got {x0!r}")
+        T = float(horizon)
+        if not (np.isfinite(T) and T > 0):
+            raise ValueError(f"horizon must be positive, got {horizon}")
+        t_nodes = np.linspace(0.0, T, K + 1)
+        t_mid = 0.5 * (t_nodes[:-1] + t_nodes[1:])
+        Xg, Ug = guess(t_nodes)
+        Xmg, Umg = guess(t_mid)
+        w0 = self._pack(Xg.T, Ug, Xmg.T, Umg)
+        lbw = np.full(w0.size, -np.inf)
+        ubw = np.full(w0.size, np.inf)
+        a, b, c, d = self._sizes
+        cart_rows = np.arange(0, a, nx)
+        cart_mid_rows = a + b + np.arange(0, c, nx)
+        for rows in (cart_rows, cart_mid_rows):
+            lbw[rows], ubw[rows] = -cart_limit, cart_limit
+        lbw[a:a + b] = lbw[a + b + c:] = -force_limit
+        ubw[a:a + b] = ubw[a + b + c:] = force_limit
+        end = np.zeros(nx)
+        end[1:self.n_links + 1] = np.pi
+        lbw[K * nx:(K + 1) * nx] = ubw[K * nx:(K + 1) * nx] = end
+        theta = lumped_parameters(params)
+        start = time.perf_counter()
+        sol = self._solver(x0=np.clip(w0, lbw, ubw), p=np.concatenate([[T], x0, theta]),
+                           lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
+        stats = self._solver.stats()
+        seconds = time.perf_counter() - start
+        wopt = np.asarray(sol["x"]).ravel()
+        viol = float(np.max(np.abs(np.asarray(sol["g"]).ravel())))
+        if not stats["success"]:
+            raise SolverDidNotConverge("replan", T, viol, K + 1, stats["return_status"])
+        X, U, Xm, Um = self._unpack(wopt)
+        t_all = np.empty(2 * K + 1)
+        t_all[0::2], t_all[1::2] = t_nodes, t_mid
+        x_all = np.empty((nx, 2 * K + 1))
+        x_all[:, 0::2], x_all[:, 1::2] = X, Xm
+        u_all = np.empty(2 * K + 1)
+        u_all[0::2], u_all[1::2] = U, Um
+        return Trajectory(t=t_all, x=x_all.T, u=u_all, params=params, tf=T, cost=float(sol["f"]),
+                          max_residual=viol, method="replan",
+                          settings={"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
+                                    "ipopt_status": stats["return_status"], "solve_seconds": seconds,
+                                    "cart_limit": cart_limit})
+
+
+@lru_cache(maxsize=8)
+def _problem(n_links: int, gravity: float, n_intervals: int) -> ReplanProblem:
+    return ReplanProblem(n_links, gravity, n_intervals)
+
+
+def shifted_guess(trajectory: Trajectory, t_start: float):
+    """The remainder of ``trajectory`` after ``t_start`` as a guess on [0, t_f - t_start]."""
+    def guess(t):
+        tt = np.asarray(t, float) + t_start
+        return trajectory.state(tt), trajectory.control(tt)
+    return guess
+
+
+def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: int | None = None,
+           cart_limit: float | None = None, force_limit: float | None = None) -> Trajectory:
+    """Re-plan the swing-up's remainder (cached NLP per N, g and mesh).
+
+    Parameters
+    ----------
+    x0 : ndarray, shape (2(N+1),)
+        Start state.
+    horizon : float
+        Time left to reach the upright (s).
+    params : PendulumParams
+        Model to plan for, e.g. ``params_from_lumped(identified, nominal)``.
+    guess : callable
+        See :meth:`ReplanProblem.solve`; :func:`shifted_guess` gives one.
+    n_intervals : int, optional
+        Default: one interval per 10 ms of horizon, at least 20.
+    cart_limit : float, optional
+        Default 90% of ``params.track_half_length``.
+    force_limit : float, optional
+        Default ``params.force_limit``.
+
+    Returns
+    -------
+    Trajectory
+    """
+    K = int(n_intervals) if n_intervals is not None else max(20, int(round(horizon / 0.01)))
+    cart = 0.9 * params.track_half_length if cart_limit is None else float(cart_limit)
+    force = params.force_limit if force_limit is None else float(force_limit)
+    return _problem(params.n_links, float(params.gravity), K).solve(
+        x0, horizon, params, guess, cart_limit=cart, force_limit=force)
+

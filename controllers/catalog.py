@@ -6,12 +6,15 @@ name                   what it is
 tvlqr                  TVLQR on the optimal (indirect) trajectory, full state, tuned weights
 tvlqr-initial          the same with the first, hand-picked weights
 tvlqr-kf               the same, reading only the encoders; rates from a Kalman filter
+tvlqr-adaptive         tvlqr for 0.5 s, then identification of the model from that swing and
+                       a re-planned optimal remainder for it, tracked by a new TVLQR
 feedforward            the optimal feedforward u*(t) alone, open loop
 tvlqr-inversion        TVLQR on the inversion-based trajectory (the paper's baseline)
 rl                     the committed Stable-Baselines3 policy (needs the ``rl`` extra)
 =====================  ============================================================
 
-Every controller keeps the nominal model; only the environment is perturbed.
+Every controller starts from the nominal model; only the environment is perturbed.
+``tvlqr-adaptive`` alone learns from what it measures during the episode.
 References are solved once per process and swing-up time, and cached.
 """
 
@@ -23,7 +26,13 @@ from dip_env.model import PendulumParams
 
 __all__ = ["CONTROLLER_NAMES", "make_controller", "reference_trajectory"]
 
-CONTROLLER_NAMES = ("tvlqr", "tvlqr-initial", "tvlqr-kf", "feedforward", "tvlqr-inversion", "rl")
+CONTROLLER_NAMES = ("tvlqr", "tvlqr-initial", "tvlqr-kf", "tvlqr-adaptive", "feedforward",
+                    "tvlqr-inversion", "rl")
+
+#: When ``tvlqr-adaptive`` identifies the model and how long it allows for the computation (s);
+#: chosen on tuning trials (run seed 1000) of ``hard`` and of ``hard`` with +-20% parameters.
+ADAPTIVE_IDENTIFY_AT = 0.5
+ADAPTIVE_LEAD = 0.15
 
 
 @lru_cache(maxsize=16)
@@ -80,6 +89,11 @@ def make_controller(name: str, scenario: dict):
     design = _tvlqr_design(kind, tf, float(dt), name == "tvlqr-initial")
     if name == "feedforward":
         return TVLQRController(trajectory, design=design, feedback=False)
+    if name == "tvlqr-adaptive":
+        from .adaptive import ReplanningTVLQRController
+
+        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
+                                         identify_at=ADAPTIVE_IDENTIFY_AT, lead=ADAPTIVE_LEAD)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from .estimator import PositionKalmanEstimator

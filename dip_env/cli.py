@@ -67,7 +67,8 @@ def _add_track_parser(sub):
     p.add_argument("--scenario", default="nominal",
                    help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
     p.add_argument("--controller", default="tvlqr",
-                   help="tvlqr (default), tvlqr-kf, feedforward, tvlqr-inversion or rl")
+                   help="tvlqr (default), tvlqr-adaptive, tvlqr-kf, tvlqr-initial, feedforward, "
+                        "tvlqr-inversion or rl")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--video", metavar="MP4", help="write a video of the episode")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")

@@ -1,0 +1,186 @@
+"""TVLQR that identifies the pendulum during the swing and re-plans the rest for it.
+
+TVLQR around a trajectory that is optimal for the nominal model stops working
+when the real pendulum differs by about 10% (the robustness sweep): the
+reference is then not a solution of the real dynamics, and the feedback spends
+the track and the force on pulling the pendulum onto it. This controller
+
+1. tracks the nominal reference with TVLQR up to ``identify_at``, recording
+   the states it sees and the forces it applied;
+2. estimates the lumped parameters from that record
+   (:func:`controllers.identification.identify_lumped`, a MAP estimate with the
+   nominal model as the prior);
+3. predicts, with the identified model and the running controller, the state at
+   ``switch_at`` = ``identify_at`` + ``lead``; ``lead`` is the time the
+   computation may take on a real rig (the prediction is what makes that honest);
+4. re-plans the minimum-effort remainder from that state to the upright at t_f
+   for the identified model (:func:`controllers.replan.replan`, cart kept inside
+   90% of the track, force within the actuator limit), designs a new TVLQR
+   along it with the identified model, and switches to it at ``switch_at``;
+   the balance LQR after t_f is the identified model's too.
+
+If the estimate has no physical realisation or the re-plan does not converge,
+the controller keeps the nominal TVLQR and records why in ``last_event``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dip_env.model import ChainDynamics, params_from_lumped
+
+from ._bvp import SolverDidNotConverge
+from .identification import identify_lumped
+from .lqr import wrap_angle_error
+from .replan import replan, shifted_guess
+from .tvlqr import TVLQRController, design_tvlqr, state_from_observation
+
+__all__ = ["ReplanningTVLQRController"]
+
+
+class ReplanningTVLQRController:
+    """Nominal TVLQR, then identification and a re-planned TVLQR for the identified model.
+
+    Parameters
+    ----------
+    trajectory : controllers.trajectory.Trajectory
+        The nominal optimal swing-up.
+    design : controllers.tvlqr.TVLQRResult
+        TVLQR along it (its dt is the control period).
+    delay_steps : int
+        Known actuation delay in control periods.
+    identify_at : float
+        Time (s) at which the swing so far is used to identify the model.
+    lead : float
+        Time (s) between identification and the switch to the new plan.
+    Q, R : optional
+        Weights of the new TVLQR (default: those of ``design``).
+    identification : dict, optional
+        Keyword arguments of :func:`controllers.identification.identify_lumped`.
+
+    Attributes
+    ----------
+    last_event : str
+        What happened at the last re-plan ("replanned", or why not).
+    plan : controllers.trajectory.Trajectory or None
+        The re-planned remainder of the current episode.
+    identified : controllers.identification.IdentificationResult or None
+    """
+
+    def __init__(self, trajectory, design, *, delay_steps: int = 0, identify_at: float = 0.8,
+                 lead: float = 0.1, Q=None, R=None, identification: dict | None = None):
+        self.nominal = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
+        self.trajectory = trajectory
+        self.params = trajectory.params
+        self.dt = design.dt
+        self.delay_steps = int(delay_steps)
+        k_id = int(round(identify_at / self.dt))
+        k_switch = int(round((identify_at + lead) / self.dt))
+        steps = design.steps
+        if not (0 < k_id <= k_switch < steps - 10):
+            raise ValueError(f"need 0 < identify_at <= identify_at + lead < t_f - 10 dt, got "
+                             f"identify_at={identify_at}, lead={lead}, t_f={trajectory.tf}")
+        self.k_identify, self.k_switch = k_id, k_switch
+        self.Q = design.Q if Q is None else Q
+        self.R = design.R if R is None else R
+        self.identification = dict(identification or {})
+        self.reset()
+
+    def reset(self):
+        """Start a new episode on the nominal plan."""
+        self.nominal.reset()
+        self._active = self.nominal
+        self._offset = 0
+        self._pending = None
+        self._states, self._commands = [], []
+        self.last_event = "nominal"
+        self.plan = None
+        self.identified = None
+
+    def _applied_forces(self, count):
+        """Forces held over the first ``count`` intervals: the commands, delayed."""
+        cmds = np.asarray(self._commands[:max(0, count - self.delay_steps)], float)
+        return np.concatenate([np.zeros(min(count, self.delay_steps)), cmds])[:count]
+
+    def _identify(self, states, forces):
+        """The identified model (PendulumParams), or None with ``last_event`` saying why."""
+        try:
+            self.identified = identify_lumped(states, forces, self.dt, self.params,
+                                              **self.identification)
+            return params_from_lumped(self.identified.theta, self.params)
+        except ValueError as exc:
+            self.last_event = f"identification rejected: {exc}"
+            return None
+
+    def _predict(self, dynamics, x, k_from, k_to):
+        """State at step k_to from x at k_from under the nominal TVLQR, for the given model."""
+        shadow = TVLQRController(self.trajectory, design=self.nominal.design,
+                                 delay_steps=self.delay_steps)
+        shadow._in_flight = list(self.nominal._in_flight)
+        pending = list(self._applied_forces(k_from + self.delay_steps)[k_from:])
+        h = self.dt / 5
+        for k in range(k_from, k_to):
+            obs = _observation(x, self.params.n_links)
+            u_cmd = shadow.act(k * self.dt, obs)
+            pending.append(u_cmd)
+            u = pending.pop(0)
+            for _ in range(5):
+                k1 = dynamics.f(x, u)
+                k2 = dynamics.f(x + 0.5 * h * k1, u)
+                k3 = dynamics.f(x + 0.5 * h * k2, u)
+                k4 = dynamics.f(x + h * k3, u)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x, pending
+
+    def _replan(self):
+        k_id, k_sw = self.k_identify, self.k_switch
+        states = np.array(self._states[:k_id + 1])
+        model = self._identify(states, self._applied_forces(k_id))
+        if model is None:
+            return
+        dynamics = ChainDynamics(model)
+        x_ref = self.trajectory.state(k_id * self.dt)
+        x = x_ref + wrap_angle_error(states[-1] - x_ref, self.params.n_dof)
+        x_switch, _ = self._predict(dynamics, x, k_id, k_sw)
+        horizon = self.trajectory.tf - k_sw * self.dt
+        try:
+            plan = replan(x_switch, horizon, model, shifted_guess(self.trajectory, k_sw * self.dt))
+        except SolverDidNotConverge as exc:
+            self.last_event = f"re-plan did not converge: {exc}"
+            return
+        design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
+        self._pending = TVLQRController(plan, design=design, delay_steps=self.delay_steps)
+        self.plan = plan
+        self.last_event = "replanned"
+
+    def act(self, t, observation) -> float:
+        """Cart force (N) to apply now.
+
+        Parameters
+        ----------
+        t : float
+            Time since reset (s).
+        observation : ndarray, shape (3N+2,)
+        """
+        k = int(round(float(t) / self.dt))
+        if k < self.k_identify:
+            self._states.append(state_from_observation(observation, self.params.n_links))
+        elif k == self.k_identify:
+            self._states.append(state_from_observation(observation, self.params.n_links))
+            self._replan()
+        if k == self.k_switch and self._pending is not None:
+            follower = self._pending
+            # The commands still in flight, as deviations from the new plan's feedforward.
+            in_flight = self._commands[len(self._commands) - self.delay_steps:]
+            follower._in_flight = [u - follower.design.u_ref[j] for j, u in enumerate(in_flight)]
+            self._active, self._offset = follower, self.k_switch
+        u = self._active.act((k - self._offset) * self.dt, observation)
+        self._commands.append(u)
+        return u
+
+
+def _observation(x, n_links):
+    """The environment's observation vector of a paper state (for the prediction)."""
+    n = n_links
+    th = x[1:1 + n]
+    return np.concatenate(([x[0]], np.sin(th), np.cos(th), x[1 + n:]))

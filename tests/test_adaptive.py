@@ -1,0 +1,129 @@
+"""Lumped parameters, their identification, re-planning, and the adaptive TVLQR."""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from controllers.adaptive import ReplanningTVLQRController
+from controllers.catalog import _tvlqr_design, make_controller, reference_trajectory
+from controllers.identification import identify_lumped
+from controllers.replan import replan, shifted_guess
+from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
+from dip_env.robustness import load_scenario, run_trial, validate_scenario
+
+NOMINAL = PendulumParams()
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return load_scenario("nominal")
+
+
+@pytest.fixture(scope="module")
+def optimal(nominal):
+    return reference_trajectory("optimal", nominal["tf"])
+
+
+def test_lumped_parameters_determine_the_dynamics():
+    # Another split of mass along the links with the same lumped set moves identically.
+    true = NOMINAL.scaled(m1=1.1, m2=0.9, a1=1.05, a2=0.95, I2=1.1, l1=1.05)
+    rebuilt = params_from_lumped(lumped_parameters(true), NOMINAL)
+    assert rebuilt.com_distances == NOMINAL.com_distances
+    assert np.allclose(lumped_parameters(rebuilt), lumped_parameters(true), rtol=1e-12)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-3, 3, (6, 20))
+    u = rng.uniform(-50, 50, 20)
+    assert np.allclose(ChainDynamics(rebuilt).f(x, u), ChainDynamics(true).f(x, u), rtol=1e-10, atol=1e-10)
+    three = PendulumParams(link_masses=(1.0, 0.5, 0.3), com_distances=(0.2, 0.2, 0.1),
+                           joint_distances=(0.3, 0.25), inertias=(0.01, 0.02, 0.005),
+                           joint_damping=(0.0, 0.0, 0.0))
+    assert np.allclose(lumped_parameters(params_from_lumped(lumped_parameters(three), three)),
+                       lumped_parameters(three), rtol=1e-12)
+
+
+def test_unphysical_lumped_parameters_are_rejected():
+    theta = lumped_parameters(NOMINAL)
+    theta[4] = 0.5 * theta[4]  # J2 below m2 a2^2 for the template's a2: I2 < 0
+    with pytest.raises(ValueError, match="I2"):
+        params_from_lumped(theta, NOMINAL)
+    with pytest.raises(ValueError, match="9 finite lumped parameters"):
+        params_from_lumped(theta[:-1], NOMINAL)
+
+
+def _swing_record(nominal, scales, seconds):
+    """True states and applied forces of the nominal TVLQR on a perturbed, noise-free env."""
+    sc = validate_scenario({**nominal, "name": "perturbed", "param_scales": scales, "start_noise": 0.0})
+    record = []
+    run_trial(make_controller("tvlqr", sc), sc, seed=0, trial=0, record=record)
+    k = int(round(seconds / sc["control_period"]))
+    states = np.array([np.zeros(6)] + [x for _, x, _ in record[:k]])
+    forces = np.array([u for _, _, u in record[:k]])
+    return states, forces, sc["control_period"]
+
+
+def test_identification_recovers_the_lumped_parameters_from_half_a_second(nominal):
+    scales = {"m2": 1.1, "l1": 0.92, "I1": 1.08, "M": 0.95}
+    states, forces, dt = _swing_record(nominal, scales, 0.5)
+    true = lumped_parameters(NOMINAL.scaled(**scales))
+    inertial = slice(0, 6)  # masses, moments, inertias, coupling; the dampings are tiny
+    free = identify_lumped(states, forces, dt, NOMINAL, prior_relative_std=10.0)
+    err_free = np.abs(free.theta - true)[inertial] / true[inertial]
+    print("relative error, weak prior:", err_free)
+    assert err_free.max() < 2e-3
+    assert abs(free.cart_coulomb) < 1e-2  # the env has no cart friction here
+    default = identify_lumped(states, forces, dt, NOMINAL)
+    err_default = np.abs(default.theta - true)[inertial] / true[inertial]
+    nominal_err = np.abs(lumped_parameters(NOMINAL) - true)[inertial] / true[inertial]
+    print("relative error, default prior:", err_default, "nominal:", nominal_err)
+    assert err_default.max() < 0.02 < nominal_err.max()
+
+
+def test_identification_rejects_bad_records():
+    states = np.zeros((30, 6))
+    with pytest.raises(ValueError, match="one more sample"):
+        identify_lumped(states, np.zeros(30), 0.005, NOMINAL)
+    with pytest.raises(ValueError, match="fewer than one window"):
+        identify_lumped(states[:11], np.zeros(10), 0.005, NOMINAL)
+    bad = np.zeros(29)
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        identify_lumped(states, bad, 0.005, NOMINAL)
+    with pytest.raises(ValueError, match="shape"):
+        identify_lumped(np.zeros((30, 4)), np.zeros(29), 0.005, NOMINAL)
+
+
+def test_replan_from_the_reference_reproduces_its_remainder(optimal):
+    # Principle of optimality: the tail of an optimal trajectory is optimal from where it starts.
+    t0 = 0.5
+    plan = replan(optimal.state(t0), optimal.tf - t0, optimal.params, shifted_guess(optimal, t0))
+    tail_cost = quad(lambda t: 0.5 * optimal.control(t) ** 2, t0, optimal.tf, limit=200)[0]
+    t = np.linspace(0.0, plan.tf, 300)
+    print("re-plan cost", plan.cost, "tail", tail_cost)
+    assert abs(plan.cost - tail_cost) < 1e-4 * tail_cost
+    assert np.abs(plan.state(t) - optimal.state(t + t0)).max() < 2e-3
+    assert np.allclose(plan.state(plan.tf), [0, np.pi, np.pi, 0, 0, 0], atol=1e-8)
+
+
+@pytest.mark.parametrize("scales", [{"m2": 1.15}, {"I2": 0.85}])
+def test_adaptive_tvlqr_swings_up_where_nominal_tvlqr_fails(nominal, scales):
+    sc = validate_scenario({**nominal, "name": "perturbed", "param_scales": scales})
+    assert not run_trial(make_controller("tvlqr", sc), sc, seed=0, trial=0).success
+    adaptive = make_controller("tvlqr-adaptive", sc)
+    result = run_trial(adaptive, sc, seed=0, trial=0)
+    assert adaptive.last_event == "replanned"
+    assert result.success and result.final_angle_error < 0.01
+
+
+def test_adaptive_tvlqr_is_deterministic_and_resets(nominal):
+    sc = validate_scenario({**load_scenario("hard"), "name": "hard"})
+    controller = make_controller("tvlqr-adaptive", sc)
+    first = run_trial(controller, sc, seed=0, trial=1)
+    plan_cost = controller.plan.cost
+    second = run_trial(controller, sc, seed=0, trial=1)
+    assert first == second and controller.plan.cost == plan_cost
+
+
+def test_adaptive_settings_are_checked(optimal, nominal):
+    design = _tvlqr_design("optimal", optimal.tf, nominal["control_period"])
+    with pytest.raises(ValueError, match="identify_at"):
+        ReplanningTVLQRController(optimal, design, identify_at=2.15, lead=0.1)

@@ -25,6 +25,8 @@ the controller keeps the nominal TVLQR and records why in ``last_event``.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from dip_env.model import ChainDynamics, params_from_lumped
@@ -33,9 +35,15 @@ from ._bvp import SolverDidNotConverge
 from .identification import identify_lumped
 from .lqr import wrap_angle_error
 from .replan import replan, shifted_guess
-from .tvlqr import TVLQRController, design_tvlqr, state_from_observation
+from .tvlqr import TVLQRController, design_tvlqr, observation_from_state, state_from_observation
 
-__all__ = ["ReplanningTVLQRController"]
+__all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
+
+#: Default time of the identification and the time allowed for the computation (s), chosen
+#: on tuning trials (run seed 1000) of ``hard`` and of ``hard`` with +-20% parameters:
+#: 100/100 and 100/100 at 0.5 s, 88-95/100 on the latter at 0.4 and 0.6 s.
+IDENTIFY_AT = 0.5
+LEAD = 0.15
 
 
 class ReplanningTVLQRController:
@@ -65,10 +73,14 @@ class ReplanningTVLQRController:
     plan : controllers.trajectory.Trajectory or None
         The re-planned remainder of the current episode.
     identified : controllers.identification.IdentificationResult or None
+    replan_seconds : float
+        Wall time (s) that identification, prediction, re-planning and the new
+        TVLQR design took in this episode (NaN before ``identify_at``); on a real
+        rig it must stay below ``lead``.
     """
 
-    def __init__(self, trajectory, design, *, delay_steps: int = 0, identify_at: float = 0.8,
-                 lead: float = 0.1, Q=None, R=None, identification: dict | None = None):
+    def __init__(self, trajectory, design, *, delay_steps: int = 0, identify_at: float = IDENTIFY_AT,
+                 lead: float = LEAD, Q=None, R=None, identification: dict | None = None):
         self.nominal = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
         self.trajectory = trajectory
         self.params = trajectory.params
@@ -96,6 +108,7 @@ class ReplanningTVLQRController:
         self.last_event = "nominal"
         self.plan = None
         self.identified = None
+        self.replan_seconds = float("nan")
 
     def _applied_forces(self, count):
         """Forces held over the first ``count`` intervals: the commands, delayed."""
@@ -120,7 +133,7 @@ class ReplanningTVLQRController:
         pending = list(self._applied_forces(k_from + self.delay_steps)[k_from:])
         h = self.dt / 5
         for k in range(k_from, k_to):
-            obs = _observation(x, self.params.n_links)
+            obs = observation_from_state(x, self.params.n_links)
             u_cmd = shadow.act(k * self.dt, obs)
             pending.append(u_cmd)
             u = pending.pop(0)
@@ -167,7 +180,9 @@ class ReplanningTVLQRController:
             self._states.append(state_from_observation(observation, self.params.n_links))
         elif k == self.k_identify:
             self._states.append(state_from_observation(observation, self.params.n_links))
+            start = time.perf_counter()
             self._replan()
+            self.replan_seconds = time.perf_counter() - start
         if k == self.k_switch and self._pending is not None:
             follower = self._pending
             # The commands still in flight, as deviations from the new plan's feedforward.
@@ -178,9 +193,3 @@ class ReplanningTVLQRController:
         self._commands.append(u)
         return u
 
-
-def _observation(x, n_links):
-    """The environment's observation vector of a paper state (for the prediction)."""
-    n = n_links
-    th = x[1:1 + n]
-    return np.concatenate(([x[0]], np.sin(th), np.cos(th), x[1 + n:]))

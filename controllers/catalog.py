@@ -29,11 +29,6 @@ __all__ = ["CONTROLLER_NAMES", "make_controller", "reference_trajectory"]
 CONTROLLER_NAMES = ("tvlqr", "tvlqr-initial", "tvlqr-kf", "tvlqr-adaptive", "feedforward",
                     "tvlqr-inversion", "rl")
 
-#: When ``tvlqr-adaptive`` identifies the model and how long it allows for the computation (s);
-#: chosen on tuning trials (run seed 1000) of ``hard`` and of ``hard`` with +-20% parameters.
-ADAPTIVE_IDENTIFY_AT = 0.5
-ADAPTIVE_LEAD = 0.15
-
 
 @lru_cache(maxsize=16)
 def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None):
@@ -92,8 +87,7 @@ def make_controller(name: str, scenario: dict):
     if name == "tvlqr-adaptive":
         from .adaptive import ReplanningTVLQRController
 
-        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
-                                         identify_at=ADAPTIVE_IDENTIFY_AT, lead=ADAPTIVE_LEAD)
+        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from .estimator import PositionKalmanEstimator

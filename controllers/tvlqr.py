@@ -30,6 +30,7 @@ from dip_env.model import ChainDynamics, PendulumParams
 from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr, wrap_angle_error
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "state_from_observation",
+           "observation_from_state",
            "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
 
 _SUBSTEPS = 10
@@ -94,6 +95,23 @@ def state_from_observation(observation, n_links: int = 2):
         raise ValueError(f"observation must have shape ({3 * n + 2},) for {n} links, got {obs.shape}")
     angles = np.arctan2(obs[1:1 + n], obs[1 + n:1 + 2 * n])
     return np.concatenate(([obs[0]], angles, obs[1 + 2 * n:]))
+
+
+def observation_from_state(x, n_links: int = 2):
+    """The ``DIPSwingUp`` observation of a paper state, the inverse of :func:`state_from_observation`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (2(N+1),)
+
+    Returns
+    -------
+    ndarray, shape (3N+2,)
+    """
+    x = np.asarray(x, float)
+    n = n_links
+    th = x[1:1 + n]
+    return np.concatenate(([x[0]], np.sin(th), np.cos(th), x[1 + n:]))
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,8 @@ import pytest
 
 from controllers.catalog import make_controller, reference_trajectory
 from controllers.estimator import PositionKalmanEstimator
-from controllers.tvlqr import TVLQRController, design_tvlqr, state_from_observation
+from controllers.tvlqr import (TVLQRController, design_tvlqr, observation_from_state,
+                               state_from_observation)
 from dip_env.robustness import load_scenario, run_trial, validate_scenario
 
 
@@ -77,6 +78,7 @@ def test_state_from_observation_roundtrip():
     x = np.array([0.3, 3.0, -2.0, 0.1, -0.2, 0.5])
     obs = np.concatenate(([x[0]], np.sin(x[1:3]), np.cos(x[1:3]), x[3:]))
     assert np.allclose(state_from_observation(obs), x)
+    assert np.array_equal(observation_from_state(x), obs)
     with pytest.raises(ValueError, match="shape"):
         state_from_observation(obs[:-1])
 

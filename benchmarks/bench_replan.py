@@ -1,0 +1,57 @@
+"""Does ``tvlqr-adaptive``'s mid-swing computation fit in the time it allows itself?
+
+The controller identifies the model at ``identify_at``, predicts the state at
+``identify_at + lead`` and switches to the re-planned TVLQR there. On a rig the
+identification, prediction, re-plan (IPOPT) and TVLQR design must finish within
+``lead``. This script runs seeded ``hard`` trials, collects that wall time per
+episode and prints its median, 90th percentile and maximum as fractions of the
+lead, beside the nominal solver pipeline (inversion guess + indirect solve of the
+full swing-up) timed in the same run.
+
+Run: ``python benchmarks/bench_replan.py [--trials 30]`` (one process, nothing else running).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from controllers.adaptive import LEAD
+from controllers.catalog import make_controller
+from controllers.swingup import solve
+from dip_env.robustness import load_scenario, run_trial
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=30)
+    args = parser.parse_args(argv)
+
+    scenario = load_scenario("hard")
+    controller = make_controller("tvlqr-adaptive", scenario)
+    run_trial(controller, scenario, 99, 0)  # warm-up: NLP build, imports
+
+    seconds, events = [], []
+    for i in range(args.trials):
+        run_trial(controller, scenario, 0, i)
+        seconds.append(controller.replan_seconds)
+        events.append(controller.last_event)
+    seconds = np.array(seconds)
+
+    start = time.perf_counter()
+    solve(2.2, starts=("inversion",))
+    pipeline = time.perf_counter() - start
+
+    replanned = sum(e == "replanned" for e in events)
+    print(f"hard, {args.trials} trials: {replanned} re-planned; lead allowed {LEAD:.3f} s")
+    for name, value in (("median", np.median(seconds)), ("90th percentile", np.percentile(seconds, 90)),
+                        ("max", seconds.max())):
+        print(f"  {name:16s} {value:.3f} s = {value / LEAD:.2f} x lead")
+    print(f"  nominal pipeline (full swing-up, inversion start) in the same run: {pipeline:.3f} s; "
+          f"median re-plan = {np.median(seconds) / pipeline:.2f} x that")
+
+
+if __name__ == "__main__":
+    main()

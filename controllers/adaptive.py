@@ -32,9 +32,9 @@ import numpy as np
 from dip_env.model import ChainDynamics, params_from_lumped
 
 from ._bvp import SolverDidNotConverge
-from .identification import identify_lumped
+from .identification import momentum_regressor, identify_lumped
 from .lqr import wrap_angle_error
-from .replan import replan, shifted_guess
+from .replan import replan, replan_problem, shifted_guess
 from .tvlqr import TVLQRController, design_tvlqr, observation_from_state, state_from_observation
 
 __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
@@ -96,6 +96,9 @@ class ReplanningTVLQRController:
         self.Q = design.Q if Q is None else Q
         self.R = design.R if R is None else R
         self.identification = dict(identification or {})
+        # Build the re-planning NLP and the regressor now, not in mid-swing.
+        replan_problem(self.params, trajectory.tf - k_switch * self.dt)
+        momentum_regressor(self.params.n_links, float(self.params.gravity))
         self.reset()
 
     def reset(self):

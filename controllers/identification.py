@@ -27,7 +27,7 @@ import numpy as np
 
 from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
 
-__all__ = ["MomentumRegressor", "IdentificationResult", "identify_lumped"]
+__all__ = ["MomentumRegressor", "momentum_regressor", "IdentificationResult", "identify_lumped"]
 
 
 class MomentumRegressor:
@@ -77,7 +77,8 @@ class MomentumRegressor:
 
 
 @lru_cache(maxsize=4)
-def _regressor(n_links: int, gravity: float) -> MomentumRegressor:
+def momentum_regressor(n_links: int, gravity: float) -> MomentumRegressor:
+    """The cached :class:`MomentumRegressor` for N links and g (m/s^2)."""
     return MomentumRegressor(n_links, gravity)
 
 
@@ -163,7 +164,7 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     if m < window:
         raise ValueError(f"{m} intervals are fewer than one window of {window}")
 
-    reg = _regressor(n, float(prior.gravity))
+    reg = momentum_regressor(n, float(prior.gravity))
     yp, yf = reg(states)
     nt = len(reg.names)
     sgn = np.sign(states[:, nq])

@@ -23,7 +23,7 @@ from dip_env.model import PendulumParams, lumped_parameter_names, lumped_paramet
 from ._bvp import SolverDidNotConverge
 from .trajectory import Trajectory
 
-__all__ = ["ReplanProblem", "replan", "shifted_guess"]
+__all__ = ["ReplanProblem", "replan", "replan_problem", "shifted_guess"]
 
 
 class ReplanProblem:
@@ -203,9 +203,16 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
     -------
     Trajectory
     """
-    K = int(n_intervals) if n_intervals is not None else max(20, int(round(horizon / 0.01)))
     cart = 0.9 * params.track_half_length if cart_limit is None else float(cart_limit)
     force = params.force_limit if force_limit is None else float(force_limit)
-    return _problem(params.n_links, float(params.gravity), K).solve(
+    return replan_problem(params, horizon, n_intervals).solve(
         x0, horizon, params, guess, cart_limit=cart, force_limit=force)
+
+
+def replan_problem(params: PendulumParams, horizon: float, n_intervals: int | None = None
+                   ) -> ReplanProblem:
+    """The cached NLP :func:`replan` uses for this N, g and horizon (s); building it takes ~0.2 s,
+    so a controller builds it before the episode."""
+    K = int(n_intervals) if n_intervals is not None else max(20, int(round(horizon / 0.01)))
+    return _problem(params.n_links, float(params.gravity), K)
 

@@ -116,12 +116,21 @@ def _run_track(args) -> int:
     if reference is not None:
         summary["J_reference"] = reference.cost
         summary["reference_method"] = reference.method
+    plan = getattr(controller, "plan", None)
+    if hasattr(controller, "last_event"):
+        summary["adaptive"] = {"event": controller.last_event,
+                               "replan_seconds": controller.replan_seconds,
+                               "switch_time": controller.k_switch * controller.dt,
+                               "J_replanned_remainder": plan.cost if plan is not None else None}
     print(f"{args.controller} on '{scenario['name']}' (seed {args.seed}): "
           f"{'SUCCESS' if result.success else 'FAILURE'}")
     print(f"  final angle error {result.final_angle_error:.2e} rad, "
           f"J of applied force {result.effort:.2f} N^2 s"
           + (f" (reference {reference.cost:.2f})" if reference is not None else "")
           + f", peak force {result.max_force:.1f} N")
+    if "adaptive" in summary:
+        a = summary["adaptive"]
+        print(f"  {a['event']} at {a['switch_time']:.2f} s (computed in {a['replan_seconds']:.3f} s)")
     if args.json:
         _write_json(args.json, summary)
     if args.plots and reference is not None:
@@ -131,7 +140,8 @@ def _run_track(args) -> int:
 
         out = Path(args.plots) / f"track_{scenario['name']}_{args.controller}.png"
         plot_tracking(record, reference, out,
-                      title=f"{args.controller} on {scenario['name']} (seed {args.seed})")
+                      title=f"{args.controller} on {scenario['name']} (seed {args.seed})",
+                      replan=(controller.k_switch * controller.dt, plan) if plan is not None else None)
         print(f"  plot: {out}")
     if args.video:
         from dip_env.video import write_mp4

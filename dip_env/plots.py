@@ -21,7 +21,7 @@ def _pyplot():
     return plt
 
 
-def plot_tracking(record, reference, path, *, title=""):
+def plot_tracking(record, reference, path, *, title="", replan=None):
     """Reference against the simulated closed loop: cart, angles, force.
 
     Parameters
@@ -31,6 +31,8 @@ def plot_tracking(record, reference, path, *, title=""):
     reference : controllers.trajectory.Trajectory
     path : str or Path
         PNG file to write.
+    replan : (float, Trajectory), optional
+        A re-planned remainder and the time (s) it starts, drawn dotted.
     """
     plt = _pyplot()
     t = np.array([r[0] for r in record])
@@ -49,6 +51,14 @@ def plot_tracking(record, reference, path, *, title=""):
     axes[1].set_ylabel("angle (rad)")
     axes[2].plot(tr, reference.control(tr), "k--", label="feedforward u*(t)")
     axes[2].step(t, u, where="post", label="applied force")
+    if replan is not None:
+        t0, plan = replan
+        tp = np.linspace(0.0, plan.tf, 300)
+        xp = plan.state(tp)
+        axes[0].plot(t0 + tp, xp[:, 0], "k:", label="re-planned")
+        for i in range(n):
+            axes[1].plot(t0 + tp, xp[:, 1 + i], ":", color=f"C{i}", lw=2)
+        axes[2].plot(t0 + tp, plan.control(tp), "k:", label="re-planned u(t)")
     axes[2].set_ylabel("force (N)")
     axes[2].set_xlabel("t (s)")
     for ax in axes:

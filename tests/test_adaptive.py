@@ -127,3 +127,19 @@ def test_adaptive_settings_are_checked(optimal, nominal):
     design = _tvlqr_design("optimal", optimal.tf, nominal["control_period"])
     with pytest.raises(ValueError, match="identify_at"):
         ReplanningTVLQRController(optimal, design, identify_at=2.15, lead=0.1)
+
+
+def test_track_cli_reports_the_replan(tmp_path, capsys):
+    import json
+
+    from dip_env.cli import main
+
+    out = tmp_path / "track.json"
+    assert main(["track", "--scenario", "hard", "--seed", "1", "--controller", "tvlqr-adaptive",
+                 "--json", str(out), "--plots", str(tmp_path)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["success"] and summary["adaptive"]["event"] == "replanned"
+    assert summary["adaptive"]["switch_time"] == pytest.approx(0.65)
+    assert summary["adaptive"]["J_replanned_remainder"] > 0
+    assert (tmp_path / "track_hard_tvlqr-adaptive.png").stat().st_size > 10_000
+    assert "replanned at 0.65 s" in capsys.readouterr().out

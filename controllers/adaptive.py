@@ -8,8 +8,8 @@ the track and the force on pulling the pendulum onto it. This controller
 1. tracks the nominal reference with TVLQR up to ``identify_at``, recording
    the states it sees and the forces it applied;
 2. estimates the lumped parameters from that record
-   (:func:`controllers.identification.identify_lumped`, a MAP estimate with the
-   nominal model as the prior);
+   (:func:`controllers.identification.identify_lumped`, with the nominal model
+   as the prior and the reference's states as instrumental variables);
 3. predicts, with the identified model and the running controller, the state at
    ``switch_at`` = ``identify_at`` + ``lead``; ``lead`` is the time the
    computation may take on a real rig (the prediction is what makes that honest);
@@ -120,9 +120,11 @@ class ReplanningTVLQRController:
 
     def _identify(self, states, forces):
         """The identified model (PendulumParams), or None with ``last_event`` saying why."""
+        # The reference the swing follows is a noise-free instrument for the noisy regressors.
+        reference = self.trajectory.state(np.arange(states.shape[0]) * self.dt)
         try:
             self.identified = identify_lumped(states, forces, self.dt, self.params,
-                                              **self.identification)
+                                              instruments=reference, **self.identification)
             return params_from_lumped(self.identified.theta, self.params)
         except ValueError as exc:
             self.last_event = f"identification rejected: {exc}"

@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import quad
 
 from controllers.adaptive import ReplanningTVLQRController
-from controllers.catalog import _tvlqr_design, make_controller, reference_trajectory
+from controllers.catalog import make_controller, reference_trajectory
 from controllers.identification import identify_lumped
 from controllers.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
@@ -78,6 +78,26 @@ def test_identification_recovers_the_lumped_parameters_from_half_a_second(nomina
     assert err_default.max() < 0.02 < nominal_err.max()
 
 
+def test_instruments_remove_the_bias_of_noisy_regressors(nominal, optimal):
+    scales = {"m2": 1.1, "l1": 0.92, "I1": 1.08, "M": 0.95}
+    states, forces, dt = _swing_record(nominal, scales, 0.5)
+    true = lumped_parameters(NOMINAL.scaled(**scales))[:6]
+    reference = optimal.state(np.arange(states.shape[0]) * dt)
+    noise_std = np.array([0.001, 0.002, 0.002, 0.05, 0.05, 0.05])
+    plain, instrumented = [], []
+    for seed in range(10):
+        noisy = states + noise_std * np.random.default_rng(seed).standard_normal(states.shape)
+        plain.append(identify_lumped(noisy, forces, dt, NOMINAL).theta[:6] / true - 1)
+        instrumented.append(identify_lumped(noisy, forces, dt, NOMINAL, instruments=reference).theta[:6]
+                            / true - 1)
+    plain_bias, iv_bias = np.mean(plain, axis=0), np.mean(instrumented, axis=0)
+    print("mean relative error, least squares:", plain_bias, "instrumental variables:", iv_bias)
+    assert plain_bias.max() < -0.1  # attenuated: every inertial parameter 10% or more too small
+    assert np.abs(iv_bias).max() < 0.03
+    with pytest.raises(ValueError, match="instruments"):
+        identify_lumped(states, forces, dt, NOMINAL, instruments=reference[:-1])
+
+
 def test_identification_rejects_bad_records():
     states = np.zeros((30, 6))
     with pytest.raises(ValueError, match="one more sample"):
@@ -124,9 +144,11 @@ def test_adaptive_tvlqr_is_deterministic_and_resets(nominal):
 
 
 def test_adaptive_settings_are_checked(optimal, nominal):
-    design = _tvlqr_design("optimal", optimal.tf, nominal["control_period"])
+    design = make_controller("tvlqr-adaptive", nominal).nominal.design
     with pytest.raises(ValueError, match="identify_at"):
         ReplanningTVLQRController(optimal, design, identify_at=2.15, lead=0.1)
+    with pytest.raises(ValueError, match="identify_at"):
+        ReplanningTVLQRController(optimal, design, identify_at=0.0)
 
 
 def test_track_cli_reports_the_replan(tmp_path, capsys):

@@ -5,8 +5,8 @@ The controller identifies the model at ``identify_at``, predicts the state at
 identification, prediction, re-plan (IPOPT) and TVLQR design must finish within
 ``lead``. This script runs seeded ``hard`` trials, collects that wall time per
 episode and prints its median, 90th percentile and maximum as fractions of the
-lead, beside the nominal solver pipeline (inversion guess + indirect solve of the
-full swing-up) timed in the same run.
+lead, beside the fast path of the nominal solver pipeline (inversion guess +
+indirect solve of the full swing-up; median of 3) timed in the same run.
 
 Run: ``python benchmarks/bench_replan.py [--trials 30]`` (one process, nothing else running).
 """
@@ -40,16 +40,19 @@ def main(argv=None):
         events.append(controller.last_event)
     seconds = np.array(seconds)
 
-    start = time.perf_counter()
-    solve(2.2, starts=("inversion",))
-    pipeline = time.perf_counter() - start
+    pipeline_runs = []
+    for _ in range(3):
+        start = time.perf_counter()
+        solve(scenario["tf"], starts=("inversion",), direct_seed=False)
+        pipeline_runs.append(time.perf_counter() - start)
+    pipeline = float(np.median(pipeline_runs))
 
     replanned = sum(e == "replanned" for e in events)
     print(f"hard, {args.trials} trials: {replanned} re-planned; lead allowed {LEAD:.3f} s")
     for name, value in (("median", np.median(seconds)), ("90th percentile", np.percentile(seconds, 90)),
                         ("max", seconds.max())):
         print(f"  {name:16s} {value:.3f} s = {value / LEAD:.2f} x lead")
-    print(f"  nominal pipeline (full swing-up, inversion start) in the same run: {pipeline:.3f} s; "
+    print(f"  solver fast path (full swing-up, inversion start) in the same run: {pipeline:.3f} s; "
           f"median re-plan = {np.median(seconds) / pipeline:.2f} x that")
 
 

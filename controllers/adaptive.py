@@ -17,7 +17,11 @@ the track and the force on pulling the pendulum onto it. This controller
    for the identified model (:func:`controllers.replan.replan`, cart kept inside
    90% of the track, force within the actuator limit), designs a new TVLQR
    along it with the identified model, and switches to it at ``switch_at``;
-   the balance LQR after t_f is the identified model's too.
+   the balance LQR after t_f is the identified model's too;
+5. from then on adds the identified Coulomb friction of the cart,
+   F_c tanh(x' / v_s), to the force (the model the plan uses has none); the
+   tanh with v_s = ``friction_smoothing`` keeps rate noise near x' = 0 from
+   chattering the compensation.
 
 If the estimate has no physical realisation or the re-plan does not converge,
 the controller keeps the nominal TVLQR and records why in ``last_event``.
@@ -65,6 +69,10 @@ class ReplanningTVLQRController:
         Weights of the new TVLQR (default: those of ``design``).
     identification : dict, optional
         Keyword arguments of :func:`controllers.identification.identify_lumped`.
+    friction_compensation : bool
+        Add the identified cart Coulomb friction after the switch (default True).
+    friction_smoothing : float
+        v_s (m/s) of the compensation F_c tanh(x' / v_s).
 
     Attributes
     ----------
@@ -80,7 +88,10 @@ class ReplanningTVLQRController:
     """
 
     def __init__(self, trajectory, design, *, delay_steps: int = 0, identify_at: float = IDENTIFY_AT,
-                 lead: float = LEAD, Q=None, R=None, identification: dict | None = None):
+                 lead: float = LEAD, Q=None, R=None, identification: dict | None = None,
+                 friction_compensation: bool = True, friction_smoothing: float = 0.05):
+        if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
+            raise ValueError(f"friction_smoothing must be a positive rate (m/s), got {friction_smoothing}")
         self.nominal = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
         self.trajectory = trajectory
         self.params = trajectory.params
@@ -96,6 +107,8 @@ class ReplanningTVLQRController:
         self.Q = design.Q if Q is None else Q
         self.R = design.R if R is None else R
         self.identification = dict(identification or {})
+        self.friction_compensation = bool(friction_compensation)
+        self.friction_smoothing = float(friction_smoothing)
         # Build the re-planning NLP and the regressor now, not in mid-swing.
         replan_problem(self.params, trajectory.tf - k_switch * self.dt)
         momentum_regressor(self.params.n_links, float(self.params.gravity))
@@ -195,6 +208,11 @@ class ReplanningTVLQRController:
             follower._in_flight = [u - follower.design.u_ref[j] for j, u in enumerate(in_flight)]
             self._active, self._offset = follower, self.k_switch
         u = self._active.act((k - self._offset) * self.dt, observation)
+        if self._active is not self.nominal and self.friction_compensation:
+            cart_rate = observation[1 + 2 * self.params.n_links]
+            friction = max(self.identified.cart_coulomb, 0.0) if self.identified is not None else 0.0
+            u = float(np.clip(u + friction * np.tanh(cart_rate / self.friction_smoothing),
+                              -self.nominal.force_limit, self.nominal.force_limit))
         self._commands.append(u)
         return u
 

@@ -134,6 +134,20 @@ def test_adaptive_tvlqr_swings_up_where_nominal_tvlqr_fails(nominal, scales):
     assert result.success and result.final_angle_error < 0.01
 
 
+def test_identified_cart_friction_is_compensated(nominal):
+    # 5 N of Coulomb friction on the cart: plain TVLQR and the adaptive one without the
+    # compensation end in a friction limit cycle beyond 0.1 rad; with it the balance holds.
+    sc = validate_scenario({**nominal, "name": "friction", "cart_friction": 5.0})
+    shipped = make_controller("tvlqr-adaptive", sc)
+    with_comp = run_trial(shipped, sc, seed=0, trial=0)
+    assert 3.0 < shipped.identified.cart_coulomb < 6.0
+    without = ReplanningTVLQRController(shipped.trajectory, shipped.nominal.design,
+                                        friction_compensation=False)
+    assert with_comp.success and not run_trial(without, sc, seed=0, trial=0).success
+    with pytest.raises(ValueError, match="friction_smoothing"):
+        ReplanningTVLQRController(shipped.trajectory, shipped.nominal.design, friction_smoothing=0.0)
+
+
 def test_adaptive_tvlqr_is_deterministic_and_resets(nominal):
     sc = validate_scenario({**load_scenario("hard"), "name": "hard"})
     controller = make_controller("tvlqr-adaptive", sc)

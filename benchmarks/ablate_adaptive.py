@@ -5,9 +5,11 @@ and of ``hard`` with +-20% parameters, it counts successes of
 
 * ``identified``: the controller as shipped, identification at ``identify_at``;
 * ``nominal``: the same re-plan and TVLQR redesign, but for the nominal model
-  (no identification): is re-planning from the measured state enough?
+  (only the cart friction is identified): is re-planning from the measured state enough?
 * ``true``: the same for the simulator's true parameters (an oracle no real
   controller has): the most identification could give;
+* ``no-friction``: as shipped but without the compensation of the identified
+  cart friction (also on ``hard`` with 3 N of cart friction);
 
 for several identification times, with the lead fixed at
 :data:`controllers.adaptive.LEAD`. Plain ``tvlqr`` on the same trials is the baseline.
@@ -36,11 +38,12 @@ class _Variant(ReplanningTVLQRController):
         self.model, self.scenario, self.trial = model, scenario, 0
 
     def _identify(self, states, forces):
+        identified = super()._identify(states, forces)  # also estimates the cart friction
         if self.model == "nominal":
             return self.params
         if self.model == "true":
             return self.params.scaled(**trial_scales(self.scenario, SEED, self.trial))
-        return super()._identify(states, forces)
+        return identified
 
 
 def _successes(scenario, model, identify_at, trials):
@@ -50,7 +53,8 @@ def _successes(scenario, model, identify_at, trials):
         shipped = make_controller("tvlqr-adaptive", scenario)
         controller = _Variant(shipped.trajectory, shipped.nominal.design,
                               delay_steps=shipped.delay_steps, identify_at=identify_at, lead=LEAD,
-                              model=model, scenario=scenario)
+                              model="identified" if model == "no-friction" else model,
+                              scenario=scenario, friction_compensation=model != "no-friction")
     count = 0
     for i in range(trials):
         controller.trial = i
@@ -67,8 +71,10 @@ def main(argv=None):
 
     hard = load_scenario("hard")
     wide = validate_scenario({**hard, "name": "hard, +-20%", "param_spread": 0.2})
-    jobs = [(sc, "tvlqr", None) for sc in (hard, wide)]
-    jobs += [(hard, model, 0.5) for model in ("identified", "nominal", "true")]
+    friction = validate_scenario({**hard, "name": "hard, 3 N", "cart_friction": 3.0})
+    jobs = [(sc, "tvlqr", None) for sc in (hard, wide, friction)]
+    jobs += [(hard, model, 0.5) for model in ("identified", "nominal", "true", "no-friction")]
+    jobs += [(friction, model, 0.5) for model in ("identified", "no-friction")]
     jobs += [(wide, "identified", t) for t in (0.3, 0.4, 0.5, 0.6, 0.7)]
     jobs += [(wide, "true", t) for t in (0.5, 1.0)]
     counts = Parallel(n_jobs=args.jobs, backend="loky")(
@@ -76,7 +82,7 @@ def main(argv=None):
     print(f"successes of {args.trials} tuning trials (run seed {SEED}), lead {LEAD} s")
     for (sc, model, t), k in zip(jobs, counts):
         when = "" if t is None else f", identify at {t:.1f} s"
-        print(f"  {sc['name']:12s} {model:10s}{when:22s} {k}/{args.trials}")
+        print(f"  {sc['name']:12s} {model:12s}{when:22s} {k}/{args.trials}")
 
 
 if __name__ == "__main__":

@@ -99,7 +99,8 @@ class IdentificationResult:
     theta : ndarray, shape (n_theta,)
         Estimated lumped parameters, ordered as ``names``.
     theta_std : ndarray, shape (n_theta,)
-        Their posterior standard deviations.
+        Their standard deviations from the weighted normal equations; the
+        windows overlap, so these are optimistic.
     cart_coulomb : float
         Estimated Coulomb friction of the cart (N).
     names : list of str
@@ -145,7 +146,6 @@ def _window_equations(reg, states, forces, dt, window, stride):
         A[r, :, :nt] = -(np.einsum("k,kij->ij", phi_dot, yp[sl]) + np.einsum("k,kij->ij", phi, yf[sl]))
         A[r, 0, nt] = np.dot(phi, sgn[sl])
         rhs[r, 0] = np.dot(phi_interval, forces[a:a + window])
-
     return A, rhs
 
 
@@ -165,8 +165,9 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     prior : PendulumParams
         The nominal model: the prior mean, N and g.
     window : int
-        Samples per window (the equations hold over any window; short ones keep
-        the trapezoidal quadrature accurate, long ones average the noise).
+        Intervals per window, even (Simpson's rule). The equations hold over
+        any window; short ones keep the quadrature accurate, long ones average
+        more noise.
     stride : int
         Samples between the starts of consecutive windows.
     prior_relative_std : float

@@ -99,8 +99,8 @@ class IdentificationResult:
     theta : ndarray, shape (n_theta,)
         Estimated lumped parameters, ordered as ``names``.
     theta_std : ndarray, shape (n_theta,)
-        Their standard deviations from the weighted normal equations; the
-        windows overlap, so these are optimistic.
+        Rough standard deviations: the diagonal of the inverse of the weighted
+        normal equations' matrix. Overlapping windows make them optimistic.
     cart_coulomb : float
         Estimated Coulomb friction of the cart (N).
     names : list of str

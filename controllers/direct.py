@@ -26,6 +26,7 @@ import numpy as np
 from dip_env.model import ChainDynamics, PendulumParams
 
 from ._bvp import SolverDidNotConverge, check_tf
+from ._hermite_simpson import HermiteSimpsonMesh
 from .trajectory import Trajectory
 
 __all__ = ["DirectCollocation", "solve_direct"]
@@ -52,22 +53,15 @@ class DirectCollocation:
         f = self.dynamics.casadi_function
 
         tf = ca.MX.sym("tf")
-        X = ca.MX.sym("X", n, K + 1)
-        U = ca.MX.sym("U", 1, K + 1)
-        Xm = ca.MX.sym("Xm", n, K)
-        Um = ca.MX.sym("Um", 1, K)
+        mesh = self._mesh = HermiteSimpsonMesh(n, K)
         h = tf / K
-        fmap = f.map(K + 1)
-        fmid = f.map(K)
-        F = fmap(X, U)
-        Fm = fmid(Xm, Um)
-        mid_defect = Xm - (0.5 * (X[:, :-1] + X[:, 1:]) + h / 8 * (F[:, :-1] - F[:, 1:]))
-        simpson_defect = X[:, 1:] - X[:, :-1] - h / 6 * (F[:, :-1] + 4 * Fm + F[:, 1:])
-        cost = h / 6 * ca.sum2(0.5 * U[:, :-1] ** 2 + 2 * Um ** 2 + 0.5 * U[:, 1:] ** 2)
-        w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(Xm), ca.vec(Um))
+        F = f.map(K + 1)(mesh.X, mesh.U)
+        Fm = f.map(K)(mesh.Xm, mesh.Um)
+        simpson_defect, mid_defect = mesh.defects(F, Fm, h)
+        cost = mesh.effort(h)
+        w = mesh.w
         g = ca.vertcat(ca.vec(simpson_defect), ca.vec(mid_defect))
         self._n_simpson = n * K
-        self._sizes = (n * (K + 1), K + 1, n * K, K)
         nlp = {"x": w, "p": tf, "f": cost, "g": g}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
@@ -77,21 +71,9 @@ class DirectCollocation:
         lbw = np.full(w.shape[0], -np.inf)
         ubw = np.full(w.shape[0], np.inf)
         start, end = self.dynamics.hanging_state, self.dynamics.upright_state
-        lbw[:n] = ubw[:n] = start
-        lbw[n * K:n * (K + 1)] = ubw[n * K:n * (K + 1)] = end
+        lbw[mesh.node_state_slice(0)] = ubw[mesh.node_state_slice(0)] = start
+        lbw[mesh.node_state_slice(K)] = ubw[mesh.node_state_slice(K)] = end
         self._lbw, self._ubw = lbw, ubw
-
-    def _pack(self, X, U, Xm, Um):
-        return np.concatenate([X.T.ravel(), U, Xm.T.ravel(), Um])
-
-    def _unpack(self, w):
-        n, K = self.n_state, self.n_intervals
-        a, b, c, _ = self._sizes
-        X = w[:a].reshape(K + 1, n).T
-        U = w[a:a + b]
-        Xm = w[a + b:a + b + c].reshape(K, n).T
-        Um = w[a + b + c:]
-        return X, U, Xm, Um
 
     def solve(self, tf, guess: Trajectory | None = None, start: str | None = None) -> Trajectory:
         """Solve the NLP for swing-up time ``tf`` (s) from a guess trajectory.
@@ -144,7 +126,7 @@ class DirectCollocation:
         X0, U0 = guess_xu(t_nodes)
         Xm0, Um0 = guess_xu(t_mid)
         t0 = time.perf_counter()
-        sol = self._solver(x0=self._pack(X0, U0, Xm0, Um0), p=tf, lbx=self._lbw, ubx=self._ubw,
+        sol = self._solver(x0=self._mesh.pack(X0, U0, Xm0, Um0), p=tf, lbx=self._lbw, ubx=self._ubw,
                            lbg=0.0, ubg=0.0)
         stats = self._solver.stats()
         seconds = time.perf_counter() - t0
@@ -153,16 +135,11 @@ class DirectCollocation:
         viol = float(np.max(np.abs(g)))
         if not stats["success"]:
             raise SolverDidNotConverge("direct", tf, viol, K + 1, stats["return_status"])
-        X, U, Xm, Um = self._unpack(w)
+        X, U, Xm, Um = self._mesh.unpack(w)
         nu = np.asarray(sol["lam_g"]).ravel()[:self._n_simpson].reshape(K, n).T
         lam_mid = -nu / 1.0
         # Simpson defect multipliers carry the costate at interval midpoints.
-        t_all = np.empty(2 * K + 1)
-        t_all[0::2], t_all[1::2] = t_nodes, t_mid
-        x_all = np.empty((n, 2 * K + 1))
-        x_all[:, 0::2], x_all[:, 1::2] = X, Xm
-        u_all = np.empty(2 * K + 1)
-        u_all[0::2], u_all[1::2] = U, Um
+        t_all, x_all, u_all = HermiteSimpsonMesh.interleave(t_nodes, X, U, Xm, Um)
         lam_all = np.empty((n, 2 * K + 1))
         lam_all[:, 1::2] = lam_mid
         lam_all[:, 2:-1:2] = 0.5 * (lam_mid[:, :-1] + lam_mid[:, 1:])
@@ -171,7 +148,7 @@ class DirectCollocation:
         cost = float(sol["f"])
         settings = {"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
                     "ipopt_status": stats["return_status"], "solve_seconds": seconds}
-        return Trajectory(t=t_all, x=x_all.T, u=u_all, costate=lam_all.T, params=self.params,
+        return Trajectory(t=t_all, x=x_all, u=u_all, costate=lam_all.T, params=self.params,
                           tf=tf, cost=cost, max_residual=viol, method="direct",
                           settings=settings, extra={"start": label})
 

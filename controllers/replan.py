@@ -21,6 +21,7 @@ import numpy as np
 from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
 
 from ._bvp import SolverDidNotConverge
+from ._hermite_simpson import HermiteSimpsonMesh
 from .trajectory import Trajectory
 
 __all__ = ["ReplanProblem", "replan", "replan_problem", "shifted_guess"]
@@ -40,12 +41,11 @@ class ReplanProblem:
     """
 
     def __init__(self, n_links: int, gravity: float, n_intervals: int):
-        if int(n_intervals) != n_intervals or n_intervals < 2:
-            raise ValueError(f"n_intervals must be an integer >= 2, got {n_intervals!r}")
         self.n_links = n = int(n_links)
-        self.n_intervals = K = int(n_intervals)
         nq = n + 1
         self.n_state = nx = 2 * nq
+        mesh = self._mesh = HermiteSimpsonMesh(nx, n_intervals)
+        self.n_intervals = K = mesh.n_intervals
         self.n_theta = nt = len(lumped_parameter_names(n))
 
         xs = ca.SX.sym("x", nx)
@@ -58,33 +58,18 @@ class ReplanProblem:
         T = ca.MX.sym("T")
         x0 = ca.MX.sym("x0", nx)
         theta = ca.MX.sym("theta", nt)
-        X = ca.MX.sym("X", nx, K + 1)
-        U = ca.MX.sym("U", 1, K + 1)
-        Xm = ca.MX.sym("Xm", nx, K)
-        Um = ca.MX.sym("Um", 1, K)
         hstep = T / K
-        F = f.map(K + 1)(X, U, ca.repmat(theta, 1, K + 1))
-        Fm = f.map(K)(Xm, Um, ca.repmat(theta, 1, K))
-        mid = Xm - (0.5 * (X[:, :-1] + X[:, 1:]) + hstep / 8 * (F[:, :-1] - F[:, 1:]))
-        simpson = X[:, 1:] - X[:, :-1] - hstep / 6 * (F[:, :-1] + 4 * Fm + F[:, 1:])
-        cost = hstep / 6 * ca.sum2(0.5 * U[:, :-1] ** 2 + 2 * Um ** 2 + 0.5 * U[:, 1:] ** 2)
-        w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(Xm), ca.vec(Um))
-        g = ca.vertcat(X[:, 0] - x0, ca.vec(simpson), ca.vec(mid))
-        self._sizes = (nx * (K + 1), K + 1, nx * K, K)
+        F = f.map(K + 1)(mesh.X, mesh.U, ca.repmat(theta, 1, K + 1))
+        Fm = f.map(K)(mesh.Xm, mesh.Um, ca.repmat(theta, 1, K))
+        simpson, mid = mesh.defects(F, Fm, hstep)
+        cost = mesh.effort(hstep)
+        w = mesh.w
+        g = ca.vertcat(mesh.X[:, 0] - x0, ca.vec(simpson), ca.vec(mid))
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-8, "ipopt.max_iter": 200,
                 "ipopt.warm_start_init_point": "yes"}
         self._solver = ca.nlpsol("replan", "ipopt",
                                  {"x": w, "p": ca.vertcat(T, x0, theta), "f": cost, "g": g}, opts)
-
-    def _pack(self, X, U, Xm, Um):
-        return np.concatenate([X.T.ravel(), U, Xm.T.ravel(), Um])
-
-    def _unpack(self, w):
-        nx, K = self.n_state, self.n_intervals
-        a, b, c, _ = self._sizes
-        return (w[:a].reshape(K + 1, nx).T, w[a:a + b], w[a + b:a + b + c].reshape(K, nx).T,
-                w[a + b + c:])
 
     def solve(self, x0, horizon: float, params: PendulumParams, guess, *, cart_limit: float,
               force_limit: float) -> Trajectory:
@@ -128,19 +113,17 @@ class ReplanProblem:
         t_mid = 0.5 * (t_nodes[:-1] + t_nodes[1:])
         Xg, Ug = guess(t_nodes)
         Xmg, Umg = guess(t_mid)
-        w0 = self._pack(Xg.T, Ug, Xmg.T, Umg)
+        mesh = self._mesh
+        w0 = mesh.pack(Xg.T, Ug, Xmg.T, Umg)
         lbw = np.full(w0.size, -np.inf)
         ubw = np.full(w0.size, np.inf)
-        a, b, c, d = self._sizes
-        cart_rows = np.arange(0, a, nx)
-        cart_mid_rows = a + b + np.arange(0, c, nx)
-        for rows in (cart_rows, cart_mid_rows):
-            lbw[rows], ubw[rows] = -cart_limit, cart_limit
-        lbw[a:a + b] = lbw[a + b + c:] = -force_limit
-        ubw[a:a + b] = ubw[a + b + c:] = force_limit
+        cart = mesh.node_rows(0)
+        lbw[cart], ubw[cart] = -cart_limit, cart_limit
+        controls = mesh.control_rows()
+        lbw[controls], ubw[controls] = -force_limit, force_limit
         end = np.zeros(nx)
         end[1:self.n_links + 1] = np.pi
-        lbw[K * nx:(K + 1) * nx] = ubw[K * nx:(K + 1) * nx] = end
+        lbw[mesh.node_state_slice(K)] = ubw[mesh.node_state_slice(K)] = end
         theta = lumped_parameters(params)
         start = time.perf_counter()
         sol = self._solver(x0=np.clip(w0, lbw, ubw), p=np.concatenate([[T], x0, theta]),
@@ -151,14 +134,8 @@ class ReplanProblem:
         viol = float(np.max(np.abs(np.asarray(sol["g"]).ravel())))
         if not stats["success"]:
             raise SolverDidNotConverge("replan", T, viol, K + 1, stats["return_status"])
-        X, U, Xm, Um = self._unpack(wopt)
-        t_all = np.empty(2 * K + 1)
-        t_all[0::2], t_all[1::2] = t_nodes, t_mid
-        x_all = np.empty((nx, 2 * K + 1))
-        x_all[:, 0::2], x_all[:, 1::2] = X, Xm
-        u_all = np.empty(2 * K + 1)
-        u_all[0::2], u_all[1::2] = U, Um
-        return Trajectory(t=t_all, x=x_all.T, u=u_all, params=params, tf=T, cost=float(sol["f"]),
+        t_all, x_all, u_all = HermiteSimpsonMesh.interleave(t_nodes, *mesh.unpack(wopt))
+        return Trajectory(t=t_all, x=x_all, u=u_all, params=params, tf=T, cost=float(sol["f"]),
                           max_residual=viol, method="replan",
                           settings={"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
                                     "ipopt_status": stats["return_status"], "solve_seconds": seconds,

@@ -5,23 +5,13 @@ import pytest
 from scipy.integrate import quad
 
 from controllers.adaptive import ReplanningTVLQRController
-from controllers.catalog import make_controller, reference_trajectory
+from controllers.catalog import make_controller
 from controllers.identification import identify_lumped
 from controllers.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
 from dip_env.robustness import load_scenario, run_trial, validate_scenario
 
 NOMINAL = PendulumParams()
-
-
-@pytest.fixture(scope="module")
-def nominal():
-    return load_scenario("nominal")
-
-
-@pytest.fixture(scope="module")
-def optimal(nominal):
-    return reference_trajectory("optimal", nominal["tf"])
 
 
 def test_lumped_parameters_determine_the_dynamics():
@@ -148,8 +138,8 @@ def test_identified_cart_friction_is_compensated(nominal):
         ReplanningTVLQRController(shipped.trajectory, shipped.nominal.design, friction_smoothing=0.0)
 
 
-def test_adaptive_tvlqr_is_deterministic_and_resets(nominal):
-    sc = validate_scenario({**load_scenario("hard"), "name": "hard"})
+def test_adaptive_tvlqr_is_deterministic_and_resets():
+    sc = load_scenario("hard")
     controller = make_controller("tvlqr-adaptive", sc)
     first = run_trial(controller, sc, seed=0, trial=1)
     plan_cost = controller.plan.cost

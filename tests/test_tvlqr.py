@@ -3,21 +3,11 @@
 import numpy as np
 import pytest
 
-from controllers.catalog import make_controller, reference_trajectory
+from controllers.catalog import make_controller
 from controllers.estimator import PositionKalmanEstimator
 from controllers.tvlqr import (TVLQRController, design_tvlqr, observation_from_state,
                                state_from_observation)
-from dip_env.robustness import load_scenario, run_trial, validate_scenario
-
-
-@pytest.fixture(scope="module")
-def nominal():
-    return load_scenario("nominal")
-
-
-@pytest.fixture(scope="module")
-def optimal(nominal):
-    return reference_trajectory("optimal", nominal["tf"])
+from dip_env.robustness import run_trial, validate_scenario
 
 
 def test_design_carries_gains_costs_and_reference(optimal, nominal):

@@ -43,9 +43,10 @@ from .tvlqr import TVLQRController, design_tvlqr, observation_from_state, state_
 
 __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
 
-#: Default time of the identification and the time allowed for the computation (s), chosen
-#: on tuning trials (run seed 1000) of ``hard`` and of ``hard`` with +-20% parameters:
-#: 100/100 and 100/100 at 0.5 s, 88-95/100 on the latter at 0.4 and 0.6 s.
+#: Default time of the identification and the time allowed for the computation (s). The
+#: identification time was chosen on tuning trials (run seed 1000) of ``hard`` and of ``hard``
+#: with +-20% parameters by ``benchmarks/ablate_adaptive.py``: 100/100 on both at 0.5 s,
+#: 90-98/100 on the latter at 0.3, 0.4, 0.6 and 0.7 s.
 IDENTIFY_AT = 0.5
 LEAD = 0.15
 
@@ -147,7 +148,7 @@ class ReplanningTVLQRController:
         """State at step k_to from x at k_from under the nominal TVLQR, for the given model."""
         shadow = TVLQRController(self.trajectory, design=self.nominal.design,
                                  delay_steps=self.delay_steps)
-        shadow._in_flight = list(self.nominal._in_flight)
+        shadow.take_over(self._commands, k_from)
         pending = list(self._applied_forces(k_from + self.delay_steps)[k_from:])
         h = self.dt / 5
         for k in range(k_from, k_to):
@@ -161,7 +162,7 @@ class ReplanningTVLQRController:
                 k3 = dynamics.f(x + 0.5 * h * k2, u)
                 k4 = dynamics.f(x + h * k3, u)
                 x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return x, pending
+        return x
 
     def _replan(self):
         k_id, k_sw = self.k_identify, self.k_switch
@@ -172,7 +173,7 @@ class ReplanningTVLQRController:
         dynamics = ChainDynamics(model)
         x_ref = self.trajectory.state(k_id * self.dt)
         x = x_ref + wrap_angle_error(states[-1] - x_ref, self.params.n_dof)
-        x_switch, _ = self._predict(dynamics, x, k_id, k_sw)
+        x_switch = self._predict(dynamics, x, k_id, k_sw)
         horizon = self.trajectory.tf - k_sw * self.dt
         try:
             plan = replan(x_switch, horizon, model, shifted_guess(self.trajectory, k_sw * self.dt))
@@ -194,22 +195,18 @@ class ReplanningTVLQRController:
         observation : ndarray, shape (3N+2,)
         """
         k = int(round(float(t) / self.dt))
-        if k < self.k_identify:
+        if k <= self.k_identify:
             self._states.append(state_from_observation(observation, self.params.n_links))
-        elif k == self.k_identify:
-            self._states.append(state_from_observation(observation, self.params.n_links))
+        if k == self.k_identify:
             start = time.perf_counter()
             self._replan()
             self.replan_seconds = time.perf_counter() - start
         if k == self.k_switch and self._pending is not None:
-            follower = self._pending
-            # The commands still in flight, as deviations from the new plan's feedforward.
-            in_flight = self._commands[len(self._commands) - self.delay_steps:]
-            follower._in_flight = [u - follower.design.u_ref[j] for j, u in enumerate(in_flight)]
-            self._active, self._offset = follower, self.k_switch
+            self._pending.take_over(self._commands, 0)
+            self._active, self._offset = self._pending, self.k_switch
         u = self._active.act((k - self._offset) * self.dt, observation)
         if self._active is not self.nominal and self.friction_compensation:
-            cart_rate = observation[1 + 2 * self.params.n_links]
+            cart_rate = observation[1 + 2 * self.params.n_links]  # x' in the observation
             friction = max(self.identified.cart_coulomb, 0.0) if self.identified is not None else 0.0
             u = float(np.clip(u + friction * np.tanh(cart_rate / self.friction_smoothing),
                               -self.nominal.force_limit, self.nominal.force_limit))

@@ -292,6 +292,21 @@ class TVLQRController:
         if self.estimator is not None:
             self.estimator.reset()
 
+    def take_over(self, commands, k: int):
+        """Continue from another controller's commands still on their way to the cart.
+
+        Parameters
+        ----------
+        commands : sequence of float
+            The last ``delay_steps`` absolute forces (N) sent, oldest first; fewer
+            at the start of an episode (the actuator starts from zero).
+        k : int
+            This controller's step index at which the next ``act`` is called.
+        """
+        commands = [0.0] * max(0, self.delay_steps - len(commands)) + list(commands)
+        commands = commands[len(commands) - self.delay_steps:] if self.delay_steps else []
+        self._in_flight = [float(u) - self._reference(k + j)[1] for j, u in enumerate(commands)]
+
     def _reference(self, k):
         d = self.design
         if k < d.steps:

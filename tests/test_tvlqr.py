@@ -80,3 +80,26 @@ def test_bad_settings_are_rejected(optimal):
         design_tvlqr(optimal, dt=0.007)
     with pytest.raises(ValueError, match="R must be positive"):
         design_tvlqr(optimal, dt=0.005, R=0.0)
+
+
+def test_take_over_continues_exactly_where_another_controller_was(nominal):
+    sc = validate_scenario({**nominal, "name": "delayed", "delay": 0.015})
+    first = make_controller("tvlqr", sc)
+    second = make_controller("tvlqr", sc)
+    assert first.delay_steps == 3
+    record, commands = [], []
+
+    class Recorder:
+        def reset(self):
+            first.reset()
+
+        def act(self, t, obs):
+            record.append((t, obs))
+            commands.append(first.act(t, obs))
+            return commands[-1]
+
+    run_trial(Recorder(), sc, seed=0, trial=0)
+    k = 150
+    t, obs = record[k]
+    second.take_over(commands[:k], k)
+    assert second.act(t, obs) == pytest.approx(commands[k], abs=1e-12)

@@ -130,7 +130,8 @@ def _run_track(args) -> int:
           + f", peak force {result.max_force:.1f} N")
     if "adaptive" in summary:
         a = summary["adaptive"]
-        print(f"  {a['event']} at {a['switch_time']:.2f} s (computed in {a['replan_seconds']:.3f} s)")
+        print(f"  at {a['switch_time']:.2f} s: {a['event']} (identification and re-plan took "
+              f"{a['replan_seconds']:.3f} s)")
     if args.json:
         _write_json(args.json, summary)
     if args.plots and reference is not None:

@@ -168,4 +168,4 @@ def test_track_cli_reports_the_replan(tmp_path, capsys):
     assert summary["adaptive"]["switch_time"] == pytest.approx(0.65)
     assert summary["adaptive"]["J_replanned_remainder"] > 0
     assert (tmp_path / "track_hard_tvlqr-adaptive.png").stat().st_size > 10_000
-    assert "replanned at 0.65 s" in capsys.readouterr().out
+    assert "at 0.65 s: replanned" in capsys.readouterr().out

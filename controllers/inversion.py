@@ -159,7 +159,6 @@ class InversionProblem:
         n = self.params.n_links
         self.n_links = n
         self.n_params = 2 * n
-        nq = n + 1
         # The cart motion enters through (x, x', x''), so one symbolic function of
         # those serves every t_f; the basis is evaluated numerically.
         y = ca.SX.sym("y", 2 * n)

@@ -53,7 +53,8 @@ class ReplanProblem:
         ths = ca.SX.sym("theta", nt)
         D, b, h = lumped_terms(ths, xs[:nq], xs[nq:], float(gravity), n)
         tau = ca.vertcat(us, ca.SX.zeros(n))
-        f = ca.Function("f_lumped", [xs, us, ths], [ca.vertcat(xs[nq:], ca.solve(D, tau - b - h))])
+        f = self._f = ca.Function("f_lumped", [xs, us, ths],
+                                  [ca.vertcat(xs[nq:], ca.solve(D, tau - b - h))])
 
         T = ca.MX.sym("T")
         x0 = ca.MX.sym("x0", nx)
@@ -135,7 +136,10 @@ class ReplanProblem:
         if not stats["success"]:
             raise SolverDidNotConverge("replan", T, viol, K + 1, stats["return_status"])
         t_all, x_all, u_all = HermiteSimpsonMesh.interleave(t_nodes, *mesh.unpack(wopt))
-        return Trajectory(t=t_all, x=x_all, u=u_all, params=params, tf=T, cost=float(sol["f"]),
+        # The state derivative from the NLP's own model, so the trajectory need not build one.
+        x_dot = np.asarray(self._f(x_all.T, u_all[None, :], theta)).T
+        return Trajectory(t=t_all, x=x_all, u=u_all, x_dot=x_dot, params=params, tf=T,
+                          cost=float(sol["f"]),
                           max_residual=viol, method="replan",
                           settings={"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
                                     "ipopt_status": stats["return_status"], "solve_seconds": seconds,

@@ -78,6 +78,7 @@ def params_from_lumped(theta, template: PendulumParams) -> PendulumParams:
     The lumped set fixes the joint distances but not how mass and inertia split
     along each link; the centres of mass a_i (and the drawn lengths, gravity,
     limits) are kept from ``template``.
+    Negative dampings (an estimate within its noise of zero) become zero.
 
     Parameters
     ----------

@@ -33,13 +33,13 @@ import time
 
 import numpy as np
 
-from dip_env.model import ChainDynamics, params_from_lumped
+from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle_error
+from dip_env.observation import observation_from_state, state_from_observation
 
 from ._bvp import SolverDidNotConverge
 from .identification import momentum_regressor, identify_lumped
-from .lqr import wrap_angle_error
 from .replan import replan, replan_problem, shifted_guess
-from .tvlqr import TVLQRController, design_tvlqr, observation_from_state, state_from_observation
+from .tvlqr import TVLQRController, design_tvlqr
 
 __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
 

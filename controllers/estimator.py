@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dip_env.model import wrap_angle
+
 __all__ = ["PositionKalmanEstimator"]
 
 
@@ -99,7 +101,7 @@ class PositionKalmanEstimator:
         self._last_k = k
         C, P = self._C, self._P
         innovation = np.asarray(measured_error, float)[:self._nq] - C @ self._e
-        innovation[1:] = (innovation[1:] + np.pi) % (2 * np.pi) - np.pi
+        innovation[1:] = wrap_angle(innovation[1:])
         S = C @ P @ C.T + self._V
         gain = np.linalg.solve(S, C @ P).T
         self._e = self._e + gain @ innovation

@@ -26,29 +26,9 @@ import control
 import numpy as np
 from scipy.linalg import expm
 
-from dip_env.model import ChainDynamics
+from dip_env.model import ChainDynamics, wrap_angle_error
 
-__all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR", "wrap_angle_error"]
-
-
-def wrap_angle_error(error, n_dof):
-    """Wrap the angle entries of a state error to [-pi, pi).
-
-    Parameters
-    ----------
-    error : ndarray, shape (2(N+1),) or (m, 2(N+1))
-        State difference; entries 1..N are angles (rad).
-    n_dof : int
-        N + 1.
-
-    Returns
-    -------
-    ndarray
-        A copy with entries 1..N wrapped.
-    """
-    error = np.array(error, dtype=float, copy=True)
-    error[..., 1:n_dof] = (error[..., 1:n_dof] + np.pi) % (2.0 * np.pi) - np.pi
-    return error
+__all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR"]
 
 
 def discretize(A, B, dt):

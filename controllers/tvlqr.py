@@ -25,13 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dip_env.model import ChainDynamics, PendulumParams
+from dip_env.model import ChainDynamics, PendulumParams, wrap_angle_error
+from dip_env.observation import state_from_observation
 
-from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr, wrap_angle_error
+from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
-__all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "state_from_observation",
-           "observation_from_state",
-           "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
+__all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
 
 _SUBSTEPS = 10
 
@@ -74,44 +73,6 @@ DEFAULT_EXCURSIONS = {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307, "e_thd": 18
 def default_weights(n_links: int = 2):
     """The default TVLQR weights: :func:`bryson_weights` of :data:`DEFAULT_EXCURSIONS`."""
     return bryson_weights(**DEFAULT_EXCURSIONS, n_links=n_links)
-
-
-def state_from_observation(observation, n_links: int = 2):
-    """Paper state from a ``DIPSwingUp`` observation.
-
-    Parameters
-    ----------
-    observation : ndarray, shape (3N+2,)
-        [x, sin th_1..N, cos th_1..N, x', th_1'..th_N'].
-
-    Returns
-    -------
-    ndarray, shape (2(N+1),)
-        [x, th_1..N, x', th_1'..th_N'] with angles in (-pi, pi].
-    """
-    obs = np.asarray(observation, float)
-    n = n_links
-    if obs.shape != (3 * n + 2,):
-        raise ValueError(f"observation must have shape ({3 * n + 2},) for {n} links, got {obs.shape}")
-    angles = np.arctan2(obs[1:1 + n], obs[1 + n:1 + 2 * n])
-    return np.concatenate(([obs[0]], angles, obs[1 + 2 * n:]))
-
-
-def observation_from_state(x, n_links: int = 2):
-    """The ``DIPSwingUp`` observation of a paper state, the inverse of :func:`state_from_observation`.
-
-    Parameters
-    ----------
-    x : ndarray, shape (2(N+1),)
-
-    Returns
-    -------
-    ndarray, shape (3N+2,)
-    """
-    x = np.asarray(x, float)
-    n = n_links
-    th = x[1:1 + n]
-    return np.concatenate(([x[0]], np.sin(th), np.cos(th), x[1 + n:]))
 
 
 @dataclass(frozen=True)

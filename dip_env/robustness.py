@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dip_env.model import PendulumParams
+from dip_env.model import PendulumParams, upright_error
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
            "run_trial", "run_trials", "merge_results", "CRITERIA", "criterion_scenarios", "TrialResult",
@@ -281,7 +281,6 @@ def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None,
         pulse_end = pulse_start + scenario["pulse_duration"]
         data = env.unwrapped.data
         controller.reset()
-        upright = np.pi
         n_links = env.unwrapped.params.n_links
         track = env.unwrapped.params.track_half_length
         held = np.zeros(steps, bool)
@@ -299,7 +298,7 @@ def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None,
             applied = info["applied_force"]
             effort += 0.5 * applied ** 2 * dt
             max_force = max(max_force, abs(applied))
-            err = np.abs((x[1:1 + n_links] - upright + np.pi) % (2 * np.pi) - np.pi)
+            err = upright_error(x[1:1 + n_links])
             held[k] = (err.max() < ANGLE_TOLERANCE and np.abs(x[2 + n_links:]).max() < RATE_TOLERANCE
                        and abs(x[0]) <= track)
             if record is not None:

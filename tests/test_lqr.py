@@ -4,7 +4,8 @@ import control
 import numpy as np
 import pytest
 
-from controllers.lqr import balance_lqr, discretize, finite_horizon_dlqr, wrap_angle_error
+from controllers.lqr import balance_lqr, discretize, finite_horizon_dlqr
+from dip_env.model import wrap_angle_error
 from controllers.tvlqr import default_weights
 from dip_env.model import ChainDynamics
 

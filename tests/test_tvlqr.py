@@ -5,8 +5,8 @@ import pytest
 
 from controllers.catalog import make_controller
 from controllers.estimator import PositionKalmanEstimator
-from controllers.tvlqr import (TVLQRController, design_tvlqr, observation_from_state,
-                               state_from_observation)
+from controllers.tvlqr import TVLQRController, design_tvlqr
+from dip_env.observation import observation_from_state, state_from_observation
 from dip_env.robustness import run_trial, validate_scenario
 
 
@@ -67,10 +67,12 @@ def test_kalman_filter_mode_swings_up_from_encoders(nominal):
 def test_state_from_observation_roundtrip():
     x = np.array([0.3, 3.0, -2.0, 0.1, -0.2, 0.5])
     obs = np.concatenate(([x[0]], np.sin(x[1:3]), np.cos(x[1:3]), x[3:]))
-    assert np.allclose(state_from_observation(obs), x)
-    assert np.array_equal(observation_from_state(x), obs)
+    assert np.allclose(state_from_observation(obs, 2), x)
+    assert np.array_equal(observation_from_state(x, 2), obs)
     with pytest.raises(ValueError, match="shape"):
-        state_from_observation(obs[:-1])
+        state_from_observation(obs[:-1], 2)
+    with pytest.raises(ValueError, match="shape"):
+        observation_from_state(x, 3)
 
 
 def test_bad_settings_are_rejected(optimal):

@@ -1,0 +1,72 @@
+"""The contracts between the benchmark harness, the controllers and their references.
+
+``dip_env`` runs and plots any object that has these methods; it never imports
+``controllers``. The protocols are structural (:class:`typing.Protocol`): a class
+satisfies one by having the methods, without inheriting from it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from dip_env.model import PendulumParams
+
+__all__ = ["Controller", "ReportsDiagnostics", "ReferenceTrajectory"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A feedback law for ``DIPSwingUp-v0`` episodes.
+
+    ``reset()`` is called once before every episode; ``act(t, observation)``
+    once per control period with the time since reset ``t`` (s), a whole multiple
+    of the period, and the environment's observation, shape (3N+2,). It returns
+    the cart force (N) to hold over the next period.
+    """
+
+    def reset(self) -> None: ...
+
+    def act(self, t: float, observation: np.ndarray) -> float: ...
+
+
+@runtime_checkable
+class ReportsDiagnostics(Protocol):
+    """A controller that can say what it did during the last episode.
+
+    ``diagnostics()`` returns a JSON-serialisable dict (strict JSON: no NaN; None
+    for "did not happen"), e.g. the event and timing of an adaptive re-plan.
+    """
+
+    def diagnostics(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class ReferenceTrajectory(Protocol):
+    """An open-loop swing-up reference x_ref(t), u_ref(t) on [0, t_f].
+
+    Attributes
+    ----------
+    params : PendulumParams
+        The model it was solved for.
+    tf : float
+        Swing-up time (s).
+    cost : float
+        J = int_0^tf 0.5 u^2 dt (N^2 s).
+    method : str
+        How it was obtained (e.g. "indirect", "inversion").
+    """
+
+    params: PendulumParams
+    tf: float
+    cost: float
+    method: str
+
+    def state(self, t) -> np.ndarray:
+        """State(s) at time(s) ``t`` (s): shape (2(N+1),) or (m, 2(N+1))."""
+        ...
+
+    def control(self, t) -> np.ndarray:
+        """Cart force(s) at time(s) ``t`` (N): scalar or shape (m,)."""
+        ...

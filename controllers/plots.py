@@ -1,17 +1,15 @@
 """Figures of the swing-up: the paper's Figs. 3-9 and the effort-time curve J*(t_f).
 
-Matplotlib with the Agg backend (files only, no display needed).
+Made with matplotlib's object interface (files only, no display needed, and the caller's pyplot
+backend is left alone).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["plot_swingup", "plot_effort_curve"]
 
@@ -71,9 +69,11 @@ def plot_swingup(trajectories, directory, labels=None, n_points: int = 600) -> l
     written = []
     ncols = 2
     nrows = int(np.ceil(len(panels) / ncols))
-    fig_all, axes_all = plt.subplots(nrows, ncols, figsize=(11, 2.6 * nrows), squeeze=False)
+    fig_all = Figure(figsize=(11, 2.6 * nrows))
+    axes_all = fig_all.subplots(nrows, ncols, squeeze=False)
     for k, (stem, title, index, unit, fig_no) in enumerate(panels):
-        fig, ax = plt.subplots(figsize=(6, 3.6))
+        fig = Figure(figsize=(6, 3.6))
+        ax = fig.subplots()
         ax_all = axes_all.flat[k]
         for tr, label in zip(trajectories, labels):
             t = np.linspace(0.0, tr.tf, n_points)
@@ -89,14 +89,12 @@ def plot_swingup(trajectories, directory, labels=None, n_points: int = 600) -> l
         fig.tight_layout()
         path = directory / f"{stem}.png"
         fig.savefig(path, dpi=120)
-        plt.close(fig)
         written.append(str(path))
     for ax in list(axes_all.flat)[len(panels):]:
         ax.axis("off")
     fig_all.tight_layout()
     path = directory / "swingup_overview.png"
     fig_all.savefig(path, dpi=110)
-    plt.close(fig_all)
     written.append(str(path))
     return written
 
@@ -109,7 +107,8 @@ def plot_effort_curve(tfs, costs, path, inversion_costs=None, winners=None) -> s
         raise ValueError(f"tfs {tfs.shape} and costs {costs.shape} differ in shape")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig = Figure(figsize=(6.5, 4))
+    ax = fig.subplots()
     ax.plot(tfs, costs, "o-", label="optimal (indirect)")
     if inversion_costs is not None:
         ax.plot(tfs, np.asarray(inversion_costs, float), "s--", label="inversion-based")
@@ -125,5 +124,4 @@ def plot_effort_curve(tfs, costs, path, inversion_costs=None, winners=None) -> s
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return str(path)

@@ -1,4 +1,9 @@
-"""Figures of tracking runs and of the robustness benchmark (matplotlib, Agg backend)."""
+"""Figures of tracking runs and of the robustness benchmark.
+
+Figures are made with matplotlib's object interface (:class:`matplotlib.figure.Figure`)
+and written to files, so that drawing them never changes the backend pyplot uses in the
+caller's session.
+"""
 
 from __future__ import annotations
 
@@ -12,13 +17,10 @@ _STYLES = ("-", "--", "-.", ":")
 _MARKERS = ("o", "s", "^", "v", "D", "x")
 
 
-def _pyplot():
-    import matplotlib
+def _figure(**kwargs):
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(**kwargs)
 
 
 def plot_tracking(record, reference, path, *, title="", replan=None):
@@ -28,20 +30,21 @@ def plot_tracking(record, reference, path, *, title="", replan=None):
     ----------
     record : list of (t, state, force)
         From :func:`dip_env.robustness.run_trial`; state shape (2(N+1),).
-    reference : controllers.trajectory.Trajectory
+    reference : dip_env.protocols.ReferenceTrajectory
+        The reference the run tracked.
     path : str or Path
         PNG file to write.
-    replan : (float, Trajectory), optional
+    replan : (float, ReferenceTrajectory), optional
         A re-planned remainder and the time (s) it starts, drawn dotted.
     """
-    plt = _pyplot()
     t = np.array([r[0] for r in record])
     x = np.array([r[1] for r in record])
     u = np.array([r[2] for r in record])
     n = reference.params.n_links
     tr = np.linspace(0.0, reference.tf, 400)
     xr = reference.state(tr)
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    fig = _figure(figsize=(7, 7))
+    axes = fig.subplots(3, 1, sharex=True)
     axes[0].plot(tr, xr[:, 0], "k--", label="reference")
     axes[0].plot(t, x[:, 0], label="MuJoCo, closed loop")
     axes[0].set_ylabel("cart x (m)")
@@ -69,7 +72,6 @@ def plot_tracking(record, reference, path, *, title="", replan=None):
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_robustness(sweep: dict, path):
@@ -84,11 +86,11 @@ def plot_robustness(sweep: dict, path):
     path : str or Path
         PNG file to write.
     """
-    plt = _pyplot()
     criteria = sweep["criteria"]
     cols = 4
     rows = int(np.ceil(len(criteria) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    fig = _figure(figsize=(4 * cols, 3 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax, (name, entry) in zip(axes.ravel(), criteria.items()):
         levels = np.asarray(entry["levels"], float)
         for j, (ctrl, stats) in enumerate(entry["controllers"].items()):
@@ -111,4 +113,3 @@ def plot_robustness(sweep: dict, path):
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)

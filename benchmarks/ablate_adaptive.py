@@ -24,7 +24,7 @@ from __future__ import annotations
 import argparse
 
 from controllers.adaptive import LEAD, ReplanningTVLQRController
-from controllers.catalog import make_controller
+from dip_swingup.catalog import make_controller
 from dip_env.robustness import load_scenario, run_trial, trial_scales, validate_scenario
 
 SEED = 1000

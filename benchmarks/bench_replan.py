@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from controllers.adaptive import LEAD
-from controllers.catalog import make_controller
+from dip_swingup.catalog import make_controller
 from controllers.swingup import solve
 from dip_env.robustness import load_scenario, run_trial
 

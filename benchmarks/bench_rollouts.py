@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from controllers.catalog import make_controller
+from dip_swingup.catalog import make_controller
 from dip_env.robustness import load_scenario, run_trial, run_trials
 
 

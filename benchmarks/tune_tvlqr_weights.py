@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.catalog import reference_trajectory
+from dip_swingup.catalog import reference_trajectory
 from controllers.tvlqr import TVLQRController, bryson_weights
 from dip_env.robustness import load_scenario, run_trial
 

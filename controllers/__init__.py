@@ -7,6 +7,10 @@
 * :mod:`controllers.trajectory`: the trajectory result and its file format;
 * :mod:`controllers.lqr`, :mod:`controllers.tvlqr`, :mod:`controllers.estimator`: balance LQR,
   time-varying LQR tracking and the position-only Kalman filter;
-* :mod:`controllers.rl`: the Stable-Baselines3 baseline (optional ``rl`` extra);
-* :mod:`controllers.catalog`: the controllers of the robustness benchmark by name.
+* :mod:`controllers.identification`, :mod:`controllers.replan`, :mod:`controllers.adaptive`:
+  identification of the lumped parameters, re-planning, and the adaptive TVLQR;
+* :mod:`controllers.rl`: the Stable-Baselines3 baseline (optional ``rl`` extra).
+
+The package builds on :mod:`dip_env.model` only; the benchmark's catalog of controllers by
+name and the command line sit above it, in :mod:`dip_swingup`.
 """

@@ -127,6 +127,23 @@ class ReplanningTVLQRController:
         self.identified = None
         self.replan_seconds = float("nan")
 
+    def diagnostics(self) -> dict:
+        """What the last episode's re-plan did (strict JSON; None where nothing happened).
+
+        Returns
+        -------
+        dict
+            ``event`` (str: "nominal" before ``identify_at``, "replanned", or why
+            not), ``replan_seconds`` (wall time of identification, prediction,
+            re-plan and design, s), ``switch_time`` (s) and
+            ``J_replanned_remainder`` (N^2 s).
+        """
+        return {"event": self.last_event,
+                "replan_seconds": (self.replan_seconds if np.isfinite(self.replan_seconds)
+                                   else None),
+                "switch_time": self.k_switch * self.dt,
+                "J_replanned_remainder": self.plan.cost if self.plan is not None else None}
+
     def _applied_forces(self, count):
         """Forces held over the first ``count`` intervals: the commands, delayed."""
         cmds = np.asarray(self._commands[:max(0, count - self.delay_steps)], float)

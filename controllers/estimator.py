@@ -10,11 +10,36 @@ variance q^2/12 to the encoder noise.
 
 from __future__ import annotations
 
+from typing import Protocol, runtime_checkable
+
 import numpy as np
 
 from dip_env.model import wrap_angle
 
-__all__ = ["PositionKalmanEstimator"]
+__all__ = ["Estimator", "PositionKalmanEstimator"]
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """What :class:`controllers.tvlqr.TVLQRController` asks of a state estimator.
+
+    Every control step k the controller calls, in this order:
+
+    1. ``update(k, measured_error)`` with the measured state minus the reference,
+       shape (2(N+1),) with wrapped angles; it returns the estimate of that error,
+       same shape, which the feedback uses;
+    2. ``command(k_apply, du)`` with the force deviation du (N) from the
+       feedforward that it sent, and the step k_apply = k + delay at which it
+       will act on the cart.
+
+    ``reset()`` is called at the start of every episode.
+    """
+
+    def reset(self) -> None: ...
+
+    def update(self, k: int, measured_error: np.ndarray) -> np.ndarray: ...
+
+    def command(self, k: int, du: float) -> None: ...
 
 
 class PositionKalmanEstimator:

@@ -27,7 +27,9 @@ import numpy as np
 
 from dip_env.model import ChainDynamics, PendulumParams, wrap_angle_error
 from dip_env.observation import state_from_observation
+from dip_env.protocols import ReferenceTrajectory
 
+from .estimator import Estimator
 from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
@@ -116,11 +118,6 @@ class TVLQRResult:
         """Number of tracking intervals K."""
         return self.K.shape[0]
 
-    def gain(self, t):
-        """Gain (n,) in force at time t (s): the sampled K[k], or the balance gain after t_f."""
-        k = int(round(float(t) / self.dt))
-        return self.K[k] if 0 <= k < self.steps else self.balance.K
-
 
 def _mv(A, v):
     """Batched matrix-vector product: (k, n, n) by (k, n)."""
@@ -207,12 +204,12 @@ class TVLQRController:
 
     Parameters
     ----------
-    trajectory : controllers.trajectory.Trajectory
+    trajectory : dip_env.protocols.ReferenceTrajectory
         The reference (optimal or inversion-based).
-    dt : float
-        Control period of the environment (s).
+    dt : float, optional
+        Control period of the environment (s); default 0.01. Only without ``design``.
     Q, R : optional
-        Weights (see :func:`design_tvlqr`).
+        Weights (see :func:`design_tvlqr`). Only without ``design``.
     force_limit : float, optional
         Saturation (N); default the trajectory's ``params.force_limit``.
     delay_steps : int
@@ -221,10 +218,15 @@ class TVLQRController:
         commands still in flight, and uses the gain and feedforward of that step.
     feedback : bool
         False gives the feedforward alone (for comparison; no balance either).
-    estimator : object, optional
-        Something with ``reset()`` and ``update(k, measured_state, applied_du) ->
-        state estimate``; see :mod:`controllers.estimator`. Default: full state
-        from the observation.
+    estimator : controllers.estimator.Estimator, optional
+        Estimates the tracking error from the measured one: each step the
+        controller calls ``update(k, measured_error) -> error estimate`` and then
+        ``command(k_apply, du)`` with the force deviation it sent; see
+        :mod:`controllers.estimator`. Default: the measured state is used as is.
+    design : TVLQRResult, optional
+        A design made earlier by :func:`design_tvlqr` (to share one between
+        controllers). It fixes dt, Q and R, so passing any of those with it is
+        refused.
 
     Notes
     -----
@@ -232,13 +234,18 @@ class TVLQRController:
     time since reset; call ``reset()`` at the start of every episode.
     """
 
-    def __init__(self, trajectory, *, dt=0.01, Q=None, R=None, force_limit=None,
-                 delay_steps=0, feedback=True, estimator=None, design: TVLQRResult | None = None):
+    def __init__(self, trajectory: ReferenceTrajectory, *, dt: float | None = None, Q=None,
+                 R=None, force_limit=None, delay_steps=0, feedback=True,
+                 estimator: Estimator | None = None, design: TVLQRResult | None = None):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
+        if design is not None and (dt is not None or Q is not None or R is not None):
+            raise ValueError("design= already fixes dt, Q and R: pass either a design or "
+                             "dt/Q/R to design one, not both")
         self.trajectory = trajectory
         self.params: PendulumParams = trajectory.params
-        self.design = design if design is not None else design_tvlqr(trajectory, dt=dt, Q=Q, R=R)
+        self.design = design if design is not None else design_tvlqr(
+            trajectory, dt=0.01 if dt is None else dt, Q=Q, R=R)
         self.dt = self.design.dt
         self.force_limit = float(self.params.force_limit if force_limit is None else force_limit)
         self.delay_steps = int(delay_steps)

@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -54,10 +53,12 @@ from pathlib import Path
 import numpy as np
 
 from dip_env.model import PendulumParams, upright_error
+from dip_env.protocols import Controller
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
            "run_trial", "run_trials", "merge_results", "CRITERIA", "criterion_scenarios", "TrialResult",
-           "ANGLE_TOLERANCE", "RATE_TOLERANCE"]
+           "ANGLE_TOLERANCE", "RATE_TOLERANCE", "SUMMARY_KEYS",
+           "check_results_schema"]
 
 ANGLE_TOLERANCE = 0.1  # rad from upright
 RATE_TOLERANCE = 1.0   # rad/s
@@ -245,13 +246,13 @@ class TrialResult:
     swing_up_time: float      # first time balance held until the end (s), nan if never
 
 
-def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None, frames=None,
+def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, record=None, frames=None,
               fps: float = 50.0) -> TrialResult:
     """One seeded episode of a controller on a scenario.
 
     Parameters
     ----------
-    controller : object
+    controller : dip_env.protocols.Controller
         Has ``reset()`` and ``act(t, observation) -> force``.
     scenario : dict
         A validated scenario.
@@ -324,7 +325,7 @@ def _run_chunk(controller, scenario, seed, trials):
     return [run_trial(controller, scenario, seed, i) for i in trials]
 
 
-def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs: int = 1,
+def run_trials(controller: Controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs: int = 1,
                progress=None) -> list[TrialResult]:
     """Many seeded trials, in parallel with joblib's loky backend when ``n_jobs != 1``.
 
@@ -354,14 +355,33 @@ def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs
     return results
 
 
+#: The keys of a :func:`summarise` entry, in order; :func:`merge_results` requires them.
+SUMMARY_KEYS = ("trials", "successes", "success_rate", "ci_low", "ci_high", "J_mean",
+                "max_force_mean", "swing_up_time_mean")
+
+
 def summarise(results) -> dict:
     """Success counts with the Wilson interval, effort and force statistics over all trials,
-    and the mean swing-up time (s) of the successful ones."""
+    and the mean swing-up time (s) of the successful ones.
+
+    Parameters
+    ----------
+    results : sequence of TrialResult
+
+    Returns
+    -------
+    dict
+        The :data:`SUMMARY_KEYS`: ``trials``, ``successes``, ``success_rate``,
+        ``ci_low``, ``ci_high`` (95% Wilson), ``J_mean`` (N^2 s),
+        ``max_force_mean`` (N), ``swing_up_time_mean`` (s). A statistic with
+        nothing to average (no trials; no successful trial for the swing-up time)
+        is None, so the dict is strict JSON.
+    """
     n = len(results)
     k = sum(r.success for r in results)
     low, high = wilson_interval(k, n)
     times = [r.swing_up_time for r in results if r.success]
-    return {"trials": n, "successes": k, "success_rate": k / n if n else 0.0,
+    return {"trials": n, "successes": k, "success_rate": k / n if n else None,
             "ci_low": low, "ci_high": high,
             "J_mean": float(np.mean([r.effort for r in results])) if n else None,
             "max_force_mean": float(np.mean([r.max_force for r in results])) if n else None,
@@ -407,6 +427,45 @@ def criterion_scenarios(criterion: str, base: dict | None = None):
     return out
 
 
+def _result_kind(result: dict) -> str:
+    return "sweep" if "criteria" in result else "scenario"
+
+
+def check_results_schema(result: dict, label: str = "result") -> None:
+    """Check that a result file (``dip-swingup robustness --json``) has today's layout.
+
+    Parameters
+    ----------
+    result : dict
+        A scenario result (``scenario``, ``seed``, ``controllers``) or a sweep
+        (``seed``, ``trials``, ``criteria``).
+    label : str
+        How to name the file in the error.
+
+    Raises
+    ------
+    ValueError
+        If the layout is not one of the two, or an entry does not have exactly
+        the :data:`SUMMARY_KEYS` (a file written by another version: re-run it).
+    """
+    try:
+        if _result_kind(result) == "scenario":
+            entries = list(result["controllers"].items())
+        else:
+            entries = [(f"{crit}/{name}", st) for crit, e in result["criteria"].items()
+                       for name, stats in e["controllers"].items() for st in stats]
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{label} is not a robustness result ({exc!r} missing or malformed)") \
+            from exc
+    for name, st in entries:
+        if not isinstance(st, dict) or set(st) != set(SUMMARY_KEYS):
+            keys = set(st) if isinstance(st, dict) else set()
+            raise ValueError(f"{label} entry {name!r} does not have the summary keys (missing "
+                             f"{sorted(set(SUMMARY_KEYS) - keys)}, unexpected "
+                             f"{sorted(keys - set(SUMMARY_KEYS))}): it was written by another "
+                             "version; re-run it")
+
+
 def merge_results(earlier: dict, later: dict) -> dict:
     """Combine two result files of the same run (scenario or sweep) for more controllers.
 
@@ -420,10 +479,13 @@ def merge_results(earlier: dict, later: dict) -> dict:
     ------
     ValueError
         If the two were not run with the same scenario or criteria levels, seed and
-        number of trials: their success rates would not be comparable.
+        number of trials (their success rates would not be comparable), or if an
+        entry does not have the :data:`SUMMARY_KEYS` of :func:`summarise` (a file
+        written by an older version: re-run it).
     """
-    def kind(d):
-        return "sweep" if "criteria" in d else "scenario"
+    kind = _result_kind
+    check_results_schema(earlier, "earlier")
+    check_results_schema(later, "later")
 
     if kind(earlier) != kind(later):
         raise ValueError("cannot merge a scenario result with a criteria sweep")
@@ -449,10 +511,3 @@ def merge_results(earlier: dict, later: dict) -> dict:
                                     "controllers": {**(a or {}).get("controllers", {}),
                                                     **(b or {}).get("controllers", {})}}
     return merged
-
-
-def rollouts_per_second(controller, scenario: dict, *, trials: int, n_jobs: int) -> float:
-    """Measured closed-loop rollouts per second for a given parallelism."""
-    start = time.perf_counter()
-    run_trials(controller, scenario, trials=trials, seed=12345, n_jobs=n_jobs)
-    return trials / (time.perf_counter() - start)

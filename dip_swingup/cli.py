@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 
@@ -30,7 +31,10 @@ def _run_info(args) -> int:
     import dip_env  # noqa: F401  (registers the environment)
     from dip_env.model import PendulumParams
 
-    params = PendulumParams.chain(args.links) if args.links != 2 else PendulumParams()
+    try:
+        params = PendulumParams.chain(args.links) if args.links != 2 else PendulumParams()
+    except ValueError as exc:
+        return _fail("info", f"--links: {exc}")
     env = gym.make("DIPSwingUp-v0", n_links=args.links)
     try:
         base = env.unwrapped
@@ -48,7 +52,7 @@ def _run_info(args) -> int:
         env.close()
     info = {"params": params.to_dict(), "symbols": params.symbols(), "env": settings}
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps(_strict_json(info), indent=2, allow_nan=False))
         return 0
     print(f"Cart with {params.n_links} pendulum links (absolute angles from the downward vertical)")
     units = {"M": "kg", "m": "kg", "a": "m", "l": "m", "I": "kg m^2", "c": "N m s/rad"}
@@ -81,23 +85,17 @@ def _run_track(args) -> int:
     import time
 
     from controllers._bvp import SolverDidNotConverge
-    from controllers.catalog import make_controller, reference_trajectory
+    from dip_env.protocols import ReportsDiagnostics
     from dip_env.robustness import load_scenario, run_trial
+    from dip_swingup.catalog import controller_reference, make_controller
 
-    try:
-        scenario = load_scenario(args.scenario)
-    except ValueError as exc:
-        print(f"dip-swingup track: {exc}", file=sys.stderr)
-        return 2
     start = time.perf_counter()
     try:
+        scenario = load_scenario(args.scenario)
         controller = make_controller(args.controller, scenario)
-    except SolverDidNotConverge as exc:
-        print(f"dip-swingup track: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"dip-swingup track: {exc}", file=sys.stderr)
-        return 2
+        reference = controller_reference(args.controller, scenario)
+    except (SolverDidNotConverge, ValueError, ImportError) as exc:
+        return _fail("track", exc)
     design_seconds = time.perf_counter() - start
     record, frames = [], ([] if args.video else None)
     result = run_trial(controller, scenario, args.seed, 0, record=record, frames=frames)
@@ -113,26 +111,22 @@ def _run_track(args) -> int:
         "swing_up_time": result.swing_up_time,
         "solve_and_design_seconds": design_seconds,
     }
-    reference = getattr(controller, "trajectory", None)
     if reference is not None:
         summary["J_reference"] = reference.cost
         summary["reference_method"] = reference.method
-    plan = getattr(controller, "plan", None)
-    if hasattr(controller, "last_event"):
-        summary["adaptive"] = {"event": controller.last_event,
-                               "replan_seconds": controller.replan_seconds,
-                               "switch_time": controller.k_switch * controller.dt,
-                               "J_replanned_remainder": plan.cost if plan is not None else None}
+    if isinstance(controller, ReportsDiagnostics):
+        summary["diagnostics"] = controller.diagnostics()
     print(f"{args.controller} on '{scenario['name']}' (seed {args.seed}): "
           f"{'SUCCESS' if result.success else 'FAILURE'}")
     print(f"  final angle error {result.final_angle_error:.2e} rad, "
           f"J of applied force {result.effort:.2f} N^2 s"
           + (f" (reference {reference.cost:.2f})" if reference is not None else "")
           + f", peak force {result.max_force:.1f} N")
-    if "adaptive" in summary:
-        a = summary["adaptive"]
-        print(f"  at {a['switch_time']:.2f} s: {a['event']} (identification and re-plan took "
-              f"{a['replan_seconds']:.3f} s)")
+    diagnostics = summary.get("diagnostics", {})
+    if "switch_time" in diagnostics:
+        took = diagnostics["replan_seconds"]
+        print(f"  at {diagnostics['switch_time']:.2f} s: {diagnostics['event']}"
+              + (f" (identification and re-plan took {took:.3f} s)" if took is not None else ""))
     if args.json:
         _write_json(args.json, summary)
     if args.plots and reference is not None:
@@ -140,10 +134,15 @@ def _run_track(args) -> int:
 
         from dip_env.plots import plot_tracking
 
+        from controllers.adaptive import ReplanningTVLQRController
+
+        replan = None
+        if isinstance(controller, ReplanningTVLQRController) and controller.plan is not None:
+            replan = (diagnostics["switch_time"], controller.plan)
         out = Path(args.plots) / f"track_{scenario['name']}_{args.controller}.png"
         plot_tracking(record, reference, out,
                       title=f"{args.controller} on {scenario['name']} (seed {args.seed})",
-                      replan=(controller.k_switch * controller.dt, plan) if plan is not None else None)
+                      replan=replan)
         print(f"  plot: {out}")
     if args.video:
         from dip_env.video import write_mp4
@@ -177,19 +176,18 @@ def _run_robustness(args) -> int:
 
     from tqdm import tqdm
 
-    from controllers.catalog import CONTROLLER_NAMES, make_controller
-    from dip_env.robustness import (CRITERIA, criterion_scenarios, load_scenario, merge_results,
-                                    run_trials, summarise)
+    from controllers._bvp import SolverDidNotConverge
+    from dip_env.robustness import (CRITERIA, check_results_schema, criterion_scenarios,
+                                    load_scenario, merge_results, run_trials, summarise)
+    from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in names if c not in CONTROLLER_NAMES]
     if bad or not names:
-        print(f"dip-swingup robustness: unknown controllers {bad}; known: {CONTROLLER_NAMES}",
-              file=sys.stderr)
-        return 2
+        return _fail("robustness", f"unknown controllers {bad}; known: {list(CONTROLLER_NAMES)}")
     if args.trials < 1:
-        print("dip-swingup robustness: --trials must be at least 1", file=sys.stderr)
-        return 2
+        return _fail("robustness", "--trials must be at least 1")
+    earlier = None
     try:
         if args.criteria:
             crit = list(CRITERIA) if args.criteria == "all" else \
@@ -197,46 +195,45 @@ def _run_robustness(args) -> int:
             plan = {c: criterion_scenarios(c) for c in crit}
         else:
             scenario = load_scenario(args.scenario or "realistic")
-    except ValueError as exc:
-        print(f"dip-swingup robustness: {exc}", file=sys.stderr)
-        return 2
+        if args.merge:
+            try:
+                earlier = json.loads(Path(args.merge).read_text())
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"cannot read --merge file: {exc}") from exc
+            check_results_schema(earlier, f"--merge file {args.merge}")
 
-    earlier = None
-    if args.merge:
-        try:
-            earlier = json.loads(Path(args.merge).read_text())
-        except (OSError, ValueError) as exc:
-            print(f"dip-swingup robustness: cannot read --merge file: {exc}", file=sys.stderr)
-            return 2
-
-    if not args.criteria:
-        total = args.trials * len(names)
-        out = {"scenario": scenario["name"], "seed": args.seed, "controllers": {}}
-        with tqdm(total=total, desc=scenario["name"], unit="run") as bar:
-            for name in names:
-                res = run_trials(make_controller(name, scenario), scenario, trials=args.trials,
-                                 seed=args.seed, n_jobs=args.jobs, progress=bar.update)
-                out["controllers"][name] = summarise(res)
-    else:
-        total = sum(len(v) for v in plan.values()) * args.trials * len(names)
-        out = {"seed": args.seed, "trials": args.trials, "criteria": {}}
-        with tqdm(total=total, desc="sweep", unit="run") as bar:
-            for crit, levels in plan.items():
-                entry = {"levels": [lvl for lvl, _ in levels], "controllers": {}}
-                for name in names:
-                    stats = []
-                    for level, sc in levels:
-                        res = run_trials(make_controller(name, sc), sc, trials=args.trials,
-                                         seed=args.seed, n_jobs=args.jobs, progress=bar.update)
-                        stats.append(summarise(res))
-                    entry["controllers"][name] = stats
-                out["criteria"][crit] = entry
-    if earlier is not None:
-        try:
-            out = merge_results(earlier, out)
-        except (ValueError, KeyError, TypeError) as exc:
-            print(f"dip-swingup robustness: cannot merge {args.merge}: {exc}", file=sys.stderr)
-            return 2
+        if not args.criteria:
+            # Every controller is built before the first trial runs, so that a missing extra
+            # or a swing-up that cannot be solved stops the command at once.
+            controllers = {name: make_controller(name, scenario) for name in names}
+            out = {"scenario": scenario["name"], "seed": args.seed, "controllers": {}}
+            with tqdm(total=args.trials * len(names), desc=scenario["name"], unit="run") as bar:
+                for name, controller in controllers.items():
+                    res = run_trials(controller, scenario, trials=args.trials, seed=args.seed,
+                                     n_jobs=args.jobs, progress=bar.update)
+                    out["controllers"][name] = summarise(res)
+        else:
+            total = sum(len(v) for v in plan.values()) * args.trials * len(names)
+            out = {"seed": args.seed, "trials": args.trials, "criteria": {}}
+            with tqdm(total=total, desc="sweep", unit="run") as bar:
+                for crit, levels in plan.items():
+                    entry = {"levels": [lvl for lvl, _ in levels], "controllers": {}}
+                    for name in names:
+                        stats = []
+                        for level, sc in levels:
+                            res = run_trials(make_controller(name, sc), sc, trials=args.trials,
+                                             seed=args.seed, n_jobs=args.jobs,
+                                             progress=bar.update)
+                            stats.append(summarise(res))
+                        entry["controllers"][name] = stats
+                    out["criteria"][crit] = entry
+        if earlier is not None:
+            try:
+                out = merge_results(earlier, out)
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ValueError(f"cannot merge {args.merge}: {exc}") from exc
+    except (SolverDidNotConverge, ValueError, ImportError) as exc:
+        return _fail("robustness", exc)
 
     if "controllers" in out:
         for name, st in out["controllers"].items():
@@ -326,9 +323,7 @@ def _run_eval_rl(args) -> int:
           f"J_mean {summary['J_mean']:.2f} N^2 s, max force {summary['max_force_mean']:.1f} N, "
           f"swing-up time {summary['swing_up_time_mean']:.2f} s")
     if args.json:
-        # NaN (no successful episode to time) is not JSON: write null.
-        _write_json(args.json, {k: (None if isinstance(v, float) and v != v else v)
-                                for k, v in summary.items()})
+        _write_json(args.json, summary)
     return 0
 
 
@@ -443,11 +438,29 @@ def _run_sweep(args) -> int:
     return 0
 
 
+def _strict_json(value):
+    """``value`` with every non-finite float replaced by None: "not reached" is null, and
+    the output is strict JSON that any parser reads."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict_json(v) for v in value]
+    return value
+
+
 def _write_json(path, data):
     from pathlib import Path
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(data, indent=2) + "\n")
+    Path(path).write_text(json.dumps(_strict_json(data), indent=2, allow_nan=False) + "\n")
+
+
+def _fail(command: str, error) -> int:
+    """Say what went wrong in one line on stderr, and return the usage-error exit code."""
+    print(f"dip-swingup {command}: {error}", file=sys.stderr)
+    return 2
 
 
 _COMMANDS = {

@@ -2,7 +2,7 @@
 
 import pytest
 
-from controllers.catalog import reference_trajectory
+from dip_swingup.catalog import reference_trajectory
 from dip_env.robustness import load_scenario
 
 

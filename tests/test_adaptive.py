@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import quad
 
 from controllers.adaptive import ReplanningTVLQRController
-from controllers.catalog import make_controller
+from dip_swingup.catalog import make_controller
 from controllers.identification import identify_lumped
 from controllers.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
@@ -119,9 +119,17 @@ def test_adaptive_tvlqr_swings_up_where_nominal_tvlqr_fails(nominal, scales):
     sc = validate_scenario({**nominal, "name": "perturbed", "param_scales": scales})
     assert not run_trial(make_controller("tvlqr", sc), sc, seed=0, trial=0).success
     adaptive = make_controller("tvlqr-adaptive", sc)
+    assert adaptive.diagnostics()["event"] == "nominal"
+    assert adaptive.diagnostics()["replan_seconds"] is None
     result = run_trial(adaptive, sc, seed=0, trial=0)
     assert adaptive.last_event == "replanned"
     assert result.success and result.final_angle_error < 0.01
+    report = adaptive.diagnostics()
+    assert report["event"] == "replanned" and report["replan_seconds"] > 0
+    assert report["J_replanned_remainder"] == adaptive.plan.cost
+    import json
+
+    json.dumps(report, allow_nan=False)
 
 
 def test_identified_cart_friction_is_compensated(nominal):
@@ -158,14 +166,14 @@ def test_adaptive_settings_are_checked(optimal, nominal):
 def test_track_cli_reports_the_replan(tmp_path, capsys):
     import json
 
-    from dip_env.cli import main
+    from dip_swingup.cli import main
 
     out = tmp_path / "track.json"
     assert main(["track", "--scenario", "hard", "--seed", "1", "--controller", "tvlqr-adaptive",
                  "--json", str(out), "--plots", str(tmp_path)]) == 0
     summary = json.loads(out.read_text())
-    assert summary["success"] and summary["adaptive"]["event"] == "replanned"
-    assert summary["adaptive"]["switch_time"] == pytest.approx(0.65)
-    assert summary["adaptive"]["J_replanned_remainder"] > 0
+    assert summary["success"] and summary["diagnostics"]["event"] == "replanned"
+    assert summary["diagnostics"]["switch_time"] == pytest.approx(0.65)
+    assert summary["diagnostics"]["J_replanned_remainder"] > 0
     assert (tmp_path / "track_hard_tvlqr-adaptive.png").stat().st_size > 10_000
     assert "at 0.65 s: replanned" in capsys.readouterr().out

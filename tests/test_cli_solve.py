@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from controllers.trajectory import Trajectory
-from dip_env.cli import main
+from dip_swingup.cli import main
 
 
 def test_solve_writes_summary_trajectory_and_plots(tmp_path, capsys):

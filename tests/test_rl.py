@@ -179,8 +179,8 @@ def test_missing_rl_extra_says_how_to_install(monkeypatch):
 
 
 def test_core_package_does_not_import_torch():
-    code = ("import sys, gymnasium as gym, dip_env, dip_env.cli, dip_env.robustness, "
-            "controllers.catalog, controllers.rl; gym.make('DIPSwingUp-v0').reset(seed=0); "
+    code = ("import sys, gymnasium as gym, dip_env, dip_swingup.cli, dip_env.robustness, "
+            "dip_swingup.catalog, controllers.rl; gym.make('DIPSwingUp-v0').reset(seed=0); "
             "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.catalog import make_controller
+from dip_swingup.catalog import make_controller
 from dip_env.robustness import (CRITERIA, criterion_scenarios, env_kwargs, load_scenario,
                                 run_trial, scenario_names, trial_scales, validate_scenario,
                                 wilson_interval)
@@ -106,7 +106,7 @@ def test_pulse_pushes_the_cart():
 
 
 def test_robustness_cli_scenario_json(tmp_path):
-    from dip_env.cli import main
+    from dip_swingup.cli import main
 
     out = tmp_path / "r.json"
     assert main(["robustness", "--scenario", "realistic", "--trials", "3",
@@ -122,14 +122,14 @@ def test_robustness_cli_scenario_json(tmp_path):
 
 
 def test_robustness_cli_rejects_unknown_controller(capsys):
-    from dip_env.cli import main
+    from dip_swingup.cli import main
 
     assert main(["robustness", "--controllers", "pid"]) == 2
     assert "unknown controllers" in capsys.readouterr().err
 
 
 def test_results_of_the_same_run_merge_and_others_refuse(tmp_path):
-    from dip_env.cli import main
+    from dip_swingup.cli import main
 
     a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
     base = ["robustness", "--criteria", "delay", "--trials", "1", "--jobs", "1"]

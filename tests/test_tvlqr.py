@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from controllers.catalog import make_controller
 from controllers.estimator import PositionKalmanEstimator
 from controllers.tvlqr import TVLQRController, design_tvlqr
 from dip_env.observation import observation_from_state, state_from_observation
-from dip_env.robustness import run_trial, validate_scenario
+from dip_env.robustness import load_scenario, run_trial, validate_scenario
+from dip_swingup.catalog import make_controller
 
 
 def test_design_carries_gains_costs_and_reference(optimal, nominal):
@@ -105,3 +105,25 @@ def test_take_over_continues_exactly_where_another_controller_was(nominal):
     t, obs = record[k]
     second.take_over(commands[:k], k)
     assert second.act(t, obs) == pytest.approx(commands[k], abs=1e-12)
+
+
+def test_a_design_refuses_the_settings_it_already_fixes(optimal):
+    design = design_tvlqr(optimal, dt=0.005)
+    assert TVLQRController(optimal, design=design).dt == 0.005
+    for settings in ({"dt": 0.01}, {"Q": design.Q}, {"R": design.R}):
+        with pytest.raises(ValueError, match="design= already fixes dt, Q and R"):
+            TVLQRController(optimal, design=design, **settings)
+
+
+@pytest.mark.parametrize("name", ["tvlqr", "tvlqr-kf", "feedforward", "tvlqr-adaptive"])
+def test_catalog_controllers_keep_the_contracts(name):
+    from controllers.estimator import Estimator
+    from dip_env.protocols import Controller, ReferenceTrajectory
+    from dip_swingup.catalog import controller_reference
+
+    sc = load_scenario("realistic")
+    controller = make_controller(name, sc)
+    assert isinstance(controller, Controller)
+    assert isinstance(controller_reference(name, sc), ReferenceTrajectory)
+    if name == "tvlqr-kf":
+        assert isinstance(controller.estimator, Estimator)

@@ -1,0 +1,100 @@
+"""The command line as a user meets it: strict JSON out, one line of error for bad input."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from dip_swingup.cli import main
+
+
+def _strict_load(path):
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_a_failed_track_writes_strict_json_with_null_for_not_reached(tmp_path):
+    out = tmp_path / "track.json"
+    # The feedforward alone never balances: the run fails and has no swing-up time.
+    assert main(["track", "--controller", "feedforward", "--json", str(out)]) == 0
+    summary = _strict_load(out)
+    assert summary["success"] is False
+    assert summary["swing_up_time"] is None
+
+
+def _one_line_error(capsys, command):
+    err = capsys.readouterr().err
+    assert err.startswith(f"dip-swingup {command}: ")
+    assert err.count("\n") == 1 and "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("command", ["track", "robustness"])
+def test_rl_without_the_extra_is_one_line(monkeypatch, capsys, command):
+    # None in sys.modules makes the import fail as if the package were not installed.
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    args = ["--scenario", "nominal"] + (["--controller", "rl"] if command == "track" else
+                                        ["--controllers", "rl", "--trials", "1", "--jobs", "1"])
+    assert main([command, *args]) == 2
+    assert "'rl' extra" in _one_line_error(capsys, command)
+
+
+def test_a_swing_up_that_cannot_be_solved_is_one_line_in_robustness(monkeypatch, capsys):
+    from controllers._bvp import SolverDidNotConverge
+    from dip_swingup import catalog
+
+    def unsolvable(kind, tf, params=None):
+        raise SolverDidNotConverge("indirect", tf, float("nan"), 0, "every start failed")
+
+    monkeypatch.setattr(catalog, "reference_trajectory", unsolvable)
+    assert main(["robustness", "--scenario", "nominal", "--trials", "1", "--jobs", "1",
+                 "--controllers", "tvlqr"]) == 2
+    assert "did not converge for tf=2.2 s" in _one_line_error(capsys, "robustness")
+
+
+def test_info_with_no_links_is_one_line(capsys):
+    assert main(["info", "--links", "0"]) == 2
+    assert "--links" in _one_line_error(capsys, "info")
+
+
+def test_info_json_is_strict(capsys):
+    assert main(["info", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out,
+                      parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
+    assert set(info["symbols"]) >= {"M", "m1", "m2", "l1"}
+
+
+def test_merge_refuses_a_file_with_an_older_summary_schema(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    base = ["robustness", "--scenario", "nominal", "--trials", "1", "--jobs", "1"]
+    assert main(base + ["--controllers", "feedforward", "--json", str(a)]) == 0
+    capsys.readouterr()
+    old = json.loads(a.read_text())
+    del old["controllers"]["feedforward"]["swing_up_time_mean"]
+    a.write_text(json.dumps(old))
+    assert main(base + ["--controllers", "tvlqr", "--merge", str(a), "--json", str(b)]) == 2
+    err = _one_line_error(capsys, "robustness")
+    assert "swing_up_time_mean" in err and "re-run" in err
+    assert not b.exists()
+
+
+def test_drawing_a_figure_leaves_the_callers_backend_alone(tmp_path, optimal):
+    import matplotlib
+
+    from controllers.plots import plot_effort_curve
+    from dip_env.plots import plot_tracking
+
+    before = matplotlib.get_backend()
+    matplotlib.use("svg")
+    try:
+        record = [(t, optimal.state(t), float(optimal.control(t))) for t in (0.0, 1.0, 2.2)]
+        plot_tracking(record, optimal, tmp_path / "track.png")
+        plot_effort_curve([2.0, 2.2], [80.5, 74.2], tmp_path / "curve.png")
+        assert matplotlib.get_backend() == "svg"
+        assert (tmp_path / "track.png").read_bytes()[:4] == b"\x89PNG"
+    finally:
+        matplotlib.use(before)

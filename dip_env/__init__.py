@@ -1,8 +1,10 @@
 """Optimal swing-up of a double inverted pendulum on a cart.
 
-Importing the package registers the Gymnasium environment ``DIPSwingUp-v0``
-(:class:`dip_env.env.DIPSwingUpEnv`): ``gymnasium.make("DIPSwingUp-v0")`` after
-``import dip_env``, or ``gymnasium.make("dip_env:DIPSwingUp-v0")`` without it.
+Importing the package registers the Gymnasium environments ``DIPSwingUp-v0``
+(:class:`dip_env.env.DIPSwingUpEnv`, the paper's double pendulum, or any pendulum with
+``pendulum=NAME|FILE|PendulumParams``) and ``TIPSwingUp-v0`` (the same with the shipped
+triple pendulum): ``gymnasium.make("DIPSwingUp-v0")`` after ``import dip_env``, or
+``gymnasium.make("dip_env:DIPSwingUp-v0")`` without it.
 """
 
 import os as _os
@@ -23,6 +25,13 @@ _register(
     id="DIPSwingUp-v0",
     entry_point="dip_env.env:DIPSwingUpEnv",
     max_episode_steps=MAX_EPISODE_STEPS,
+)
+# The triple pendulum of dip_env/pendulums/tip.yaml on the same environment.
+_register(
+    id="TIPSwingUp-v0",
+    entry_point="dip_env.env:DIPSwingUpEnv",
+    max_episode_steps=MAX_EPISODE_STEPS,
+    kwargs={"pendulum": "tip"},
 )
 
 __all__ = ["MAX_EPISODE_STEPS"]

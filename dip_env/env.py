@@ -17,6 +17,7 @@ from gymnasium.utils import EzPickle
 
 from .model.mjcf import build_mjcf, mujoco_from_state, state_from_mujoco
 from .model.params import PendulumParams, non_negative_float
+from .model.pendulums import resolve_pendulum
 from .rewards import sigmoid_scale
 
 __all__ = ["DIPSwingUpEnv"]
@@ -144,7 +145,8 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
 
     | Parameter             | Type                        | Default | Description |
     |-----------------------|-----------------------------|---------|-------------|
-    | `params`              | PendulumParams, dict, None  | None    | nominal model (the paper's DIP, or ``PendulumParams.chain(n_links)``) |
+    | `pendulum`            | str, path, PendulumParams, None | None | the pendulum: a shipped name (``"dip"``, ``"tip"``), a YAML/JSON parameter file (:mod:`dip_env.model.pendulums`) or parameters; None: ``params`` |
+    | `params`              | PendulumParams, dict, None  | None    | nominal model (the paper's DIP, or ``PendulumParams.chain(n_links)``); only without ``pendulum`` |
     | `param_scales`        | dict or None                | None    | factors by paper symbol, e.g. ``{"m1": 1.05}``: the simulator uses the scaled model, ``nominal_params`` stays |
     | `n_links`             | int or None                 | None    | N; default ``params.n_links``, else 2 |
     | `control_period`      | float                       | 0.01    | duration of one step (s); ``dt`` |
@@ -163,18 +165,21 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     | `width`, `height`     | int                         | 640, 480| frame size (pixels) |
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version; ``pendulum=`` added without a change of version, since
+      every earlier call behaves as before. ``TIPSwingUp-v0`` is the same class with
+      ``pendulum="tip"``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
-    def __init__(self, *, params=None, param_scales=None, n_links=None, control_period=0.01,
+    def __init__(self, *, pendulum=None, params=None, param_scales=None, n_links=None,
+                 control_period=0.01,
                  physics_timestep=0.001, reset_noise_scale=0.01, cart_friction=0.0,
                  joint_friction=0.0, extra_cart_damping=0.0, extra_joint_damping=0.0,
                  obs_noise=0.0, obs_quantization=0.0, action_noise=0.0, action_delay=0,
                  force_lag=0.0, render_mode=None, width=640, height=480):
         EzPickle.__init__(
-            self, params=params, param_scales=param_scales, n_links=n_links,
+            self, pendulum=pendulum, params=params, param_scales=param_scales, n_links=n_links,
             control_period=control_period, physics_timestep=physics_timestep,
             reset_noise_scale=reset_noise_scale, cart_friction=cart_friction,
             joint_friction=joint_friction, extra_cart_damping=extra_cart_damping,
@@ -183,7 +188,11 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             action_delay=action_delay, force_lag=force_lag, render_mode=render_mode, width=width,
             height=height)
 
-        nominal = self._nominal_from(params, n_links)
+        if pendulum is not None and params is not None:
+            raise ValueError("give the pendulum either as pendulum= (a name, file or "
+                             "PendulumParams) or as params=, not both")
+        nominal = self._nominal_from(resolve_pendulum(pendulum) if pendulum is not None
+                                     else params, n_links)
         if param_scales is None:
             param_scales = {}
         if not isinstance(param_scales, dict):

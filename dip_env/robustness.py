@@ -14,11 +14,14 @@ Scenario keys (all optional except ``name``; defaults in :data:`SCENARIO_DEFAULT
 key                    meaning
 =====================  ==========================================================
 name, description      labels
+pendulum               the pendulum: a shipped name (``dip``, the default, or ``tip``),
+                       a YAML/JSON parameter file, or a mapping of its fields
 tf                     swing-up time of the reference (s)
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)
 control_period         controller sample period (s)
-param_scales           fixed factors by paper symbol, e.g. {"m1": 1.1}
+param_scales           fixed factors by paper symbol, e.g. {"m1": 1.1}; the symbols
+                       of the scenario's pendulum (:func:`parameter_symbols`)
 param_spread           every physical parameter scaled independently by
                        U(1 - s, 1 + s) per trial
 start_noise            half-width of the uniform noise on the hanging start state
@@ -52,11 +55,14 @@ from pathlib import Path
 
 import numpy as np
 
-from dip_env.model import PendulumParams, upright_error
+from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, resolve_pendulum,
+                           upright_error)
 from dip_env.protocols import Controller
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
-           "run_trial", "run_trials", "merge_results", "CRITERIA", "criterion_scenarios", "TrialResult",
+           "run_trial", "run_trials", "merge_results", "CRITERIA", "criteria_for", "criterion_scenarios",
+           "TrialResult", "parameter_symbols", "scenario_params", "with_pendulum", "PARAMETER_LEVELS",
+           "DISTURBANCE_CRITERIA",
            "ANGLE_TOLERANCE", "RATE_TOLERANCE", "SUMMARY_KEYS",
            "check_results_schema"]
 
@@ -66,6 +72,7 @@ RATE_TOLERANCE = 1.0   # rad/s
 SCENARIO_DEFAULTS = {
     "name": "custom",
     "description": "",
+    "pendulum": DEFAULT_PENDULUM,
     "tf": 2.2,
     "hold_seconds": 3.0,
     "success_window": 2.0,
@@ -144,8 +151,41 @@ def validate_scenario(data: dict) -> dict:
         raise ValueError(f"pulse_window must be [t0, t1] with 0 <= t0 <= t1, got {window!r}")
     if not isinstance(sc["param_scales"], dict):
         raise ValueError(f"param_scales must be an object, got {sc['param_scales']!r}")
-    PendulumParams().scaled(**sc["param_scales"])  # names and values checked there
+    params = scenario_params(sc)
+    # A mapping of the fields travels with the scenario to workers on other machines, where
+    # a file named by a relative path would not exist.
+    label = sc["pendulum"].get("name") if isinstance(sc["pendulum"], dict) else \
+        Path(str(sc["pendulum"])).stem
+    sc["pendulum"] = {"name": label or "custom", **params.to_dict()}
+    params.scaled(**sc["param_scales"])  # names and values checked there
     return sc
+
+
+def with_pendulum(scenario: dict, pendulum) -> dict:
+    """The scenario with another pendulum (a name, file, mapping or PendulumParams).
+
+    None returns the scenario as it is. Raises ValueError for an invalid pendulum, or
+    for ``param_scales`` that name parameters the new pendulum does not have.
+    """
+    if pendulum is None:
+        return scenario
+    if isinstance(pendulum, PendulumParams):
+        pendulum = pendulum.to_dict()
+    return validate_scenario({**scenario, "pendulum": pendulum})
+
+
+def scenario_params(scenario: dict) -> PendulumParams:
+    """The nominal pendulum of a scenario (before its parameter errors).
+
+    Raises
+    ------
+    ValueError
+        If the scenario's ``pendulum`` is not a valid name, file or mapping.
+    """
+    try:
+        return resolve_pendulum(scenario.get("pendulum", DEFAULT_PENDULUM))
+    except PendulumFileError as exc:
+        raise ValueError(f"scenario key 'pendulum': {exc}") from exc
 
 
 def load_scenario(name_or_path) -> dict:
@@ -198,7 +238,12 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054):
     return (low, high)
 
 
-_SYMBOLS = ("M", "m1", "m2", "a1", "a2", "l1", "I1", "I2", "c1", "c2")
+def parameter_symbols(n_links: int) -> tuple[str, ...]:
+    """The physical parameters of an N-link pendulum by paper symbol, in the order in which
+    a trial draws their spread: M, m_1..m_N, a_1..a_N, l_1..l_(N-1), I_1..I_N, c_1..c_N."""
+    n = int(n_links)
+    return ("M", *(f"{kind}{i + 1}" for kind, count in
+                   (("m", n), ("a", n), ("l", n - 1), ("I", n), ("c", n)) for i in range(count)))
 
 
 def trial_scales(scenario: dict, seed: int, trial: int) -> dict:
@@ -207,7 +252,7 @@ def trial_scales(scenario: dict, seed: int, trial: int) -> dict:
     spread = scenario["param_spread"]
     if spread > 0:
         rng = np.random.default_rng([seed, trial])
-        for sym in _SYMBOLS:
+        for sym in parameter_symbols(scenario_params(scenario).n_links):
             scales[sym] = scales.get(sym, 1.0) * float(rng.uniform(1 - spread, 1 + spread))
     return scales
 
@@ -216,7 +261,11 @@ def env_kwargs(scenario: dict, scales: dict) -> dict:
     """Keyword arguments of ``DIPSwingUp-v0`` that realise a scenario."""
     dt = scenario["control_period"]
     pos, vel = scenario["position_noise"], scenario["velocity_noise"]
+    quant = scenario["quantization"]
+    pendulum = scenario_params(scenario)
+    n = pendulum.n_links
     kwargs = dict(
+        pendulum=pendulum,
         control_period=dt,
         param_scales=scales,
         reset_noise_scale=scenario["start_noise"],
@@ -224,8 +273,8 @@ def env_kwargs(scenario: dict, scales: dict) -> dict:
         joint_friction=scenario["joint_friction"],
         extra_cart_damping=scenario["extra_cart_damping"],
         extra_joint_damping=scenario["extra_joint_damping"],
-        obs_noise=[pos[0], pos[1], pos[1], vel[0], vel[1], vel[1]],
-        obs_quantization=[scenario["quantization"][0]] + [scenario["quantization"][1]] * 2,
+        obs_noise=[pos[0], *[pos[1]] * n, vel[0], *[vel[1]] * n],
+        obs_quantization=[quant[0], *[quant[1]] * n],
         action_noise=scenario["action_noise"],
         action_delay=int(round(scenario["delay"] / dt)),
     )
@@ -389,13 +438,12 @@ def summarise(results) -> dict:
             "swing_up_time_mean": float(np.mean(times)) if times else None}
 
 
-#: Criteria of the sweep: name -> (scenario key, levels). ``param_<sym>`` keys
-#: set one parameter's scale factor; the others add to the nominal scenario.
-CRITERIA = {
-    **{f"param_{s}": ("param_scales",
-                      [0.4, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4,
-                       1.7, 2.0])
-       for s in _SYMBOLS},
+#: Scale factors of the ``param_<symbol>`` criteria.
+PARAMETER_LEVELS = [0.4, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4,
+                    1.7, 2.0]
+
+#: The criteria that do not depend on the pendulum: name -> (scenario key, levels).
+DISTURBANCE_CRITERIA = {
     "param_spread": ("param_spread", [0.0, 0.05, 0.1, 0.15, 0.2, 0.3]),
     "cart_friction": ("cart_friction", [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0]),
     "joint_friction": ("joint_friction", [0.0, 0.005, 0.01, 0.015, 0.02, 0.04, 0.08]),
@@ -409,12 +457,36 @@ CRITERIA = {
 }
 
 
+def criteria_for(n_links: int) -> dict:
+    """The criteria of the sweep for an N-link pendulum: name -> (scenario key, levels).
+
+    ``param_<symbol>`` (one per :func:`parameter_symbols`) sets one parameter's scale
+    factor; the others set one disturbance; each over the nominal scenario.
+    """
+    return {**{f"param_{s}": ("param_scales", PARAMETER_LEVELS)
+               for s in parameter_symbols(n_links)},
+            **DISTURBANCE_CRITERIA}
+
+
+#: The criteria of the paper's double pendulum (:func:`criteria_for` with N = 2).
+CRITERIA = criteria_for(2)
+
+
 def criterion_scenarios(criterion: str, base: dict | None = None):
-    """(level, scenario) pairs sweeping one criterion over the nominal scenario."""
-    if criterion not in CRITERIA:
-        raise ValueError(f"unknown criterion {criterion!r}; known: {sorted(CRITERIA)}")
+    """(level, scenario) pairs sweeping one criterion over a base scenario.
+
+    Parameters
+    ----------
+    criterion : str
+        A name from :func:`criteria_for` for the base scenario's pendulum.
+    base : dict, optional
+        The scenario to perturb; default ``nominal``.
+    """
     base = validate_scenario(dict(base or load_scenario("nominal")))
-    key, levels = CRITERIA[criterion]
+    criteria = criteria_for(scenario_params(base).n_links)
+    if criterion not in criteria:
+        raise ValueError(f"unknown criterion {criterion!r}; known: {sorted(criteria)}")
+    key, levels = criteria[criterion]
     out = []
     for level in levels:
         sc = dict(base)
@@ -489,6 +561,10 @@ def merge_results(earlier: dict, later: dict) -> dict:
 
     if kind(earlier) != kind(later):
         raise ValueError("cannot merge a scenario result with a criteria sweep")
+    # Files written before pendulums could be chosen were all of the paper's DIP.
+    pendulums = [d.get("pendulum", DEFAULT_PENDULUM) for d in (earlier, later)]
+    if pendulums[0] != pendulums[1]:
+        raise ValueError(f"pendulums differ ({pendulums[0]} vs {pendulums[1]})")
     if earlier.get("seed") != later.get("seed"):
         raise ValueError(f"seeds differ ({earlier.get('seed')} vs {later.get('seed')})")
     if kind(later) == "scenario":

@@ -1,40 +1,84 @@
 """The controllers compared by the robustness benchmark, by name.
 
-=====================  ============================================================
-name                   what it is
-=====================  ============================================================
-tvlqr                  TVLQR on the optimal (indirect) trajectory, full state, tuned weights
-tvlqr-initial          the same with the first, hand-picked weights
-tvlqr-kf               the same, reading only the encoders; rates from a Kalman filter
-tvlqr-adaptive         tvlqr for 0.5 s, then identification of the model from that swing and
-                       a re-planned optimal remainder for it, tracked by a new TVLQR
-feedforward            the optimal feedforward u*(t) alone, open loop
-tvlqr-inversion        TVLQR on the inversion-based trajectory (the paper's baseline)
-rl                     the committed Stable-Baselines3 policy (needs the ``rl`` extra)
-=====================  ============================================================
-
-Every controller starts from the nominal model; only the environment is perturbed.
-``tvlqr-adaptive`` alone learns from what it measures during the episode.
-References are solved once per process and swing-up time, and cached.
+:data:`CONTROLLERS` says what each one is, what it reads and which extra it needs
+(``dip-swingup controllers`` prints it); :func:`make_controller` builds one for a
+scenario. Every controller starts from the scenario's nominal pendulum; only the
+environment is perturbed. ``tvlqr-adaptive`` alone learns from what it measures
+during the episode. References are solved once per process, swing-up time and
+pendulum, and cached.
 """
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 from dip_env.model import PendulumParams
 from dip_env.protocols import Controller, ReferenceTrajectory
+from dip_env.robustness import scenario_params
 
-__all__ = ["CONTROLLER_NAMES", "make_controller", "reference_trajectory", "controller_reference"]
+__all__ = ["CONTROLLER_NAMES", "CONTROLLERS", "ControllerInfo", "make_controller",
+           "reference_trajectory", "controller_reference"]
 
-CONTROLLER_NAMES = ("tvlqr", "tvlqr-initial", "tvlqr-kf", "tvlqr-adaptive", "feedforward",
-                    "tvlqr-inversion", "rl")
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """What a controller of the catalog is and what it needs.
+
+    Attributes
+    ----------
+    name : str
+        Its name in the benchmark and on the command line.
+    summary : str
+        One line on what it is.
+    reads : tuple of str
+        The measurements it uses: "encoders" (cart and joint positions), "rates"
+        (the measured cart and joint rates), or none (open loop).
+    extra : str or None
+        The optional install extra it needs (``pip install ".[rl]"``), or None.
+    """
+
+    name: str
+    summary: str
+    reads: tuple[str, ...]
+    extra: str | None = None
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (lists for tuples)."""
+        return {**asdict(self), "reads": list(self.reads)}
+
+
+#: The benchmark's controllers, in the order the README's tables list them.
+CONTROLLERS = (
+    ControllerInfo("tvlqr", "TVLQR on the optimal (indirect) swing-up, then LQR balance; "
+                   "tuned weights, delay compensation", ("encoders", "rates")),
+    ControllerInfo("tvlqr-initial", "tvlqr with the first, hand-picked weights",
+                   ("encoders", "rates")),
+    ControllerInfo("tvlqr-kf", "tvlqr reading only the encoders; rates from a Kalman filter on "
+                   "the sampled linearisation", ("encoders",)),
+    ControllerInfo("tvlqr-adaptive", "tvlqr for 0.5 s, then identification of the pendulum from "
+                   "that swing and a re-planned optimal remainder, tracked by a new TVLQR",
+                   ("encoders", "rates")),
+    ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
+    ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "
+                   "baseline)", ("encoders", "rates")),
+    ControllerInfo("rl", "the committed Stable-Baselines3 SAC policy", ("encoders", "rates"),
+                   extra="rl"),
+)
+
+CONTROLLER_NAMES = tuple(info.name for info in CONTROLLERS)
+
+
+def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None):
+    """The swing-up reference of one kind ("optimal" or "inversion") for a swing-up time (s).
+
+    Solved once per process for each kind, t_f and pendulum (default: the paper's DIP).
+    """
+    return _solved_reference(kind, float(tf), params if params is not None else PendulumParams())
 
 
 @lru_cache(maxsize=16)
-def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None):
-    """The swing-up reference of one kind ("optimal" or "inversion") for a swing-up time (s)."""
-    params = params if params is not None else PendulumParams()
+def _solved_reference(kind: str, tf: float, params: PendulumParams):
     if kind == "inversion":
         from controllers.inversion import solve_inversion
 
@@ -47,11 +91,13 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
 
 
 @lru_cache(maxsize=16)
-def _tvlqr_design(kind: str, tf: float, dt: float, initial_weights: bool = False):
+def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams,
+                  initial_weights: bool = False):
     from controllers.tvlqr import INITIAL_EXCURSIONS, bryson_weights, design_tvlqr
 
-    Q, R = bryson_weights(**INITIAL_EXCURSIONS) if initial_weights else (None, None)
-    return design_tvlqr(reference_trajectory(kind, tf), dt=dt, Q=Q, R=R)
+    Q, R = (bryson_weights(**INITIAL_EXCURSIONS, n_links=params.n_links) if initial_weights
+            else (None, None))
+    return design_tvlqr(reference_trajectory(kind, tf, params), dt=dt, Q=Q, R=R)
 
 
 def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | None:
@@ -69,7 +115,7 @@ def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | Non
     if name == "rl":
         return None
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
-    return reference_trajectory(kind, float(scenario["tf"]))
+    return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario))
 
 
 def make_controller(name: str, scenario: dict) -> Controller:
@@ -99,7 +145,12 @@ def make_controller(name: str, scenario: dict) -> Controller:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
     dt = scenario["control_period"]
     delay_steps = int(round(scenario["delay"] / dt))
+    params = scenario_params(scenario)
     if name == "rl":
+        if params != PendulumParams():
+            raise ValueError("the committed RL policy was trained on the 'dip' pendulum; "
+                             f"scenario {scenario['name']!r} has another one "
+                             f"({scenario['pendulum'].get('name')!r})")
         from controllers.rl import load_policy_controller
 
         return load_policy_controller()
@@ -107,8 +158,8 @@ def make_controller(name: str, scenario: dict) -> Controller:
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     tf = float(scenario["tf"])
-    trajectory = reference_trajectory(kind, tf)
-    design = _tvlqr_design(kind, tf, float(dt), name == "tvlqr-initial")
+    trajectory = reference_trajectory(kind, tf, params)
+    design = _tvlqr_design(kind, tf, float(dt), params, name == "tvlqr-initial")
     if name == "feedforward":
         return TVLQRController(trajectory, design=design, feedback=False)
     if name == "tvlqr-adaptive":

@@ -18,9 +18,16 @@ __all__ = ["main"]
 
 
 # --- info -----------------------------------------------------------------------------
+_PENDULUM_HELP = ("the pendulum: a shipped name (dip, the default; tip) or a YAML/JSON "
+                  "parameter file")
+
+
 def _add_info_parser(sub):
     p = sub.add_parser("info", help="print the model parameters and environment settings")
-    p.add_argument("--links", type=int, default=2, help="number of links N (default 2)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--pendulum", metavar="NAME|FILE", help=_PENDULUM_HELP)
+    which.add_argument("--links", type=int,
+                       help="an example N-link chain built from the paper's links")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     return p
 
@@ -29,13 +36,14 @@ def _run_info(args) -> int:
     import gymnasium as gym
 
     import dip_env  # noqa: F401  (registers the environment)
-    from dip_env.model import PendulumParams
+    from dip_env.model import PendulumParams, resolve_pendulum
 
     try:
-        params = PendulumParams.chain(args.links) if args.links != 2 else PendulumParams()
+        params = (PendulumParams.chain(args.links) if args.links is not None
+                  else resolve_pendulum(args.pendulum))
     except ValueError as exc:
-        return _fail("info", f"--links: {exc}")
-    env = gym.make("DIPSwingUp-v0", n_links=args.links)
+        return _fail("info", f"--links: {exc}" if args.links is not None else exc)
+    env = gym.make("DIPSwingUp-v0", pendulum=params)
     try:
         base = env.unwrapped
         settings = {
@@ -66,14 +74,37 @@ def _run_info(args) -> int:
     return 0
 
 
+# --- controllers ----------------------------------------------------------------------
+def _add_controllers_parser(sub):
+    p = sub.add_parser("controllers", help="list the benchmark's controllers: what each is, "
+                                           "what it reads, which extra it needs")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    return p
+
+
+def _run_controllers(args) -> int:
+    from dip_swingup.catalog import CONTROLLERS
+
+    if args.json:
+        print(json.dumps([info.to_dict() for info in CONTROLLERS], indent=2))
+        return 0
+    for info in CONTROLLERS:
+        reads = ", ".join(info.reads) if info.reads else "nothing (open loop)"
+        extra = f"; needs the '{info.extra}' extra" if info.extra else ""
+        print(f"{info.name:>16}: {info.summary}")
+        print(f"{'':>16}  reads {reads}{extra}")
+    return 0
+
+
 # --- track ----------------------------------------------------------------------------
 def _add_track_parser(sub):
     p = sub.add_parser("track", help="solve the swing-up, track it in MuJoCo with TVLQR, summarise")
     p.add_argument("--scenario", default="nominal",
                    help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
+    p.add_argument("--pendulum", metavar="NAME|FILE",
+                   help=_PENDULUM_HELP + " (default: the scenario's)")
     p.add_argument("--controller", default="tvlqr",
-                   help="tvlqr (default), tvlqr-adaptive, tvlqr-kf, tvlqr-initial, feedforward, "
-                        "tvlqr-inversion or rl")
+                   help="a name from `dip-swingup controllers` (default tvlqr)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--video", metavar="MP4", help="write a video of the episode")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
@@ -86,12 +117,12 @@ def _run_track(args) -> int:
 
     from controllers._bvp import SolverDidNotConverge
     from dip_env.protocols import ReportsDiagnostics
-    from dip_env.robustness import load_scenario, run_trial
+    from dip_env.robustness import load_scenario, run_trial, with_pendulum
     from dip_swingup.catalog import controller_reference, make_controller
 
     start = time.perf_counter()
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = with_pendulum(load_scenario(args.scenario), args.pendulum)
         controller = make_controller(args.controller, scenario)
         reference = controller_reference(args.controller, scenario)
     except (SolverDidNotConverge, ValueError, ImportError) as exc:
@@ -101,6 +132,7 @@ def _run_track(args) -> int:
     result = run_trial(controller, scenario, args.seed, 0, record=record, frames=frames)
     summary = {
         "scenario": scenario["name"],
+        "pendulum": scenario["pendulum"]["name"],
         "controller": args.controller,
         "seed": args.seed,
         "success": result.success,
@@ -116,7 +148,8 @@ def _run_track(args) -> int:
         summary["reference_method"] = reference.method
     if isinstance(controller, ReportsDiagnostics):
         summary["diagnostics"] = controller.diagnostics()
-    print(f"{args.controller} on '{scenario['name']}' (seed {args.seed}): "
+    print(f"{args.controller} on '{scenario['name']}' with pendulum "
+          f"'{scenario['pendulum']['name']}' (seed {args.seed}): "
           f"{'SUCCESS' if result.success else 'FAILURE'}")
     print(f"  final angle error {result.final_angle_error:.2e} rad, "
           f"J of applied force {result.effort:.2f} N^2 s"
@@ -158,6 +191,8 @@ def _add_robustness_parser(sub):
     what = p.add_mutually_exclusive_group()
     what.add_argument("--scenario", help="scenario name or file (default: realistic)")
     what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
+    p.add_argument("--pendulum", metavar="NAME|FILE",
+                   help=_PENDULUM_HELP + " (default: the scenario's; for --criteria, dip)")
     p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
     p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
                    help="comma-separated controller names")
@@ -177,8 +212,9 @@ def _run_robustness(args) -> int:
     from tqdm import tqdm
 
     from controllers._bvp import SolverDidNotConverge
-    from dip_env.robustness import (CRITERIA, check_results_schema, criterion_scenarios,
-                                    load_scenario, merge_results, run_trials, summarise)
+    from dip_env.robustness import (check_results_schema, criteria_for, criterion_scenarios,
+                                    load_scenario, merge_results, run_trials, scenario_params,
+                                    summarise, with_pendulum)
     from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -190,11 +226,12 @@ def _run_robustness(args) -> int:
     earlier = None
     try:
         if args.criteria:
-            crit = list(CRITERIA) if args.criteria == "all" else \
-                [c.strip() for c in args.criteria.split(",") if c.strip()]
-            plan = {c: criterion_scenarios(c) for c in crit}
+            base = with_pendulum(load_scenario("nominal"), args.pendulum)
+            crit = (list(criteria_for(scenario_params(base).n_links)) if args.criteria == "all"
+                    else [c.strip() for c in args.criteria.split(",") if c.strip()])
+            plan = {c: criterion_scenarios(c, base) for c in crit}
         else:
-            scenario = load_scenario(args.scenario or "realistic")
+            scenario = with_pendulum(load_scenario(args.scenario or "realistic"), args.pendulum)
         if args.merge:
             try:
                 earlier = json.loads(Path(args.merge).read_text())
@@ -206,7 +243,8 @@ def _run_robustness(args) -> int:
             # Every controller is built before the first trial runs, so that a missing extra
             # or a swing-up that cannot be solved stops the command at once.
             controllers = {name: make_controller(name, scenario) for name in names}
-            out = {"scenario": scenario["name"], "seed": args.seed, "controllers": {}}
+            out = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
+                   "seed": args.seed, "controllers": {}}
             with tqdm(total=args.trials * len(names), desc=scenario["name"], unit="run") as bar:
                 for name, controller in controllers.items():
                     res = run_trials(controller, scenario, trials=args.trials, seed=args.seed,
@@ -214,7 +252,8 @@ def _run_robustness(args) -> int:
                     out["controllers"][name] = summarise(res)
         else:
             total = sum(len(v) for v in plan.values()) * args.trials * len(names)
-            out = {"seed": args.seed, "trials": args.trials, "criteria": {}}
+            out = {"pendulum": base["pendulum"]["name"], "seed": args.seed,
+                   "trials": args.trials, "criteria": {}}
             with tqdm(total=total, desc="sweep", unit="run") as bar:
                 for crit, levels in plan.items():
                     entry = {"levels": [lvl for lvl, _ in levels], "controllers": {}}
@@ -465,6 +504,7 @@ def _fail(command: str, error) -> int:
 
 _COMMANDS = {
     "info": (_add_info_parser, _run_info),
+    "controllers": (_add_controllers_parser, _run_controllers),
     "track": (_add_track_parser, _run_track),
     "robustness": (_add_robustness_parser, _run_robustness),
     "solve": (_add_solve_parser, _run_solve),

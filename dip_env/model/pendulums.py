@@ -1,0 +1,165 @@
+"""Pendulum parameter files: a cart-pendulum described in YAML or JSON.
+
+A file holds the fields of :class:`dip_env.model.PendulumParams` (SI units), and may
+add ``name``, ``description`` and ``source`` for people to read::
+
+    name: dip
+    description: the paper's double inverted pendulum
+    cart_mass: 0.8                      # M (kg)
+    link_masses: [0.853, 0.510]         # m_i (kg)
+    com_distances: [0.215, 0.223]       # a_i, joint i to the centre of mass of link i (m)
+    joint_distances: [0.323]            # l_i, joint i to joint i+1 (m), N-1 entries
+    inertias: [0.013, 0.019]            # I_i about the centre of mass (kg m^2)
+    joint_damping: [0.005, 0.005]       # c_i on the relative rate (N m s/rad)
+    force_limit: 80.0                   # N
+    track_half_length: 1.0              # m
+
+Fields left out take the :class:`PendulumParams` defaults, which are the paper's
+DIP: a file for another pendulum should give every field. Shipped files, by name:
+``dip`` (the paper's pendulum, the default) and ``tip`` (a triple pendulum);
+:func:`pendulum_names` lists them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from importlib import resources
+from pathlib import Path
+
+from .params import PendulumParams
+
+__all__ = ["load_pendulum", "save_pendulum", "pendulum_names", "resolve_pendulum", "params_from_mapping",
+           "DEFAULT_PENDULUM", "PendulumFileError"]
+
+#: The pendulum every command and environment uses unless told otherwise.
+DEFAULT_PENDULUM = "dip"
+
+#: Keys a file may hold beyond the fields of PendulumParams (labels only).
+_LABELS = ("name", "description", "source")
+
+
+class PendulumFileError(ValueError):
+    """A pendulum name or file that cannot be read as valid parameters."""
+
+
+def _folder():
+    return resources.files("dip_env") / "pendulums"
+
+
+def pendulum_names() -> list[str]:
+    """Names of the pendulum files shipped with the package."""
+    return sorted(p.name[:-5] for p in _folder().iterdir() if p.name.endswith(".yaml"))
+
+
+def _parse(text: str, where: str, yaml_syntax: bool) -> dict:
+    try:
+        if yaml_syntax:
+            import yaml
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except Exception as exc:  # the parse errors of either library
+        raise PendulumFileError(f"cannot parse pendulum file {where}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise PendulumFileError(f"pendulum file {where} must hold a mapping of parameter fields, "
+                                f"got {type(data).__name__}")
+    return data
+
+
+def params_from_mapping(data: dict, where: str = "mapping") -> PendulumParams:
+    """Validated parameters from the fields of a parsed file.
+
+    Raises
+    ------
+    PendulumFileError
+        For unknown keys (with the known ones listed) or values that
+        :class:`PendulumParams` rejects (negative mass, wrong number of entries, ...).
+    """
+    fields = {f.name for f in dataclasses.fields(PendulumParams)}
+    unknown = set(data) - fields - set(_LABELS)
+    if unknown:
+        raise PendulumFileError(f"pendulum {where}: unknown keys {sorted(unknown)}; known: "
+                                f"{sorted(fields)} (and the labels {list(_LABELS)})")
+    try:
+        return PendulumParams(**{k: v for k, v in data.items() if k in fields})
+    except (TypeError, ValueError) as exc:
+        raise PendulumFileError(f"pendulum {where}: {exc}") from exc
+
+
+def load_pendulum(name_or_path) -> PendulumParams:
+    """Parameters of a shipped pendulum by name, or from a YAML or JSON file.
+
+    Parameters
+    ----------
+    name_or_path : str or os.PathLike
+        A name from :func:`pendulum_names`, or a path ending in ``.yaml``, ``.yml``
+        or ``.json`` (or any existing file, read as YAML, which also reads JSON).
+
+    Returns
+    -------
+    PendulumParams
+
+    Raises
+    ------
+    PendulumFileError
+        For an unknown name, a missing or unparsable file, or invalid parameters;
+        the message names the file and what was wrong.
+    """
+    path = Path(str(name_or_path))
+    if path.suffix in (".json", ".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise PendulumFileError(f"pendulum file {path} does not exist")
+        return params_from_mapping(_parse(path.read_text(), str(path), path.suffix != ".json"),
+                                   f"file {path}")
+    names = pendulum_names()
+    if str(name_or_path) not in names:
+        raise PendulumFileError(f"unknown pendulum {name_or_path!r}: give a YAML/JSON file or "
+                                f"one of {names}")
+    text = (_folder() / f"{name_or_path}.yaml").read_text()
+    return params_from_mapping(_parse(text, f"{name_or_path}.yaml", True), f"{name_or_path!r}")
+
+
+def resolve_pendulum(pendulum) -> PendulumParams:
+    """A :class:`PendulumParams` from what a user may pass as a pendulum.
+
+    Parameters
+    ----------
+    pendulum : None, str, os.PathLike, dict or PendulumParams
+        None for :data:`DEFAULT_PENDULUM`; a name or file for :func:`load_pendulum`;
+        a dict of fields; or the parameters themselves.
+    """
+    if pendulum is None:
+        return load_pendulum(DEFAULT_PENDULUM)
+    if isinstance(pendulum, PendulumParams):
+        return pendulum
+    if isinstance(pendulum, dict):
+        return params_from_mapping(pendulum)
+    if isinstance(pendulum, (str, Path)) or hasattr(pendulum, "__fspath__"):
+        return load_pendulum(pendulum)
+    raise PendulumFileError(f"a pendulum is a name, a file, a dict of fields or a "
+                            f"PendulumParams, got {type(pendulum).__name__}")
+
+
+def save_pendulum(params: PendulumParams, path, *, name: str | None = None,
+                  description: str | None = None) -> Path:
+    """Write parameters as a pendulum file (YAML for .yaml/.yml, else JSON).
+
+    The file reads back to equal parameters with :func:`load_pendulum`.
+    """
+    data = {}
+    if name is not None:
+        data["name"] = name
+    if description is not None:
+        data["description"] = description
+    data.update(params.to_dict())
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+    else:
+        path.write_text(json.dumps(data, indent=2) + "\n")
+    return path

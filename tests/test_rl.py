@@ -166,9 +166,9 @@ def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
 def test_shipped_hyperparams_build_a_model(algo):
     hp = rl.load_hyperparams(algo)
     assert hp["env"]["control_period"] > 0 and hp["n_timesteps"] > 0
-    model_cls = rl._algorithm_class(algo)
+    model_cls = rl.config.algorithm_class(algo)
     env = rl.make_training_env(hp["env"], seed=0)
-    kwargs = {k: v for k, v in hp.items() if k not in rl._NON_SB3_KEYS and k != "policy"}
+    kwargs = {k: v for k, v in hp.items() if k not in rl.config.NON_SB3_KEYS and k != "policy"}
     model_cls(hp["policy"], env, device="cpu", **kwargs)
 
 

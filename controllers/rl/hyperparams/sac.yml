@@ -1,6 +1,6 @@
 # Soft Actor-Critic on DIPSwingUp-v0, in the rl-baselines3-zoo manner.
 #
-# Keys under ``env`` configure the training environment (controllers/rl.py,
+# Keys under ``env`` configure the training environment (controllers/rl/training_env.py,
 # ``make_training_env``); everything else goes to the SB3 constructor, except
 # ``n_timesteps`` (default of --steps), ``n_envs``, ``normalize`` (VecNormalize
 # kwargs or false) and ``eval`` (callback settings).

@@ -1,0 +1,32 @@
+"""Stable-Baselines3 baseline: train SAC, TQC or PPO on ``DIPSwingUp-v0`` and run the policy.
+
+Everything here that needs PyTorch or Stable-Baselines3 imports it lazily, so
+``import controllers.rl`` works without the optional ``rl`` extra; the first
+call that needs them raises an ImportError that says how to install them.
+
+==================================  ===========================================================
+module                              what
+==================================  ===========================================================
+:mod:`controllers.rl.config`        the optional extra, algorithms, hyperparameter YAML files
+                                    (``hyperparams/``), training-env settings
+:mod:`controllers.rl.training_env`  the training environment: reward variant, upright starts
+:mod:`controllers.rl.policy`        a trained policy as a benchmark controller; the policy
+                                    directory format (``policies/`` holds the committed one)
+:mod:`controllers.rl.evaluation`    success rate and effort on the benchmark's swing-up task
+:mod:`controllers.rl.training`      :func:`train`
+:mod:`controllers.rl.callbacks`     the SB3 callbacks of training (imports SB3)
+:mod:`controllers.rl.logs`          Monitor logs and the learning curve
+==================================  ===========================================================
+"""
+
+from .config import ALGORITHMS, ENV_DEFAULTS, INSTALL_HINT, load_hyperparams, require_rl
+from .evaluation import evaluate
+from .logs import plot_learning_curve, read_monitor_logs
+from .policy import DEFAULT_POLICY_DIR, PolicyController, load_policy_controller
+from .training import train
+from .training_env import SwingUpTrainingWrapper, make_training_env
+
+__all__ = ["ALGORITHMS", "INSTALL_HINT", "ENV_DEFAULTS", "DEFAULT_POLICY_DIR", "require_rl",
+           "load_hyperparams", "SwingUpTrainingWrapper", "make_training_env", "PolicyController",
+           "load_policy_controller", "train", "evaluate", "read_monitor_logs",
+           "plot_learning_curve"]

@@ -1,0 +1,167 @@
+"""Configuration of the RL baseline: the optional extra, the algorithms, hyperparameters, env settings.
+
+The hyperparameters of each algorithm live in a commented YAML file,
+``controllers/rl/hyperparams/<algo>.yml``, in the rl-baselines3-zoo manner: the
+keys under ``env`` configure the training environment (:data:`ENV_DEFAULTS`),
+the keys of :data:`NON_SB3_KEYS` configure the run, and everything else goes to
+the SB3 constructor.
+
+Nothing here imports PyTorch or Stable-Baselines3 before a function needs them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["ALGORITHMS", "INSTALL_HINT", "HYPERPARAMS_DIR", "ENV_DEFAULTS", "NON_SB3_KEYS",
+           "require_rl", "algorithm_class", "complete_env_settings", "load_hyperparams"]
+
+ALGORITHMS = ("sac", "tqc", "ppo")
+
+INSTALL_HINT = 'pip install torch==2.13.0 && pip install ".[rl]"'
+
+#: The shipped per-algorithm YAML files.
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+
+#: Environment settings of the training wrapper and their defaults.
+ENV_DEFAULTS = {
+    "control_period": 0.02,
+    "episode_seconds": 8.0,
+    "reward": "balance",
+    "balance_weight": 1.0,
+    "balance_angle_margin": 0.3,
+    "balance_rate_margin": 2.0,
+    "upright_start_prob": 0.0,
+    "reset_noise_scale": 0.01,
+}
+
+#: Hyperparameter keys that configure the run rather than the SB3 algorithm.
+NON_SB3_KEYS = ("env", "n_timesteps", "n_envs", "normalize", "eval")
+
+
+def require_rl():
+    """Import and return ``(torch, stable_baselines3)``, or explain how to install them.
+
+    Returns
+    -------
+    tuple of module
+        ``(torch, stable_baselines3)``.
+
+    Raises
+    ------
+    ImportError
+        When PyTorch, Stable-Baselines3 or sb3-contrib is missing, with the
+        install command in the message.
+    """
+    try:
+        import sb3_contrib  # noqa: F401
+        import stable_baselines3
+        import torch
+    except ImportError as exc:
+        raise ImportError(f"the RL baseline needs the optional 'rl' extra (PyTorch, "
+                          f"Stable-Baselines3, sb3-contrib), which is not installed "
+                          f"({exc}). Install it with: {INSTALL_HINT}") from exc
+    return torch, stable_baselines3
+
+
+def algorithm_class(algo: str):
+    """The Stable-Baselines3 (or sb3-contrib) class of an algorithm.
+
+    Parameters
+    ----------
+    algo : {"sac", "tqc", "ppo"}
+
+    Returns
+    -------
+    type
+        ``stable_baselines3.SAC``, ``sb3_contrib.TQC`` or ``stable_baselines3.PPO``.
+
+    Raises
+    ------
+    ImportError
+        Without the ``rl`` extra (see :func:`require_rl`).
+    ValueError
+        For an unknown algorithm.
+    """
+    require_rl()
+    if algo == "sac":
+        from stable_baselines3 import SAC
+
+        return SAC
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    if algo == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
+    raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGORITHMS}")
+
+
+def complete_env_settings(overrides: dict | None = None) -> dict:
+    """The training-environment settings: :data:`ENV_DEFAULTS` updated by ``overrides``.
+
+    Parameters
+    ----------
+    overrides : dict, optional
+        Some keys of :data:`ENV_DEFAULTS` with their values.
+
+    Returns
+    -------
+    dict
+        A new dictionary with every key of :data:`ENV_DEFAULTS`.
+
+    Raises
+    ------
+    ValueError
+        For ``overrides`` that is not a dictionary, or a key that
+        :data:`ENV_DEFAULTS` does not have (a misspelt setting
+        would otherwise be ignored silently).
+    """
+    overrides = {} if overrides is None else overrides
+    if not isinstance(overrides, dict):
+        raise ValueError(f"env settings must be a mapping, got {type(overrides).__name__}")
+    unknown = set(overrides) - set(ENV_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown env settings {sorted(unknown)}; known: {sorted(ENV_DEFAULTS)}")
+    return {**ENV_DEFAULTS, **overrides}
+
+
+def load_hyperparams(algo: str, path=None) -> dict:
+    """The hyperparameters of one algorithm: the shipped YAML, or the file ``path``.
+
+    Parameters
+    ----------
+    algo : {"sac", "tqc", "ppo"}
+    path : str or Path, optional
+        A YAML file with the same layout as ``controllers/rl/hyperparams/<algo>.yml``.
+
+    Returns
+    -------
+    dict
+        With ``env`` completed from :data:`ENV_DEFAULTS`.
+
+    Raises
+    ------
+    ValueError
+        For an unknown algorithm, a missing file, a file that is not a YAML
+        mapping, or an unknown env setting.
+    """
+    import yaml
+
+    if algo not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGORITHMS}")
+    if path is None:
+        text = (HYPERPARAMS_DIR / f"{algo}.yml").read_text()
+    else:
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"hyperparameter file {path} does not exist")
+        text = path.read_text()
+    hp = yaml.safe_load(text)
+    if not isinstance(hp, dict):
+        raise ValueError(f"hyperparameters of {algo} must be a YAML mapping, "
+                         f"got {type(hp).__name__}")
+    hp["env"] = complete_env_settings(hp.get("env"))
+    return hp

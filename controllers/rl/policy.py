@@ -1,0 +1,232 @@
+"""A trained policy as a benchmark controller, and the directory format it is saved in.
+
+A trained policy directory holds
+
+==========================  =====================================================
+file                        content
+==========================  =====================================================
+``model.zip``               the SB3 model (no replay buffer)
+``obs_normalization.json``  VecNormalize observation statistics (mean, var, clip)
+``vecnormalize.pkl``        the same statistics as SB3 pickles them (for resuming)
+``rl_config.json``          algorithm, training-env settings, seed, steps, timing
+==========================  =====================================================
+
+:func:`save_policy` writes it and :func:`load_policy_controller` reads it. The
+controller normalises observations itself from ``obs_normalization.json``, so
+only the model needs PyTorch and Stable-Baselines3, loaded on its first action.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .config import algorithm_class, require_rl
+
+__all__ = ["DEFAULT_POLICY_DIR", "PolicyController", "load_policy_controller", "save_policy"]
+
+#: The committed policy (see its README.md for how it was trained).
+DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "sac_dip"
+
+
+class PolicyController:
+    """A trained policy behind the benchmark's controller interface.
+
+    The policy decides every ``control_period`` seconds (its training period) and
+    its force is held in between, whatever the period at which :meth:`act` is
+    called: a new action is computed when ``t`` reaches the next multiple of
+    ``control_period`` (to 1e-9 s). With a calling period that divides the
+    training period this reproduces the training dynamics exactly.
+
+    Parameters
+    ----------
+    predict : callable
+        ``predict(normalized_obs (d,)) -> action in [-1, 1]``, deterministic.
+    obs_mean, obs_var : ndarray, shape (d,)
+        Observation normalisation statistics; None for no normalisation.
+    clip_obs : float
+        Normalised observations are clipped to [-clip_obs, clip_obs].
+    epsilon : float
+        Added to the variance before the square root.
+    control_period : float
+        Decision period of the policy (s).
+    force_limit : float
+        Force of the action +1 (N).
+    """
+
+    def __init__(self, predict, *, obs_mean=None, obs_var=None, clip_obs=10.0, epsilon=1e-8,
+                 control_period=0.02, force_limit=80.0):
+        if not callable(predict):
+            raise TypeError(f"predict must be callable, got {type(predict).__name__}")
+        if not (control_period > 0 and math.isfinite(control_period)):
+            raise ValueError(f"control_period must be a positive number of seconds, "
+                             f"got {control_period!r}")
+        self._predict = predict
+        self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, float)
+        self.obs_std = None if obs_var is None else np.sqrt(np.asarray(obs_var, float) + epsilon)
+        self.clip_obs = float(clip_obs)
+        self.control_period = float(control_period)
+        self.force_limit = float(force_limit)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the held action: the next :meth:`act` decides afresh."""
+        self._next_decision = 0.0
+        self._force = 0.0
+
+    def normalize(self, observation) -> np.ndarray:
+        """The observation as the policy saw it in training, shape (d,)."""
+        obs = np.asarray(observation, float)
+        if self.obs_mean is None:
+            return obs
+        return np.clip((obs - self.obs_mean) / self.obs_std, -self.clip_obs, self.clip_obs)
+
+    def act(self, t: float, observation) -> float:
+        """Cart force (N) at time ``t`` (s) for the environment observation, shape (d,)."""
+        if t >= self._next_decision - 1e-9:
+            action = float(np.asarray(self._predict(self.normalize(observation))).reshape(-1)[0])
+            self._force = float(np.clip(action, -1.0, 1.0)) * self.force_limit
+            while self._next_decision <= t + 1e-9:
+                self._next_decision += self.control_period
+        return self._force
+
+    @classmethod
+    def from_model(cls, model, vec_normalize=None, *, control_period: float,
+                   force_limit: float = 80.0):
+        """A controller from an in-memory SB3 model and its VecNormalize (or None).
+
+        Parameters
+        ----------
+        model : stable_baselines3.common.base_class.BaseAlgorithm
+            The model; its deterministic action is used.
+        vec_normalize : stable_baselines3.common.vec_env.VecNormalize, optional
+            Its current observation statistics are copied.
+        control_period : float
+            Decision period of the policy (s).
+        force_limit : float
+            Force of the action +1 (N).
+
+        Returns
+        -------
+        PolicyController
+        """
+        def predict(obs):
+            action, _ = model.predict(obs.astype(np.float32), deterministic=True)
+            return action
+
+        kwargs = {}
+        if vec_normalize is not None and vec_normalize.norm_obs:
+            kwargs = dict(obs_mean=vec_normalize.obs_rms.mean.copy(),
+                          obs_var=vec_normalize.obs_rms.var.copy(),
+                          clip_obs=vec_normalize.clip_obs, epsilon=vec_normalize.epsilon)
+        return cls(predict, control_period=control_period, force_limit=force_limit, **kwargs)
+
+
+class _LazyPolicy:
+    """``predict`` of a saved model, loaded on first use (so the controller pickles cheaply)."""
+
+    def __init__(self, model_path: Path, algo: str):
+        self.model_path = Path(model_path)
+        self.algo = algo
+        self._model = None
+
+    def __call__(self, obs):
+        if self._model is None:
+            torch, _ = require_rl()
+            torch.set_num_threads(1)
+            self._model = algorithm_class(self.algo).load(self.model_path, device="cpu")
+        action, _ = self._model.predict(obs.astype(np.float32), deterministic=True)
+        return action
+
+    def __getstate__(self):
+        return {"model_path": self.model_path, "algo": self.algo, "_model": None}
+
+
+def _policy_dir(path) -> Path:
+    path = DEFAULT_POLICY_DIR if path is None else Path(path)
+    if path.is_file() and path.suffix == ".zip":
+        path = path.parent
+    if not path.is_dir():
+        raise ValueError(f"policy {path} is neither a directory written by train-rl nor its "
+                         f"model.zip")
+    for name in ("model.zip", "rl_config.json"):
+        if not (path / name).is_file():
+            raise ValueError(f"policy directory {path} has no {name}")
+    return path
+
+
+def load_policy_controller(path=None) -> PolicyController:
+    """The policy saved in ``path`` (default: the committed one) as a benchmark controller.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A directory written by :func:`controllers.rl.train` (or its
+        ``model.zip``); default :data:`DEFAULT_POLICY_DIR`.
+
+    Returns
+    -------
+    PolicyController
+        Its ``act(t, observation)`` may be called at any period dividing the
+        training period (0.005 s in the benchmark).
+
+    Raises
+    ------
+    ImportError
+        Without the ``rl`` extra.
+    ValueError
+        When the directory lacks the model or its configuration.
+    """
+    require_rl()
+    directory = _policy_dir(path)
+    config = json.loads((directory / "rl_config.json").read_text())
+    norm = {}
+    norm_file = directory / "obs_normalization.json"
+    if norm_file.is_file():
+        stats = json.loads(norm_file.read_text())
+        norm = dict(obs_mean=stats["mean"], obs_var=stats["var"], clip_obs=stats["clip_obs"],
+                    epsilon=stats["epsilon"])
+    return PolicyController(_LazyPolicy(directory / "model.zip", config["algo"]),
+                            control_period=config["env"]["control_period"],
+                            force_limit=config.get("force_limit", 80.0), **norm)
+
+
+def save_policy(directory: Path, model, vec_normalize, config: dict | None = None) -> None:
+    """Write a policy directory (the format of the module docstring).
+
+    Parameters
+    ----------
+    directory : str or Path
+        Created if missing; existing files of the format are overwritten.
+    model : stable_baselines3.common.base_class.BaseAlgorithm
+        Saved as ``model.zip``.
+    vec_normalize : stable_baselines3.common.vec_env.VecNormalize or None
+        Its statistics, when given (see :func:`save_normalization`).
+    config : dict, optional
+        Written as ``rl_config.json``.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    model.save(directory / "model.zip")
+    if vec_normalize is not None:
+        vec_normalize.save(str(directory / "vecnormalize.pkl"))
+        if vec_normalize.norm_obs:
+            stats = {"mean": vec_normalize.obs_rms.mean.tolist(),
+                     "var": vec_normalize.obs_rms.var.tolist(),
+                     "count": float(vec_normalize.obs_rms.count),
+                     "clip_obs": float(vec_normalize.clip_obs),
+                     "epsilon": float(vec_normalize.epsilon)}
+            (directory / "obs_normalization.json").write_text(json.dumps(stats, indent=2) + "\n")
+    if config is not None:
+        (directory / "rl_config.json").write_text(json.dumps(config, indent=2) + "\n")
+
+
+def save_policy_stats_only(directory: Path, vec_normalize) -> None:
+    vec_normalize.save(str(directory / "vecnormalize.pkl"))
+    stats = {"mean": vec_normalize.obs_rms.mean.tolist(), "var": vec_normalize.obs_rms.var.tolist(),
+             "count": float(vec_normalize.obs_rms.count), "clip_obs": float(vec_normalize.clip_obs),
+             "epsilon": float(vec_normalize.epsilon)}
+    (directory / "obs_normalization.json").write_text(json.dumps(stats, indent=2) + "\n")

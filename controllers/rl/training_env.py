@@ -25,18 +25,16 @@ import math
 import gymnasium as gym
 import numpy as np
 
+import dip_env  # noqa: F401  (registers DIPSwingUp-v0 for gym.make)
+from dip_env.model import upright_error
+from dip_env.rewards import tolerance
+
 from .config import complete_env_settings, require_rl
 
 __all__ = ["REWARDS", "SwingUpTrainingWrapper", "make_training_env"]
 
 #: Reward variants of :class:`SwingUpTrainingWrapper`.
 REWARDS = ("env", "balance")
-
-
-def _gaussian_tolerance(distance: float, margin: float) -> float:
-    """1 at zero, 0.1 at ``margin`` (the dm_control gaussian)."""
-    d = distance / margin * math.sqrt(-2.0 * math.log(0.1))
-    return math.exp(-0.5 * d * d)
 
 
 class SwingUpTrainingWrapper(gym.Wrapper):
@@ -50,7 +48,8 @@ class SwingUpTrainingWrapper(gym.Wrapper):
         ``"env"`` keeps the environment's reward; ``"balance"`` adds
         ``balance_weight * tol(max_i |th_i - pi|, balance_angle_margin) *
         tol(max_i |th_i'|, balance_rate_margin)``, a bonus in [0, 1] only earned
-        near upright with small rates (``tol`` is 1 at 0 and 0.1 at the margin).
+        near upright with small rates (``tol`` is the gaussian
+        :func:`dip_env.rewards.tolerance`, 1 at 0 and 0.1 at the margin).
         The bonus is in ``info["reward_terms"]["balance"]``.
     balance_weight : float
         Weight of the bonus (the environment's reward is in [0, 1]).
@@ -103,10 +102,10 @@ class SwingUpTrainingWrapper(gym.Wrapper):
         if self.reward_kind == "balance":
             n = self._n_links
             state = info["state"]
-            err = np.abs((state[1:1 + n] - np.pi + np.pi) % (2 * np.pi) - np.pi).max()
+            err = upright_error(state[1:1 + n]).max()
             rate = np.abs(state[2 + n:]).max()
-            bonus = (_gaussian_tolerance(float(err), self.balance_angle_margin)
-                     * _gaussian_tolerance(float(rate), self.balance_rate_margin))
+            bonus = (tolerance(float(err), margin=self.balance_angle_margin)
+                     * tolerance(float(rate), margin=self.balance_rate_margin))
             info["reward_terms"] = {**info["reward_terms"], "balance": bonus}
             reward = float(reward) + self.balance_weight * bonus
         return obs, reward, terminated, truncated, info
@@ -140,8 +139,6 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
     """
     require_rl()
     from stable_baselines3.common.monitor import Monitor
-
-    import dip_env  # noqa: F401  (registers the environment)
 
     settings = complete_env_settings(env_settings)
     dt = float(settings["control_period"])

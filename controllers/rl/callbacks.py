@@ -14,7 +14,7 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from .policy import PolicyController, save_policy, save_policy_stats_only
+from .policy import PolicyController, save_normalization, save_policy
 
 __all__ = ["WallClockStop", "BenchmarkEval", "SaveNormalization"]
 
@@ -144,5 +144,5 @@ class SaveNormalization(BaseCallback):
     def _on_step(self) -> bool:
         if self.vec_normalize is not None:
             self.directory.mkdir(parents=True, exist_ok=True)
-            save_policy_stats_only(self.directory, self.vec_normalize)
+            save_normalization(self.directory, self.vec_normalize)
         return True

@@ -26,7 +26,8 @@ import numpy as np
 
 from .config import algorithm_class, require_rl
 
-__all__ = ["DEFAULT_POLICY_DIR", "PolicyController", "load_policy_controller", "save_policy"]
+__all__ = ["DEFAULT_POLICY_DIR", "PolicyController", "load_policy_controller", "save_policy",
+           "save_normalization"]
 
 #: The committed policy (see its README.md for how it was trained).
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "sac_dip"
@@ -212,21 +213,33 @@ def save_policy(directory: Path, model, vec_normalize, config: dict | None = Non
     directory.mkdir(parents=True, exist_ok=True)
     model.save(directory / "model.zip")
     if vec_normalize is not None:
-        vec_normalize.save(str(directory / "vecnormalize.pkl"))
-        if vec_normalize.norm_obs:
-            stats = {"mean": vec_normalize.obs_rms.mean.tolist(),
-                     "var": vec_normalize.obs_rms.var.tolist(),
-                     "count": float(vec_normalize.obs_rms.count),
-                     "clip_obs": float(vec_normalize.clip_obs),
-                     "epsilon": float(vec_normalize.epsilon)}
-            (directory / "obs_normalization.json").write_text(json.dumps(stats, indent=2) + "\n")
+        save_normalization(directory, vec_normalize)
     if config is not None:
         (directory / "rl_config.json").write_text(json.dumps(config, indent=2) + "\n")
 
 
-def save_policy_stats_only(directory: Path, vec_normalize) -> None:
+def save_normalization(directory: Path, vec_normalize) -> None:
+    """Write the normalisation files of a policy directory.
+
+    ``vecnormalize.pkl`` always; ``obs_normalization.json`` (the observation mean
+    and variance, shape (d,), their sample count, ``clip_obs`` and ``epsilon``,
+    which :func:`load_policy_controller` reads) only when ``vec_normalize``
+    normalises observations, since the controller would otherwise normalise what
+    the policy saw raw.
+
+    Parameters
+    ----------
+    directory : str or Path
+        An existing directory.
+    vec_normalize : stable_baselines3.common.vec_env.VecNormalize
+        The statistics to save.
+    """
+    directory = Path(directory)
     vec_normalize.save(str(directory / "vecnormalize.pkl"))
-    stats = {"mean": vec_normalize.obs_rms.mean.tolist(), "var": vec_normalize.obs_rms.var.tolist(),
-             "count": float(vec_normalize.obs_rms.count), "clip_obs": float(vec_normalize.clip_obs),
-             "epsilon": float(vec_normalize.epsilon)}
-    (directory / "obs_normalization.json").write_text(json.dumps(stats, indent=2) + "\n")
+    if vec_normalize.norm_obs:
+        stats = {"mean": vec_normalize.obs_rms.mean.tolist(),
+                 "var": vec_normalize.obs_rms.var.tolist(),
+                 "count": float(vec_normalize.obs_rms.count),
+                 "clip_obs": float(vec_normalize.clip_obs),
+                 "epsilon": float(vec_normalize.epsilon)}
+        (directory / "obs_normalization.json").write_text(json.dumps(stats, indent=2) + "\n")

@@ -48,7 +48,7 @@ def test_short_training_run_saves_and_loads(short_run):
     force = controller.act(0.0, obs)
     assert math.isfinite(force) and abs(force) <= 80.0
     summary = rl.evaluate(out, episodes=2)
-    assert summary["episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
+    assert summary["trials"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
     assert summary["ci_low"] <= summary["success_rate"] <= summary["ci_high"]
     assert summary["J_mean"] > 0 and 0 < summary["max_force_mean"] <= 80.0
 

@@ -10,31 +10,11 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
+from dip_env.robustness import load_scenario, run_trials, summarise, validate_scenario
 
 from .policy import load_policy_controller
 
 __all__ = ["evaluate"]
-
-
-def _summary(results) -> dict:
-    from dip_env.robustness import wilson_interval
-
-    n = len(results)
-    k = sum(r.success for r in results)
-    low, high = wilson_interval(k, n)
-    times = [r.swing_up_time for r in results if r.success]
-    return {
-        "episodes": n,
-        "successes": k,
-        "success_rate": k / n if n else float("nan"),
-        "ci_low": low,
-        "ci_high": high,
-        "J_mean": float(np.mean([r.effort for r in results])) if n else float("nan"),
-        "max_force_mean": float(np.mean([r.max_force for r in results])) if n else float("nan"),
-        # over the successful episodes: a failed one has no swing-up time
-        "swing_up_time_mean": float(np.mean(times)) if times else float("nan"),
-    }
 
 
 def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="nominal",
@@ -45,9 +25,11 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     ----------
     controller : object, str, Path or None
         A controller with ``reset()`` and ``act(t, observation)`` (a
-        :class:`PolicyController`, or any benchmark controller such as TVLQR for a
-        side-by-side figure), or a policy directory for
-        :func:`load_policy_controller` (None: the committed policy).
+        :class:`controllers.rl.policy.PolicyController`, or any benchmark
+        controller such as TVLQR for a side-by-side figure), or a policy
+        directory for
+        :func:`controllers.rl.policy.load_policy_controller` (None: the committed
+        policy).
     episodes : int
         Seeded trials (trial i uses environment seed ``seed + i``).
     seed : int
@@ -62,13 +44,23 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     Returns
     -------
     dict
-        ``episodes``, ``successes``, ``success_rate``, ``ci_low``, ``ci_high``
-        (95 % Wilson), ``J_mean`` (mean of int 0.5 u^2 dt of the applied force,
+        ``scenario`` (its name), ``seed``, and the benchmark's summary
+        (:func:`dip_env.robustness.summarise`): ``trials`` (the number of
+        episodes), ``successes``, ``success_rate``, ``ci_low``, ``ci_high`` (95 %
+        Wilson), ``J_mean`` (mean of int 0.5 u^2 dt of the applied force,
         N^2 s), ``max_force_mean`` (N), ``swing_up_time_mean`` (s, over the
-        successful episodes; NaN when none), and ``scenario``, ``seed``.
-    """
-    from dip_env.robustness import load_scenario, run_trials, validate_scenario
+        successful episodes; None when none succeeded).
 
+    Raises
+    ------
+    ValueError
+        For ``episodes`` that is not a positive integer, an unknown scenario, or
+        a policy directory without its files.
+    TypeError
+        For a controller without ``reset()`` and ``act(t, observation)``.
+    ImportError
+        When a policy is to be loaded without the ``rl`` extra.
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     if controller is None or isinstance(controller, (str, os.PathLike)):
@@ -81,4 +73,4 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
           else load_scenario(scenario))
     results = run_trials(controller, sc, trials=episodes, seed=seed, n_jobs=n_jobs,
                          progress=progress)
-    return {"scenario": sc["name"], "seed": seed, **_summary(results)}
+    return {"scenario": sc["name"], "seed": seed, **summarise(results)}

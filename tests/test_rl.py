@@ -1,4 +1,9 @@
-"""The Stable-Baselines3 baseline: training end to end, policy controller, committed policy."""
+"""The Stable-Baselines3 baseline: training end to end, policy controller, committed policy.
+
+The policy controller, the training wrapper and the hyperparameter files are plain
+NumPy/Gymnasium and are tested without the ``rl`` extra; the tests that train, load
+or build an SB3 model skip without it.
+"""
 
 from __future__ import annotations
 
@@ -13,10 +18,14 @@ import pytest
 
 import dip_env  # noqa: F401
 from controllers import rl
+from controllers.rl.config import NON_SB3_KEYS, algorithm_class
 
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("sb3_contrib")
-pytest.importorskip("torch")
+_RL_EXTRA = ("torch", "stable_baselines3", "sb3_contrib")
+
+
+def _require_rl_extra():
+    for module in _RL_EXTRA:
+        pytest.importorskip(module)
 
 #: A few thousand steps of SAC: random actions first, then gradient steps.
 _SHORT = {"learning_starts": 1000, "buffer_size": 5000, "batch_size": 64,
@@ -27,6 +36,7 @@ _SHORT = {"learning_starts": 1000, "buffer_size": 5000, "batch_size": 64,
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
+    _require_rl_extra()
     out = tmp_path_factory.mktemp("sac_short")
     config = rl.train("sac", steps=2000, seed=3, out=out, hyperparams=_SHORT, progress_bar=False)
     return out, config
@@ -158,6 +168,9 @@ def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
     bad.write_text("env:\n  control_perod: 0.02\n")
     with pytest.raises(ValueError, match="control_perod"):
         rl.load_hyperparams("sac", bad)
+    bad.write_text("env:\n  - 0.02\n")
+    with pytest.raises(ValueError, match="env settings must be a mapping"):
+        rl.load_hyperparams("sac", bad)
     with pytest.raises(ValueError, match="neither"):
         rl.load_policy_controller(tmp_path / "missing")
 
@@ -166,9 +179,10 @@ def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
 def test_shipped_hyperparams_build_a_model(algo):
     hp = rl.load_hyperparams(algo)
     assert hp["env"]["control_period"] > 0 and hp["n_timesteps"] > 0
-    model_cls = rl.config.algorithm_class(algo)
+    _require_rl_extra()
+    model_cls = algorithm_class(algo)
     env = rl.make_training_env(hp["env"], seed=0)
-    kwargs = {k: v for k, v in hp.items() if k not in rl.config.NON_SB3_KEYS and k != "policy"}
+    kwargs = {k: v for k, v in hp.items() if k not in NON_SB3_KEYS and k != "policy"}
     model_cls(hp["policy"], env, device="cpu", **kwargs)
 
 
@@ -176,6 +190,67 @@ def test_missing_rl_extra_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     with pytest.raises(ImportError, match=r'pip install torch==2\.13\.0 && pip install "\.\[rl\]"'):
         rl.require_rl()
+
+
+def test_without_the_rl_extra_only_the_sb3_parts_fail_and_they_say_how_to_install(tmp_path):
+    """With torch, SB3 and sb3-contrib unimportable, the wrapper, the controller and the
+    hyperparameters work, and what needs SB3 raises require_rl's message when called."""
+    code = f"""
+import sys
+for module in {_RL_EXTRA!r}:
+    sys.modules[module] = None
+import gymnasium as gym
+import numpy as np
+from controllers import rl
+from controllers.rl import *  # every re-exported name imports
+
+env = rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), upright_start_prob=1.0)
+obs, _ = env.reset(seed=0)
+controller = rl.PolicyController(lambda o: np.array([0.5]), control_period=0.02)
+_, reward, *_ = env.step(np.array([controller.act(0.0, obs)], np.float32))
+assert 0.0 < reward <= 2.0 and rl.load_hyperparams("sac")["env"]["control_period"] == 0.02
+calls = {{"train": lambda: rl.train("sac", steps=1, out={str(tmp_path)!r}),
+          "load_policy_controller": rl.load_policy_controller,
+          "make_training_env": rl.make_training_env,
+          "evaluate": lambda: rl.evaluate(None, episodes=1)}}
+for name, call in calls.items():
+    try:
+        call()
+    except ImportError as exc:
+        assert rl.INSTALL_HINT in str(exc), (name, exc)
+    else:
+        raise AssertionError(name + " ran without the rl extra")
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["ok"]
+
+
+def test_normalization_files_only_describe_what_was_normalised(tmp_path):
+    """obs_normalization.json is what the controller applies: absent when VecNormalize
+    left observations raw, else VecNormalize's own statistics."""
+    _require_rl_extra()
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from controllers.rl.policy import save_normalization
+
+    for norm_obs in (False, True):
+        directory = tmp_path / f"norm_obs_{norm_obs}"
+        directory.mkdir()
+        venv = VecNormalize(DummyVecEnv([lambda: rl.make_training_env(seed=0)]), norm_obs=norm_obs)
+        venv.reset()
+        for _ in range(5):
+            venv.step(np.array([[0.3]], np.float32))
+        save_normalization(directory, venv)
+        assert (directory / "vecnormalize.pkl").is_file()
+        stats_file = directory / "obs_normalization.json"
+        assert stats_file.is_file() == norm_obs
+        if norm_obs:
+            stats = json.loads(stats_file.read_text())
+            np.testing.assert_array_equal(stats["mean"], venv.obs_rms.mean)
+            np.testing.assert_array_equal(stats["var"], venv.obs_rms.var)
+            assert stats["clip_obs"] == venv.clip_obs and stats["epsilon"] == venv.epsilon
 
 
 def test_core_package_does_not_import_torch():
@@ -189,6 +264,7 @@ def test_core_package_does_not_import_torch():
 @pytest.mark.skipif(not (rl.DEFAULT_POLICY_DIR / "model.zip").is_file(),
                     reason="no committed policy")
 def test_committed_policy_swings_up_and_holds():
+    _require_rl_extra()
     documented = json.loads((rl.DEFAULT_POLICY_DIR / "evaluation_nominal.json").read_text())
     summary = rl.evaluate(None, episodes=5, seed=0, scenario="nominal")
     assert documented["success_rate"] >= 0.9

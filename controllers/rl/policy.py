@@ -181,8 +181,9 @@ def load_policy_controller(path=None) -> PolicyController:
     ValueError
         When the directory lacks the model or its configuration.
     """
-    require_rl()
     directory = _policy_dir(path)
+    # Here rather than at the first action, deep inside a benchmark trial.
+    require_rl()
     config = json.loads((directory / "rl_config.json").read_text())
     norm = {}
     norm_file = directory / "obs_normalization.json"

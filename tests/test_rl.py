@@ -27,6 +27,7 @@ def _require_rl_extra():
     for module in _RL_EXTRA:
         pytest.importorskip(module)
 
+
 #: A few thousand steps of SAC: random actions first, then gradient steps.
 _SHORT = {"learning_starts": 1000, "buffer_size": 5000, "batch_size": 64,
           "policy_kwargs": {"net_arch": [32, 32]},

@@ -304,7 +304,7 @@ def _add_train_rl_parser(sub):
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.add_argument("--out", default=None, help="output directory (default runs/<algo>_seed<S>)")
     p.add_argument("--hyperparams", metavar="YAML",
-                   help="hyperparameter file (default: controllers/rl_hyperparams/<algo>.yml)")
+                   help="hyperparameter file (default: controllers/rl/hyperparams/<algo>.yml)")
     p.add_argument("--max-minutes", type=float,
                    help="wall-clock budget: stop after this many minutes, keeping the best models")
     p.add_argument("--tensorboard", action="store_true", help="also log to <out>/tensorboard")
@@ -356,11 +356,12 @@ def _run_eval_rl(args) -> int:
     except (ImportError, ValueError) as exc:
         print(f"dip-swingup eval-rl: {exc}", file=sys.stderr)
         return 2
-    summary["model"] = str(args.model) if args.model else "committed (controllers/policies/sac_dip)"
-    print(f"RL policy on '{summary['scenario']}': {summary['successes']}/{summary['episodes']} = "
+    summary["model"] = str(args.model) if args.model else "committed (controllers/rl/policies/sac_dip)"
+    swing_up = summary["swing_up_time_mean"]
+    print(f"RL policy on '{summary['scenario']}': {summary['successes']}/{summary['trials']} = "
           f"{summary['success_rate']:.3f} [{summary['ci_low']:.3f}, {summary['ci_high']:.3f}], "
           f"J_mean {summary['J_mean']:.2f} N^2 s, max force {summary['max_force_mean']:.1f} N, "
-          f"swing-up time {summary['swing_up_time_mean']:.2f} s")
+          + (f"swing-up time {swing_up:.2f} s" if swing_up is not None else "never balanced"))
     if args.json:
         _write_json(args.json, summary)
     return 0

@@ -20,7 +20,10 @@ from .model.params import PendulumParams, non_negative_float
 from .model.pendulums import resolve_pendulum
 from .rewards import sigmoid_scale
 
-__all__ = ["DIPSwingUpEnv"]
+__all__ = ["DIPSwingUpEnv", "RATE_MEASUREMENTS"]
+
+#: What the rate entries of the observation are made of (see the class docstring).
+RATE_MEASUREMENTS = ("sensor", "difference", "none")
 
 #: Margins of the reward terms (see the class docstring).
 _VELOCITY_MARGIN = 5.0          # rad/s
@@ -86,8 +89,8 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
 
     ## Observation Space
     ``Box(low, high, (3N+2,), float64)``, computed from the *measured* state (the
-    true state with ``obs_noise`` and ``obs_quantization`` applied), with absolute
-    angles. For N = 2 (dimension 8):
+    true state with ``obs_noise`` and ``obs_quantization`` applied, and the rates as
+    ``rate_measurement`` says), with absolute angles. For N = 2 (dimension 8):
 
     | Num | Observation                      | Min  | Max | Unit      |
     |-----|----------------------------------|------|-----|-----------|
@@ -161,6 +164,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     | `action_noise`        | float                       | 0.0     | Gaussian std (N) added to the applied force (then clipped to F_max) |
     | `action_delay`        | int                         | 0       | the applied force is the one commanded this many steps earlier (zero before) |
     | `force_lag`           | float                       | 0.0     | time constant (s) of a first-order lag from that force to the force on the cart (MuJoCo actuator dynamics) |
+    | `rate_measurement`    | "sensor", "difference", "none" | "sensor" | the rates in the observation: measured by a rate sensor (the true rates with ``obs_noise``); backward differences of the measured (noisy, quantised) positions over one control period, as a rig's encoder driver computes them (0 at reset); or none (always 0) |
     | `render_mode`         | "human", "rgb_array", None  | None    | ``"rgb_array"`` works headless (EGL) |
     | `width`, `height`     | int                         | 640, 480| frame size (pixels) |
 
@@ -177,7 +181,8 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
                  physics_timestep=0.001, reset_noise_scale=0.01, cart_friction=0.0,
                  joint_friction=0.0, extra_cart_damping=0.0, extra_joint_damping=0.0,
                  obs_noise=0.0, obs_quantization=0.0, action_noise=0.0, action_delay=0,
-                 force_lag=0.0, render_mode=None, width=640, height=480):
+                 force_lag=0.0, rate_measurement="sensor", render_mode=None, width=640,
+                 height=480):
         EzPickle.__init__(
             self, pendulum=pendulum, params=params, param_scales=param_scales, n_links=n_links,
             control_period=control_period, physics_timestep=physics_timestep,
@@ -185,8 +190,8 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             joint_friction=joint_friction, extra_cart_damping=extra_cart_damping,
             extra_joint_damping=extra_joint_damping, obs_noise=obs_noise,
             obs_quantization=obs_quantization, action_noise=action_noise,
-            action_delay=action_delay, force_lag=force_lag, render_mode=render_mode, width=width,
-            height=height)
+            action_delay=action_delay, force_lag=force_lag, rate_measurement=rate_measurement,
+            render_mode=render_mode, width=width, height=height)
 
         if pendulum is not None and params is not None:
             raise ValueError("give the pendulum either as pendulum= (a name, file or "
@@ -231,6 +236,10 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
                              f"steps, got {action_delay!r}")
         self.action_delay = int(action_delay)
         self.force_lag = non_negative_float("force_lag", force_lag)
+        if rate_measurement not in RATE_MEASUREMENTS:
+            raise ValueError(f"rate_measurement must be one of {RATE_MEASUREMENTS}, got "
+                             f"{rate_measurement!r}")
+        self.rate_measurement = rate_measurement
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
@@ -274,6 +283,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         self._delay_buffer = [0.0] * self.action_delay
         self._delay_index = 0
         self._steps = 0
+        self._last_positions = None
         self._renderer = None
         self._viewer = None
         self._last_frame_time = None
@@ -349,6 +359,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         self._delay_buffer = [0.0] * self.action_delay
         self._delay_index = 0
         self._steps = 0
+        self._last_positions = None
         obs, _, info = self._observe(0.0, 0.0)
         if self.render_mode == "human":
             self.render()
@@ -413,6 +424,17 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             measured = state.copy()
             m_list = state_list
             m_th = th
+        if self.rate_measurement != "sensor":
+            # The noise vector above is drawn whole in every mode, so that the random stream
+            # (and every later draw) is the same whatever the rates are made of.
+            positions = measured[:nq].copy()
+            if self.rate_measurement == "difference" and self._last_positions is not None:
+                measured[nq:] = (positions - self._last_positions) / self._dt
+            else:
+                measured[nq:] = 0.0
+            self._last_positions = positions
+            m_list = measured.tolist()
+            m_th = m_list[1:nq]
         obs = np.array([m_list[0], *map(math.sin, m_th), *map(math.cos, m_th), *m_list[nq:]])
 
         # Reward terms from the true state (see the class docstring).

@@ -32,7 +32,12 @@ extra_cart_damping     viscous (N s/m)
 extra_joint_damping    viscous (N m s/rad)
 position_noise         std of the measured positions: number or [cart m, angle rad]
 velocity_noise         std of the measured rates: number or [cart m/s, angle rad/s]
+                       (with ``rate_measurement`` "sensor")
 quantization           encoder resolution: number or [cart m, angle rad]
+rate_measurement       what the measured rates are: "sensor" (the true rates with
+                       velocity_noise), "difference" (backward differences of the
+                       noisy, quantised encoder readings over one control period, as
+                       a rig's driver computes them) or "none" (0)
 action_noise           std of the force noise (N)
 force_lag              time constant of a first-order lag on the force (s)
 delay                  actuation delay (s), a whole number of control periods
@@ -40,6 +45,13 @@ pulse_force            amplitude of a force pulse on the cart (N), random sign
 pulse_duration         its duration (s)
 pulse_window           [t0, t1]: the pulse starts at a uniform time in it (s)
 =====================  ==========================================================
+
+*Families.* Each of the knobs in :data:`RANGE_KEYS` and each ``param_scales``
+entry may be a range ``[lo, hi]`` instead of a number (for the pairs, each of cart
+and angle: ``[[lo, hi], [lo, hi]]``). Trial i draws it uniformly
+(:func:`trial_scenario`), seeded like the parameter spread, so a family is a
+distribution of rigs rather than one point; the controllers are built for its
+middle (:func:`nominal_scenario`).
 
 Success: over the last ``success_window`` seconds both links stay within
 0.1 rad of upright with rates below 1 rad/s, and the cart stays on the track.
@@ -57,11 +69,13 @@ import numpy as np
 
 from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, resolve_pendulum,
                            upright_error)
+from dip_env.env import RATE_MEASUREMENTS
 from dip_env.protocols import Controller
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
            "run_trial", "run_trials", "merge_results", "CRITERIA", "criteria_for", "criterion_scenarios",
-           "TrialResult", "parameter_symbols", "scenario_params", "with_pendulum", "PARAMETER_LEVELS",
+           "TrialResult", "parameter_symbols", "scenario_params", "with_pendulum", "RANGE_KEYS",
+           "has_ranges", "trial_scenario", "nominal_scenario", "PARAMETER_LEVELS",
            "DISTURBANCE_CRITERIA",
            "ANGLE_TOLERANCE", "RATE_TOLERANCE", "SUMMARY_KEYS",
            "check_results_schema"]
@@ -73,6 +87,7 @@ SCENARIO_DEFAULTS = {
     "name": "custom",
     "description": "",
     "pendulum": DEFAULT_PENDULUM,
+    "rate_measurement": "sensor",
     "tf": 2.2,
     "hold_seconds": 3.0,
     "success_window": 2.0,
@@ -99,17 +114,53 @@ SCENARIO_DEFAULTS = {
 def scenario_names() -> list[str]:
     """Names of the scenarios shipped with the package."""
     folder = resources.files("dip_env") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+    return sorted(p.name.rsplit(".", 1)[0] for p in folder.iterdir()
+                  if p.name.endswith((".json", ".yaml")))
+
+
+#: Knobs that may be a range [lo, hi], drawn per trial; the pairs among them take a range
+#: for each entry: [[lo, hi], [lo, hi]] (cart, angle). In this order a trial draws them.
+RANGE_KEYS = ("param_spread", "start_noise", "cart_friction", "joint_friction",
+              "extra_cart_damping", "extra_joint_damping", "position_noise", "velocity_noise",
+              "quantization", "action_noise", "force_lag", "delay", "pulse_force",
+              "pulse_duration")
+_PAIR_KEYS = ("position_noise", "velocity_noise", "quantization")
+
+
+def _is_range(value) -> bool:
+    return isinstance(value, (list, tuple))
+
+
+def _magnitude(name, value, *, positive=False):
+    """A number (or a range [lo, hi] of them) checked to be finite and >= 0 (> 0)."""
+    what = "a positive" if positive else "a non-negative"
+    if _is_range(value):
+        if not (len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+            raise ValueError(f"scenario key {name!r} must be {what} number or a range [lo, hi], "
+                             f"got {value!r}")
+        lo, hi = (_magnitude(name, v, positive=positive) for v in value)
+        if lo > hi:
+            raise ValueError(f"scenario key {name!r}: range [lo, hi] needs lo <= hi, got {value!r}")
+        return [lo, hi]
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value) and (value > 0 if positive else value >= 0)):
+        raise ValueError(f"scenario key {name!r} must be {what} number or a range [lo, hi], "
+                         f"got {value!r}")
+    return float(value)
 
 
 def _pair(name, value):
-    arr = np.asarray(value, float).reshape(-1)
-    if arr.size == 1:
-        arr = np.repeat(arr, 2)
-    if arr.size != 2 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ValueError(f"scenario key {name!r} must be a non-negative number or "
-                         f"[cart, angle] pair, got {value!r}")
-    return arr
+    """[cart, angle], each a non-negative number or a range [lo, hi]; a number sets both."""
+    if not _is_range(value):
+        value = [value, value]
+    if len(value) != 2:
+        raise ValueError(f"scenario key {name!r} must be a non-negative number or a "
+                         f"[cart, angle] pair (each a number or a range [lo, hi]), got {value!r}")
+    return [_magnitude(f"{name}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _upper(value):
+    return value[1] if _is_range(value) else value
 
 
 def validate_scenario(data: dict) -> dict:
@@ -118,8 +169,8 @@ def validate_scenario(data: dict) -> dict:
     Raises
     ------
     ValueError
-        For unknown keys, wrong types, negative magnitudes, or a delay that is
-        not a whole number of control periods.
+        For unknown keys, wrong types, negative magnitudes, a range whose ends are
+        not in order, or a delay that is not a whole number of control periods.
     """
     if not isinstance(data, dict):
         raise ValueError(f"a scenario must be a JSON object, got {type(data).__name__}")
@@ -128,22 +179,22 @@ def validate_scenario(data: dict) -> dict:
         raise ValueError(f"unknown scenario keys {sorted(unknown)}; known: {sorted(SCENARIO_DEFAULTS)}")
     sc = dict(SCENARIO_DEFAULTS)
     sc.update(data)
-    for key in ("tf", "hold_seconds", "success_window", "control_period", "pulse_duration"):
+    for key in ("tf", "hold_seconds", "success_window", "control_period"):
         if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] > 0):
             raise ValueError(f"scenario key {key!r} must be a positive number, got {sc[key]!r}")
-    for key in ("param_spread", "start_noise", "cart_friction", "joint_friction",
-                "extra_cart_damping", "extra_joint_damping", "action_noise", "force_lag", "delay",
-                "pulse_force"):
-        if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] >= 0):
-            raise ValueError(f"scenario key {key!r} must be a non-negative number, got {sc[key]!r}")
-    if sc["param_spread"] >= 1:
+    for key in RANGE_KEYS:
+        sc[key] = (_pair(key, sc[key]) if key in _PAIR_KEYS
+                   else _magnitude(key, sc[key], positive=key == "pulse_duration"))
+    if sc["rate_measurement"] not in RATE_MEASUREMENTS:
+        raise ValueError(f"scenario key 'rate_measurement' must be one of {RATE_MEASUREMENTS}, "
+                         f"got {sc['rate_measurement']!r}")
+    if _upper(sc["param_spread"]) >= 1:
         raise ValueError(f"param_spread must be below 1, got {sc['param_spread']}")
-    for key in ("position_noise", "velocity_noise", "quantization"):
-        sc[key] = _pair(key, sc[key]).tolist()
-    steps = sc["delay"] / sc["control_period"]
-    if abs(steps - round(steps)) > 1e-9:
-        raise ValueError(f"delay {sc['delay']} s is not a whole number of control periods "
-                         f"({sc['control_period']} s)")
+    for delay in (sc["delay"] if _is_range(sc["delay"]) else [sc["delay"]]):
+        steps = delay / sc["control_period"]
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"delay {delay} s is not a whole number of control periods "
+                             f"({sc['control_period']} s)")
     if sc["success_window"] > sc["hold_seconds"] + sc["tf"]:
         raise ValueError("success_window is longer than the episode")
     window = sc["pulse_window"]
@@ -151,14 +202,73 @@ def validate_scenario(data: dict) -> dict:
         raise ValueError(f"pulse_window must be [t0, t1] with 0 <= t0 <= t1, got {window!r}")
     if not isinstance(sc["param_scales"], dict):
         raise ValueError(f"param_scales must be an object, got {sc['param_scales']!r}")
+    sc["param_scales"] = {k: _magnitude(f"param_scales.{k}", v, positive=True)
+                          for k, v in sc["param_scales"].items()}
     params = scenario_params(sc)
     # A mapping of the fields travels with the scenario to workers on other machines, where
     # a file named by a relative path would not exist.
     label = sc["pendulum"].get("name") if isinstance(sc["pendulum"], dict) else \
         Path(str(sc["pendulum"])).stem
     sc["pendulum"] = {"name": label or "custom", **params.to_dict()}
-    params.scaled(**sc["param_scales"])  # names and values checked there
+    params.scaled(**{k: _upper(v) for k, v in sc["param_scales"].items()})  # names checked there
     return sc
+
+
+def has_ranges(scenario: dict) -> bool:
+    """Whether a validated scenario is a family: some knob is a range drawn per trial."""
+    for key in RANGE_KEYS:
+        entries = scenario[key] if key in _PAIR_KEYS else [scenario[key]]
+        if any(_is_range(v) for v in entries):
+            return True
+    return any(_is_range(v) for v in scenario["param_scales"].values())
+
+
+def _resolve_ranges(scenario: dict, pick) -> dict:
+    """The scenario with every range [lo, hi] replaced by ``pick(key, lo, hi)``, in draw order."""
+    sc = dict(scenario)
+    for key in RANGE_KEYS:
+        if key in _PAIR_KEYS:
+            sc[key] = [pick(key, *v) if _is_range(v) else v for v in sc[key]]
+        elif _is_range(sc[key]):
+            sc[key] = pick(key, *sc[key])
+    sc["param_scales"] = {k: pick("param_scales", *v) if _is_range(v) else v
+                          for k, v in sorted(sc["param_scales"].items())}
+    return sc
+
+
+def trial_scenario(scenario: dict, seed: int, trial: int) -> dict:
+    """The concrete scenario of one trial: every range drawn, uniformly and seeded.
+
+    Trial i of a run with seed s draws from ``numpy.random.default_rng([s, i, 2])``,
+    in the order of :data:`RANGE_KEYS` (cart before angle), then ``param_scales`` by
+    name. A delay range draws a whole number of control periods. A scenario without
+    ranges is returned as it is, and nothing is drawn.
+    """
+    if not has_ranges(scenario):
+        return scenario
+    rng = np.random.default_rng([seed, trial, 2])
+    dt = scenario["control_period"]
+
+    def draw(key, lo, hi):
+        if key == "delay":
+            return float(rng.integers(round(lo / dt), round(hi / dt) + 1)) * dt
+        return float(rng.uniform(lo, hi))
+
+    return _resolve_ranges(scenario, draw)
+
+
+def nominal_scenario(scenario: dict) -> dict:
+    """What a controller may assume of a family: every range at its middle.
+
+    A delay range takes the whole number of control periods nearest its middle.
+    """
+    dt = scenario["control_period"]
+
+    def middle(key, lo, hi):
+        mid = 0.5 * (lo + hi)
+        return round(mid / dt) * dt if key == "delay" else mid
+
+    return _resolve_ranges(scenario, middle)
 
 
 def with_pendulum(scenario: dict, pendulum) -> dict:
@@ -205,8 +315,9 @@ def load_scenario(name_or_path) -> dict:
         names = scenario_names()
         if name_or_path not in names:
             raise ValueError(f"unknown scenario {name_or_path!r}: give a file or one of {names}")
-        text = (resources.files("dip_env") / "scenarios" / f"{name_or_path}.json").read_text()
-        kind = ".json"
+        folder = resources.files("dip_env") / "scenarios"
+        kind = ".json" if (folder / f"{name_or_path}.json").is_file() else ".yaml"
+        text = (folder / f"{name_or_path}{kind}").read_text()
     try:
         if kind in (".yaml", ".yml"):
             import yaml
@@ -258,7 +369,8 @@ def trial_scales(scenario: dict, seed: int, trial: int) -> dict:
 
 
 def env_kwargs(scenario: dict, scales: dict) -> dict:
-    """Keyword arguments of ``DIPSwingUp-v0`` that realise a scenario."""
+    """Keyword arguments of ``DIPSwingUp-v0`` that realise a concrete scenario (no ranges:
+    see :func:`trial_scenario`) with the given parameter scale factors."""
     dt = scenario["control_period"]
     pos, vel = scenario["position_noise"], scenario["velocity_noise"]
     quant = scenario["quantization"]
@@ -277,6 +389,7 @@ def env_kwargs(scenario: dict, scales: dict) -> dict:
         obs_quantization=[quant[0], *[quant[1]] * n],
         action_noise=scenario["action_noise"],
         action_delay=int(round(scenario["delay"] / dt)),
+        rate_measurement=scenario["rate_measurement"],
     )
     if scenario["force_lag"] > 0:
         kwargs["force_lag"] = scenario["force_lag"]
@@ -316,6 +429,7 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
 
     import dip_env  # noqa: F401
 
+    scenario = trial_scenario(scenario, seed, trial)
     dt = scenario["control_period"]
     steps = int(round((scenario["tf"] + scenario["hold_seconds"]) / dt))
     window = int(round(scenario["success_window"] / dt))

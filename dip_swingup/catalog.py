@@ -15,7 +15,7 @@ from functools import lru_cache
 
 from dip_env.model import PendulumParams
 from dip_env.protocols import Controller, ReferenceTrajectory
-from dip_env.robustness import scenario_params
+from dip_env.robustness import nominal_scenario, scenario_params
 
 __all__ = ["CONTROLLER_NAMES", "CONTROLLERS", "ControllerInfo", "make_controller",
            "reference_trajectory", "controller_reference"]
@@ -126,7 +126,8 @@ def make_controller(name: str, scenario: dict) -> Controller:
     name : str
         One of :data:`CONTROLLER_NAMES`.
     scenario : dict
-        From :func:`dip_env.robustness.load_scenario`.
+        From :func:`dip_env.robustness.load_scenario`; for a family (ranges), the
+        controller is designed for :func:`dip_env.robustness.nominal_scenario`.
 
     Returns
     -------
@@ -143,6 +144,8 @@ def make_controller(name: str, scenario: dict) -> Controller:
     """
     if name not in CONTROLLER_NAMES:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
+    # A family's ranges are drawn per trial; a controller is designed for their middle.
+    scenario = nominal_scenario(scenario)
     dt = scenario["control_period"]
     delay_steps = int(round(scenario["delay"] / dt))
     params = scenario_params(scenario)

@@ -154,3 +154,65 @@ def test_parallel_trials_equal_the_serial_ones():
     parallel = run_trials(ctrl, sc, trials=4, seed=5, n_jobs=2)
     as_array = [np.array([dataclasses.astuple(r) for r in rs], float) for rs in (serial, parallel)]
     assert np.array_equal(*as_array, equal_nan=True)
+
+
+def test_a_family_draws_each_range_per_trial_and_seeded():
+    from dip_env.robustness import has_ranges, nominal_scenario, trial_scenario
+
+    lab = load_scenario("lab")
+    assert has_ranges(lab) and not has_ranges(load_scenario("realistic"))
+    a, b = trial_scenario(lab, 0, 1), trial_scenario(lab, 0, 1)
+    assert a == b and not has_ranges(a)
+    others = [trial_scenario(lab, 0, i) for i in range(20)]
+    frictions = [o["cart_friction"] for o in others]
+    assert len(set(frictions)) == 20 and all(0.5 <= f <= 2.0 for f in frictions)
+    assert all(o["delay"] in (0.0, 0.005, 0.01) for o in others)
+    assert {o["delay"] for o in others} == {0.0, 0.005, 0.01}
+    lo, hi = lab["quantization"][1]
+    assert all(lo <= o["quantization"][1] <= hi for o in others)
+    middle = nominal_scenario(lab)
+    assert middle["cart_friction"] == 1.25 and middle["delay"] == 0.005
+    # A scenario without ranges draws nothing: its trials are those of before families.
+    realistic = load_scenario("realistic")
+    assert trial_scenario(realistic, 0, 3) is realistic
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"cart_friction": [2.0, 1.0]}, "lo <= hi"),
+    ({"cart_friction": [-1.0, 1.0]}, "non-negative"),
+    ({"position_noise": [[0.001, 0.002, 0.003], 0.0]}, "range"),
+    ({"delay": [0.0, 0.007]}, "whole number of control periods"),
+    ({"param_scales": {"m1": [0.0, 1.1]}}, "positive"),
+    ({"rate_measurement": "tachometer"}, "rate_measurement"),
+])
+def test_bad_ranges_say_what_is_wrong(bad, message):
+    with pytest.raises(ValueError, match=message):
+        validate_scenario({"name": "bad", **bad})
+
+
+def test_differenced_rates_are_what_a_rig_driver_computes():
+    import gymnasium as gym
+
+    kwargs = dict(obs_noise=[1e-3, 2e-3, 2e-3, 0.5, 0.5, 0.5], obs_quantization=[1e-4, 1.5e-3, 1.5e-3],
+                  control_period=0.005)
+    sensor = gym.make("DIPSwingUp-v0", **kwargs)
+    diff = gym.make("DIPSwingUp-v0", rate_measurement="difference", **kwargs)
+    none = gym.make("DIPSwingUp-v0", rate_measurement="none", **kwargs)
+    _, i_s = sensor.reset(seed=4)
+    _, i_d = diff.reset(seed=4)
+    none.reset(seed=4)
+    assert np.all(i_d["measured_state"][3:] == 0.0)
+    previous = i_d["measured_state"][:3]
+    for k in range(30):
+        u = [20.0 * np.sin(0.3 * k)]
+        _, _, _, _, i_s = sensor.step(u)
+        o_d, _, _, _, i_d = diff.step(u)
+        o_n, _, _, _, _ = none.step(u)
+        # Same noise stream in every mode: the same measured positions.
+        assert np.array_equal(i_s["measured_state"][:3], i_d["measured_state"][:3])
+        assert np.allclose(i_d["measured_state"][3:], (i_d["measured_state"][:3] - previous) / 0.005)
+        assert np.array_equal(o_d[5:], i_d["measured_state"][3:])
+        assert np.all(o_n[5:] == 0.0)
+        previous = i_d["measured_state"][:3]
+    for env in (sensor, diff, none):
+        env.close()

@@ -126,6 +126,7 @@ class ReplanningTVLQRController:
         self.plan = None
         self.identified = None
         self.replan_seconds = float("nan")
+        self._background_seconds = 0.0
 
     def diagnostics(self) -> dict:
         """What the last episode's re-plan did (strict JSON; None where nothing happened).
@@ -143,6 +144,15 @@ class ReplanningTVLQRController:
                                    else None),
                 "switch_time": self.k_switch * self.dt,
                 "J_replanned_remainder": self.plan.cost if self.plan is not None else None}
+
+    @property
+    def background_lead(self) -> float:
+        """Time (s) from identification to the switch: what the re-plan may take on a rig."""
+        return (self.k_switch - self.k_identify) * self.dt
+
+    def background_seconds(self) -> float:
+        """Wall time (s) of the identification and re-plan inside the last ``act()`` (0 if none)."""
+        return self._background_seconds
 
     def _applied_forces(self, count):
         """Forces held over the first ``count`` intervals: the commands, delayed."""
@@ -212,12 +222,13 @@ class ReplanningTVLQRController:
         observation : ndarray, shape (3N+2,)
         """
         k = int(round(float(t) / self.dt))
+        self._background_seconds = 0.0
         if k <= self.k_identify:
             self._states.append(state_from_observation(observation, self.params.n_links))
         if k == self.k_identify:
             start = time.perf_counter()
             self._replan()
-            self.replan_seconds = time.perf_counter() - start
+            self.replan_seconds = self._background_seconds = time.perf_counter() - start
         if k == self.k_switch and self._pending is not None:
             self._pending.take_over(self._commands, 0)
             self._active, self._offset = self._pending, self.k_switch

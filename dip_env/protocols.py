@@ -13,7 +13,7 @@ import numpy as np
 
 from dip_env.model import PendulumParams
 
-__all__ = ["Controller", "ReportsDiagnostics", "ReferenceTrajectory"]
+__all__ = ["Controller", "ReportsDiagnostics", "DeclaresBackgroundWork", "ReferenceTrajectory"]
 
 
 @runtime_checkable
@@ -40,6 +40,29 @@ class ReportsDiagnostics(Protocol):
     """
 
     def diagnostics(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class DeclaresBackgroundWork(Protocol):
+    """A controller part of whose work a rig would run beside the control loop.
+
+    In simulation the work (an identification, a re-plan) runs inside one
+    ``act()`` call; on a rig it would run in another thread while the loop goes on
+    with the old plan, and its result is used ``background_lead`` seconds after it
+    started. The benchmark times ``act()`` without that work against the control
+    period, and the work itself against the lead.
+
+    Attributes
+    ----------
+    background_lead : float
+        Time (s) the controller allows the work from its start to its use.
+    """
+
+    background_lead: float
+
+    def background_seconds(self) -> float:
+        """Wall time (s) of background work done inside the last ``act()`` call (0 if none)."""
+        ...
 
 
 @runtime_checkable

@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -70,12 +71,13 @@ import numpy as np
 from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, resolve_pendulum,
                            upright_error)
 from dip_env.env import RATE_MEASUREMENTS
-from dip_env.protocols import Controller
+from dip_env.protocols import Controller, DeclaresBackgroundWork
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
            "run_trial", "run_trials", "merge_results", "CRITERIA", "criteria_for", "criterion_scenarios",
            "TrialResult", "parameter_symbols", "scenario_params", "with_pendulum", "RANGE_KEYS",
-           "has_ranges", "trial_scenario", "nominal_scenario", "PARAMETER_LEVELS",
+           "has_ranges", "trial_scenario", "nominal_scenario", "ActTiming", "TIMING_KEYS",
+           "TIMED_RUNS", "time_controller", "summarise_timing", "PARAMETER_LEVELS",
            "DISTURBANCE_CRITERIA",
            "ANGLE_TOLERANCE", "RATE_TOLERANCE", "SUMMARY_KEYS",
            "check_results_schema"]
@@ -406,10 +408,31 @@ class TrialResult:
     effort: float             # int 0.5 u^2 dt of the applied force (N^2 s)
     max_force: float          # N
     swing_up_time: float      # first time balance held until the end (s), nan if never
+    residual_rms: float       # RMS over the success window of the largest link's upright
+                              # error (rad), nan if the episode ended early
 
 
-def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, record=None, frames=None,
-              fps: float = 50.0) -> TrialResult:
+@dataclass(frozen=True)
+class ActTiming:
+    """Wall time of a controller's ``act()`` calls over one episode.
+
+    Attributes
+    ----------
+    act_seconds : ndarray, shape (steps,)
+        Wall time (s) of each call, less the background work it declared.
+    background_seconds : tuple of float
+        Wall time (s) of each declared background work (calls that had none are left out).
+    background_lead : float or None
+        The lead (s) the controller allows its background work; None if it declares none.
+    """
+
+    act_seconds: np.ndarray
+    background_seconds: tuple
+    background_lead: float | None
+
+
+def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, record=None,
+              frames=None, fps: float = 50.0, timing: list | None = None) -> TrialResult:
     """One seeded episode of a controller on a scenario.
 
     Parameters
@@ -424,6 +447,11 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
         When given, ``(t, true state, applied force)`` of every step is appended.
     frames : list, optional
         When given, rendered RGB frames (H, W, 3) are appended at about ``fps``.
+    timing : list, optional
+        When given, the :class:`ActTiming` of the episode is appended. The wall time
+        of every ``act()`` call is measured; a controller that
+        :class:`~dip_env.protocols.DeclaresBackgroundWork` has that work subtracted
+        and timed on its own.
     """
     import gymnasium as gym
 
@@ -448,11 +476,23 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
         n_links = env.unwrapped.params.n_links
         track = env.unwrapped.params.track_half_length
         held = np.zeros(steps, bool)
+        worst = np.full(steps, np.nan)
         effort = max_force = 0.0
         terminated = False
+        background = isinstance(controller, DeclaresBackgroundWork)
+        if timing is not None:
+            act_seconds, background_seconds = np.zeros(steps), []
         for k in range(steps):
             t = k * dt
-            force = controller.act(t, obs)
+            if timing is None:
+                force = controller.act(t, obs)
+            else:
+                start = time.perf_counter()
+                force = controller.act(t, obs)
+                act_seconds[k] = time.perf_counter() - start
+                if background and controller.background_seconds() > 0:
+                    background_seconds.append(controller.background_seconds())
+                    act_seconds[k] -= background_seconds[-1]
             if pulse_force and pulse_start <= t < pulse_end:
                 data.qfrc_applied[0] = pulse_force
             else:
@@ -463,7 +503,8 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
             effort += 0.5 * applied ** 2 * dt
             max_force = max(max_force, abs(applied))
             err = upright_error(x[1:1 + n_links])
-            held[k] = (err.max() < ANGLE_TOLERANCE and np.abs(x[2 + n_links:]).max() < RATE_TOLERANCE
+            worst[k] = err.max()
+            held[k] = (worst[k] < ANGLE_TOLERANCE and np.abs(x[2 + n_links:]).max() < RATE_TOLERANCE
                        and abs(x[0]) <= track)
             if record is not None:
                 record.append((t + dt, x.copy(), applied))
@@ -474,14 +515,22 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
         final_error = float(err.max())
     finally:
         env.close()
+    if timing is not None:
+        timing.append(ActTiming(act_seconds=act_seconds[:k + 1],
+                                background_seconds=tuple(background_seconds),
+                                background_lead=(float(controller.background_lead)
+                                                 if background else None)))
     success = (not terminated) and k == steps - 1 and bool(held[-window:].all())
+    # NaN where the episode ended early: the window was not reached.
+    residual = float(np.sqrt(np.mean(worst[-window:] ** 2)))
     if held[-1] and not terminated:
         last_fail = np.flatnonzero(~held)
         swing_up = (last_fail[-1] + 1 if last_fail.size else 0) * dt + dt
     else:
         swing_up = float("nan")
     return TrialResult(success=success, terminated=bool(terminated), final_angle_error=final_error,
-                       effort=float(effort), max_force=float(max_force), swing_up_time=float(swing_up))
+                       effort=float(effort), max_force=float(max_force), swing_up_time=float(swing_up),
+                       residual_rms=residual)
 
 
 def _run_chunk(controller, scenario, seed, trials):
@@ -520,7 +569,63 @@ def run_trials(controller: Controller, scenario: dict, *, trials: int, seed: int
 
 #: The keys of a :func:`summarise` entry, in order; :func:`merge_results` requires them.
 SUMMARY_KEYS = ("trials", "successes", "success_rate", "ci_low", "ci_high", "J_mean",
-                "max_force_mean", "swing_up_time_mean")
+                "max_force_mean", "swing_up_time_mean", "residual_rms_median")
+
+#: The keys of :func:`summarise_timing`, which a scenario result's entries also have.
+TIMING_KEYS = ("timed_runs", "act_ms_p50", "act_ms_p99", "act_ms_max",
+               "deadline_misses_per_run", "background_ms_max", "background_lead_ms",
+               "background_misses")
+
+#: Episodes :func:`time_controller` times by default.
+TIMED_RUNS = 3
+
+
+def time_controller(controller: Controller, scenario: dict, *, seed: int = 0,
+                    runs: int = TIMED_RUNS) -> list[ActTiming]:
+    """Time ``act()`` over the first ``runs`` trials of a run, one episode at a time.
+
+    The benchmark's trials may run in lockstep batches or in parallel workers, whose
+    timing says nothing of one controller on one rig; these episodes run alone in
+    this process, as the controller would run on a rig's computer.
+    """
+    timings = []
+    for i in range(runs):
+        run_trial(controller, scenario, seed, i, timing=timings)
+    return timings
+
+
+def summarise_timing(timings, control_period: float) -> dict:
+    """Compute-time statistics of timed episodes (:data:`TIMING_KEYS`).
+
+    Parameters
+    ----------
+    timings : sequence of ActTiming
+    control_period : float
+        The deadline of one ``act()`` call (s).
+
+    Returns
+    -------
+    dict
+        ``timed_runs``; ``act_ms_p50``, ``act_ms_p99``, ``act_ms_max`` over every
+        call of every episode (ms, background work excluded);
+        ``deadline_misses_per_run``, the mean number of calls per episode that took
+        longer than the control period; ``background_ms_max``, the longest declared
+        background work (ms), ``background_lead_ms`` the lead it must fit in, and
+        ``background_misses``, how many did not (the three None for a controller
+        that declares none).
+    """
+    calls = np.concatenate([t.act_seconds for t in timings]) if timings else np.zeros(0)
+    work = [s for t in timings for s in t.background_seconds]
+    leads = {t.background_lead for t in timings if t.background_lead is not None}
+    lead = min(leads) if leads else None
+    stat = (lambda q: float(np.percentile(calls, q)) * 1e3) if calls.size else (lambda q: None)
+    return {"timed_runs": len(timings), "act_ms_p50": stat(50), "act_ms_p99": stat(99),
+            "act_ms_max": stat(100),
+            "deadline_misses_per_run": (float(np.mean([np.sum(t.act_seconds > control_period)
+                                                       for t in timings])) if timings else None),
+            "background_ms_max": max(work) * 1e3 if work else None,
+            "background_lead_ms": lead * 1e3 if lead is not None else None,
+            "background_misses": (sum(s > lead for s in work) if lead is not None else None)}
 
 
 def summarise(results) -> dict:
@@ -536,20 +641,24 @@ def summarise(results) -> dict:
     dict
         The :data:`SUMMARY_KEYS`: ``trials``, ``successes``, ``success_rate``,
         ``ci_low``, ``ci_high`` (95% Wilson), ``J_mean`` (N^2 s),
-        ``max_force_mean`` (N), ``swing_up_time_mean`` (s). A statistic with
-        nothing to average (no trials; no successful trial for the swing-up time)
-        is None, so the dict is strict JSON.
+        ``max_force_mean`` (N), ``swing_up_time_mean`` (s) and
+        ``residual_rms_median`` (rad: the median over the successful trials of
+        each one's RMS upright error over the success window). A statistic with
+        nothing to average (no trials; no successful trial for the last two) is
+        None, so the dict is strict JSON.
     """
     n = len(results)
     k = sum(r.success for r in results)
     low, high = wilson_interval(k, n)
     times = [r.swing_up_time for r in results if r.success]
+    residuals = [r.residual_rms for r in results if r.success]
     return {"trials": n, "successes": k, "success_rate": k / n if n else None,
             "ci_low": low, "ci_high": high,
             "J_mean": float(np.mean([r.effort for r in results])) if n else None,
             "max_force_mean": float(np.mean([r.max_force for r in results])) if n else None,
             # Over the successful trials only; None (JSON null) when there is none.
-            "swing_up_time_mean": float(np.mean(times)) if times else None}
+            "swing_up_time_mean": float(np.mean(times)) if times else None,
+            "residual_rms_median": float(np.median(residuals)) if residuals else None}
 
 
 #: Scale factors of the ``param_<symbol>`` criteria.
@@ -632,10 +741,13 @@ def check_results_schema(result: dict, label: str = "result") -> None:
     ------
     ValueError
         If the layout is not one of the two, or an entry does not have exactly
-        the :data:`SUMMARY_KEYS` (a file written by another version: re-run it).
+        the :data:`SUMMARY_KEYS` (and, for a scenario result, the :data:`TIMING_KEYS`):
+        a file written by another version; re-run it.
     """
     try:
+        expected = set(SUMMARY_KEYS)
         if _result_kind(result) == "scenario":
+            expected |= set(TIMING_KEYS)
             entries = list(result["controllers"].items())
         else:
             entries = [(f"{crit}/{name}", st) for crit, e in result["criteria"].items()
@@ -644,12 +756,11 @@ def check_results_schema(result: dict, label: str = "result") -> None:
         raise ValueError(f"{label} is not a robustness result ({exc!r} missing or malformed)") \
             from exc
     for name, st in entries:
-        if not isinstance(st, dict) or set(st) != set(SUMMARY_KEYS):
+        if not isinstance(st, dict) or set(st) != expected:
             keys = set(st) if isinstance(st, dict) else set()
             raise ValueError(f"{label} entry {name!r} does not have the summary keys (missing "
-                             f"{sorted(set(SUMMARY_KEYS) - keys)}, unexpected "
-                             f"{sorted(keys - set(SUMMARY_KEYS))}): it was written by another "
-                             "version; re-run it")
+                             f"{sorted(expected - keys)}, unexpected {sorted(keys - expected)}): "
+                             "it was written by another version; re-run it")
 
 
 def merge_results(earlier: dict, later: dict) -> dict:

@@ -214,7 +214,8 @@ def _run_robustness(args) -> int:
     from controllers._bvp import SolverDidNotConverge
     from dip_env.robustness import (check_results_schema, criteria_for, criterion_scenarios,
                                     load_scenario, merge_results, run_trials, scenario_params,
-                                    summarise, with_pendulum)
+                                    summarise, summarise_timing, time_controller, TIMED_RUNS,
+                                    with_pendulum)
     from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -249,7 +250,11 @@ def _run_robustness(args) -> int:
                 for name, controller in controllers.items():
                     res = run_trials(controller, scenario, trials=args.trials, seed=args.seed,
                                      n_jobs=args.jobs, progress=bar.update)
-                    out["controllers"][name] = summarise(res)
+                    timing = time_controller(controller, scenario, seed=args.seed,
+                                             runs=min(TIMED_RUNS, args.trials))
+                    out["controllers"][name] = {
+                        **summarise(res),
+                        **summarise_timing(timing, scenario["control_period"])}
         else:
             total = sum(len(v) for v in plan.values()) * args.trials * len(names)
             out = {"pendulum": base["pendulum"]["name"], "seed": args.seed,
@@ -276,8 +281,15 @@ def _run_robustness(args) -> int:
 
     if "controllers" in out:
         for name, st in out["controllers"].items():
+            residual = st["residual_rms_median"]
+            background = (f", background {st['background_ms_max']:.0f} ms of "
+                          f"{st['background_lead_ms']:.0f} ms lead"
+                          if st["background_ms_max"] is not None else "")
             print(f"{name:>16}: {st['successes']}/{st['trials']} = {st['success_rate']:.3f} "
-                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}]")
+                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}], residual "
+                  + (f"{residual:.4f} rad" if residual is not None else "-")
+                  + f", act() p50 {st['act_ms_p50']:.3f} ms, p99 {st['act_ms_p99']:.3f} ms"
+                  + background)
     else:
         for crit, entry in out["criteria"].items():
             print(crit)

@@ -2,6 +2,7 @@
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -216,3 +217,51 @@ def test_differenced_rates_are_what_a_rig_driver_computes():
         previous = i_d["measured_state"][:3]
     for env in (sensor, diff, none):
         env.close()
+
+
+def test_the_residual_is_the_rms_upright_error_over_the_success_window(nominal):
+    from dip_env.model import upright_error
+
+    controller = make_controller("tvlqr", nominal)
+    record = []
+    result = run_trial(controller, nominal, seed=2, trial=0, record=record)
+    window = int(round(nominal["success_window"] / nominal["control_period"]))
+    worst = np.array([upright_error(x[1:3]).max() for _, x, _ in record[-window:]])
+    assert result.success
+    assert result.residual_rms == pytest.approx(np.sqrt(np.mean(worst ** 2)), rel=1e-12)
+    assert 0 < result.residual_rms < 0.01
+
+
+class _SlowReplanner:
+    """Feedforward of zero that declares 30 ms of background work at step 5."""
+
+    background_lead = 0.01
+
+    def reset(self):
+        self._last = 0.0
+
+    def act(self, t, observation):
+        self._last = 0.0
+        if round(t / 0.005) == 5:
+            time.sleep(0.03)
+            self._last = 0.03
+        return 0.0
+
+    def background_seconds(self):
+        return self._last
+
+
+def test_timing_separates_declared_background_work_and_counts_its_misses(nominal):
+    from dip_env.robustness import summarise_timing, time_controller
+
+    timings = time_controller(_SlowReplanner(), nominal, runs=2)
+    stats = summarise_timing(timings, nominal["control_period"])
+    assert stats["timed_runs"] == 2
+    assert stats["background_lead_ms"] == pytest.approx(10.0)
+    assert stats["background_misses"] == 2 and stats["background_ms_max"] == pytest.approx(30.0)
+    # With the sleep declared as background work, no call misses the 5 ms period.
+    assert stats["deadline_misses_per_run"] == 0
+    plain = summarise_timing(time_controller(make_controller("feedforward", nominal), nominal,
+                                             runs=1), nominal["control_period"])
+    assert plain["background_ms_max"] is None and plain["background_misses"] is None
+    assert 0 < plain["act_ms_p50"] <= plain["act_ms_p99"] <= plain["act_ms_max"]

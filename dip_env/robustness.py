@@ -55,8 +55,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, resolve_pendulum,
-                           upright_error)
+from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, pendulum_record,
+                           resolve_pendulum, upright_error)
 from dip_env.protocols import Controller
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
@@ -151,13 +151,13 @@ def validate_scenario(data: dict) -> dict:
         raise ValueError(f"pulse_window must be [t0, t1] with 0 <= t0 <= t1, got {window!r}")
     if not isinstance(sc["param_scales"], dict):
         raise ValueError(f"param_scales must be an object, got {sc['param_scales']!r}")
-    params = scenario_params(sc)
     # A mapping of the fields travels with the scenario to workers on other machines, where
     # a file named by a relative path would not exist.
-    label = sc["pendulum"].get("name") if isinstance(sc["pendulum"], dict) else \
-        Path(str(sc["pendulum"])).stem
-    sc["pendulum"] = {"name": label or "custom", **params.to_dict()}
-    params.scaled(**sc["param_scales"])  # names and values checked there
+    try:
+        sc["pendulum"] = pendulum_record(sc["pendulum"])
+    except PendulumFileError as exc:
+        raise ValueError(f"scenario key 'pendulum': {exc}") from exc
+    scenario_params(sc).scaled(**sc["param_scales"])  # names and values checked there
     return sc
 
 

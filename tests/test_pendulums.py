@@ -10,7 +10,7 @@ import pytest
 
 import dip_env  # noqa: F401
 from dip_env.model import (PendulumFileError, PendulumParams, load_pendulum, pendulum_names,
-                           save_pendulum)
+                           pendulum_record, resolve_pendulum, save_pendulum)
 from dip_env.robustness import (criteria_for, load_scenario, parameter_symbols, trial_scales,
                                 validate_scenario, with_pendulum)
 
@@ -92,3 +92,21 @@ def test_a_scenario_names_its_pendulum_and_checks_its_symbols(tmp_path):
         validate_scenario({"name": "x", "pendulum": str(tmp_path / "none.yaml")})
     env_obs = gym.make("DIPSwingUp-v0", pendulum=sc["pendulum"]).reset(seed=0)[0]
     assert env_obs.shape == (11,) and np.all(np.isfinite(env_obs))
+
+
+def test_a_pendulum_record_is_its_name_and_every_field(tmp_path, monkeypatch):
+    """The portable form reads back to the same parameters where its file does not exist."""
+    tip = load_pendulum("tip")
+    monkeypatch.chdir(tmp_path)
+    save_pendulum(tip, tmp_path / "rig.yaml", name="ignored label")
+    records = {"tip": pendulum_record("tip"), "rig": pendulum_record("rig.yaml"),
+               "mine": pendulum_record({"name": "mine", **tip.to_dict()}),
+               "custom": pendulum_record(tip)}
+    (tmp_path / "rig.yaml").unlink()
+    for name, record in records.items():
+        assert record == {"name": name, **tip.to_dict()}
+        assert resolve_pendulum(json.loads(json.dumps(record))) == tip
+    assert pendulum_record(None) == {"name": "dip", **PendulumParams().to_dict()}
+    assert validate_scenario({"name": "x", "pendulum": "tip"})["pendulum"] == records["tip"]
+    with pytest.raises(PendulumFileError, match="unknown pendulum 'quad'"):
+        pendulum_record("quad")

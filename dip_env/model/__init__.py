@@ -5,9 +5,10 @@ from .dynamics import (ChainDynamics, lumped_parameter_names, lumped_parameters,
                        params_from_lumped, symbolic_terms)
 from .params import PendulumParams
 from .pendulums import (DEFAULT_PENDULUM, PendulumFileError, load_pendulum, pendulum_names,
-                        resolve_pendulum, save_pendulum)
+                        pendulum_record, resolve_pendulum, save_pendulum)
 
 __all__ = ["ChainDynamics", "PendulumParams", "symbolic_terms", "lumped_terms", "lumped_parameters",
            "lumped_parameter_names", "params_from_lumped", "wrap_angle", "wrap_angle_error", "upright_error",
-           "load_pendulum", "save_pendulum", "pendulum_names", "resolve_pendulum", "DEFAULT_PENDULUM",
+           "load_pendulum", "save_pendulum", "pendulum_names", "resolve_pendulum", "pendulum_record",
+           "DEFAULT_PENDULUM",
            "PendulumFileError"]

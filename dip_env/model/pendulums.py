@@ -30,7 +30,7 @@ from pathlib import Path
 from .params import PendulumParams
 
 __all__ = ["load_pendulum", "save_pendulum", "pendulum_names", "resolve_pendulum", "params_from_mapping",
-           "DEFAULT_PENDULUM", "PendulumFileError"]
+           "pendulum_record", "DEFAULT_PENDULUM", "PendulumFileError"]
 
 #: The pendulum every command and environment uses unless told otherwise.
 DEFAULT_PENDULUM = "dip"
@@ -140,6 +140,43 @@ def resolve_pendulum(pendulum) -> PendulumParams:
         return load_pendulum(pendulum)
     raise PendulumFileError(f"a pendulum is a name, a file, a dict of fields or a "
                             f"PendulumParams, got {type(pendulum).__name__}")
+
+
+def pendulum_record(pendulum) -> dict:
+    """The portable form of a pendulum: its name and every parameter field.
+
+    This is what a scenario or a saved configuration records, so that it means the
+    same pendulum on another machine or in another working directory, where a file
+    named by a relative path would not exist.
+
+    Parameters
+    ----------
+    pendulum : None, str, os.PathLike, dict or PendulumParams
+        As for :func:`resolve_pendulum`.
+
+    Returns
+    -------
+    dict
+        ``{"name": ..., **params.to_dict()}`` (SI units), which
+        :func:`resolve_pendulum` reads back to equal parameters. The name is the
+        shipped name, the file's stem, a mapping's own ``name``, or ``"custom"``
+        for parameters without one.
+
+    Raises
+    ------
+    PendulumFileError
+        As :func:`resolve_pendulum`.
+    """
+    params = resolve_pendulum(pendulum)
+    if pendulum is None:
+        label = DEFAULT_PENDULUM
+    elif isinstance(pendulum, dict):
+        label = pendulum.get("name")
+    elif isinstance(pendulum, PendulumParams):
+        label = None
+    else:
+        label = Path(str(pendulum)).stem
+    return {"name": label or "custom", **params.to_dict()}
 
 
 def save_pendulum(params: PendulumParams, path, *, name: str | None = None,

@@ -19,6 +19,7 @@ import pytest
 import dip_env  # noqa: F401
 from controllers import rl
 from controllers.rl.config import NON_SB3_KEYS, algorithm_class
+from dip_env.model import load_pendulum, pendulum_record
 
 _RL_EXTRA = ("torch", "stable_baselines3", "sb3_contrib")
 
@@ -52,6 +53,7 @@ def test_short_training_run_saves_and_loads(short_run):
         assert (out / name).is_file(), name
     saved = json.loads((out / "rl_config.json").read_text())
     assert saved["algo"] == "sac" and saved["seed"] == 3 and saved["env"]["control_period"] == 0.02
+    assert saved["env"]["pendulum"] == pendulum_record("dip")
     logs = rl.read_monitor_logs(out / "monitor")
     assert logs["timesteps"][-1] <= 2000 and len(logs["reward"]) >= 1
     controller = rl.load_policy_controller(out)
@@ -94,6 +96,17 @@ def test_training_is_deterministic(short_run, tmp_path):
     assert a.act(0.0, obs) == b.act(0.0, obs)
     np.testing.assert_array_equal(rl.read_monitor_logs(out / "monitor")["reward"],
                                   rl.read_monitor_logs(tmp_path / "monitor")["reward"])
+
+
+def test_the_training_env_is_of_the_chosen_pendulum():
+    _require_rl_extra()
+    tip = load_pendulum("tip")
+    env = rl.make_training_env({"pendulum": "tip"}, seed=0)
+    obs, _ = env.reset(seed=0)
+    assert env.unwrapped.params == tip and obs.shape == (3 * 3 + 2,)
+    # The action +1 is the pendulum's own force limit (150 N), not the DIP's 80 N.
+    *_, info = env.step(np.array([1.0], np.float32))
+    assert info["applied_force"] == pytest.approx(tip.force_limit)
 
 
 def test_controller_holds_the_action_over_the_training_period():
@@ -172,6 +185,9 @@ def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
     bad.write_text("env:\n  - 0.02\n")
     with pytest.raises(ValueError, match="env settings must be a mapping"):
         rl.load_hyperparams("sac", bad)
+    bad.write_text("env:\n  pendulum: quad\n")
+    with pytest.raises(ValueError, match="env setting 'pendulum': unknown pendulum 'quad'"):
+        rl.load_hyperparams("sac", bad)
     with pytest.raises(ValueError, match="neither"):
         rl.load_policy_controller(tmp_path / "missing")
 
@@ -180,6 +196,7 @@ def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
 def test_shipped_hyperparams_build_a_model(algo):
     hp = rl.load_hyperparams(algo)
     assert hp["env"]["control_period"] > 0 and hp["n_timesteps"] > 0
+    assert hp["env"]["pendulum"] == pendulum_record("dip")
     _require_rl_extra()
     model_cls = algorithm_class(algo)
     env = rl.make_training_env(hp["env"], seed=0)

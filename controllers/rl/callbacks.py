@@ -14,6 +14,8 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from dip_env.model import pendulum_record
+
 from .policy import PolicyController, save_normalization, save_policy
 
 __all__ = ["WallClockStop", "BenchmarkEval", "SaveNormalization"]
@@ -44,8 +46,9 @@ class WallClockStop(BaseCallback):
 
 
 class BenchmarkEval(BaseCallback):
-    """Every ``eval_freq`` env steps, runs the benchmark's nominal swing-up with the
-    current policy; keeps the best one (success first, then final angle error).
+    """Every ``eval_freq`` env steps, runs the benchmark's nominal swing-up (on the
+    training pendulum) with the current policy; keeps the best one (success first,
+    then final angle error).
 
     Each check appends a row to ``out_dir/benchmark_evals.csv``; the best policy so
     far is saved to ``out_dir/best_benchmark/`` and every successful one to
@@ -63,15 +66,19 @@ class BenchmarkEval(BaseCallback):
         Decision period of the policy (s).
     vec_normalize : stable_baselines3.common.vec_env.VecNormalize or None
         The training normalisation, whose current statistics the check uses.
+    pendulum : None, str, os.PathLike, dict or PendulumParams
+        The training pendulum, which replaces the nominal scenario's (None: the
+        default, ``dip``); its ``force_limit`` (N) is the force of the action +1.
     """
 
     def __init__(self, out_dir: Path, eval_freq: int, n_envs: int, control_period: float,
-                 vec_normalize):
+                 vec_normalize, pendulum=None):
         super().__init__()
         self.out_dir = Path(out_dir)
         self.eval_freq = max(1, int(eval_freq) // max(1, n_envs))
         self.control_period = control_period
         self.vec_normalize = vec_normalize
+        self.pendulum = pendulum_record(pendulum)
         self.best_key = None
         self.rows = []
 
@@ -85,7 +92,8 @@ class BenchmarkEval(BaseCallback):
         from dip_env.robustness import run_trial
 
         controller = PolicyController.from_model(self.model, self.vec_normalize,
-                                                 control_period=self.control_period)
+                                                 control_period=self.control_period,
+                                                 force_limit=self.pendulum["force_limit"])
         try:
             result = run_trial(controller, self.scenario, 0, 0)
         except Exception as exc:  # a failed check must not end hours of training
@@ -118,11 +126,11 @@ class BenchmarkEval(BaseCallback):
               f"{result.final_angle_error:.3f} rad", flush=True)
 
     def _on_training_start(self) -> None:
-        from dip_env.robustness import load_scenario
+        from dip_env.robustness import load_scenario, with_pendulum
 
         self._t0 = time.monotonic()
         # Read once: the scenario file may change on disk during a long run.
-        self.scenario = load_scenario("nominal")
+        self.scenario = with_pendulum(load_scenario("nominal"), self.pendulum)
 
 
 class SaveNormalization(BaseCallback):

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from dip_env.model import DEFAULT_PENDULUM, PendulumFileError, pendulum_record
+
 __all__ = ["ALGORITHMS", "INSTALL_HINT", "HYPERPARAMS_DIR", "ENV_DEFAULTS", "NON_SB3_KEYS",
            "require_rl", "algorithm_class", "complete_env_settings", "load_hyperparams"]
 
@@ -23,8 +25,11 @@ INSTALL_HINT = 'pip install torch==2.13.0 && pip install ".[rl]"'
 #: The shipped per-algorithm YAML files.
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
-#: Environment settings of the training wrapper and their defaults.
+#: Environment settings of the training wrapper and their defaults. ``pendulum`` is a
+#: shipped name, a YAML/JSON parameter file (relative to the working directory) or a
+#: mapping of its fields (:func:`dip_env.model.resolve_pendulum`).
 ENV_DEFAULTS = {
+    "pendulum": DEFAULT_PENDULUM,
     "control_period": 0.02,
     "episode_seconds": 8.0,
     "reward": "balance",
@@ -110,14 +115,18 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
     Returns
     -------
     dict
-        A new dictionary with every key of :data:`ENV_DEFAULTS`.
+        A new dictionary with every key of :data:`ENV_DEFAULTS`; ``pendulum`` is
+        resolved to its portable form, ``{"name": ..., **fields}``
+        (:func:`dip_env.model.pendulum_record`), so that a saved configuration
+        names the same pendulum wherever it is read.
 
     Raises
     ------
     ValueError
-        For ``overrides`` that is not a dictionary, or a key that
+        For ``overrides`` that is not a dictionary, a key that
         :data:`ENV_DEFAULTS` does not have (a misspelt setting
-        would otherwise be ignored silently).
+        would otherwise be ignored silently), or a pendulum that cannot be
+        resolved.
     """
     overrides = {} if overrides is None else overrides
     if not isinstance(overrides, dict):
@@ -125,7 +134,12 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
     unknown = set(overrides) - set(ENV_DEFAULTS)
     if unknown:
         raise ValueError(f"unknown env settings {sorted(unknown)}; known: {sorted(ENV_DEFAULTS)}")
-    return {**ENV_DEFAULTS, **overrides}
+    settings = {**ENV_DEFAULTS, **overrides}
+    try:
+        settings["pendulum"] = pendulum_record(settings["pendulum"])
+    except PendulumFileError as exc:
+        raise ValueError(f"env setting 'pendulum': {exc}") from exc
+    return settings
 
 
 def load_hyperparams(algo: str, path=None) -> dict:

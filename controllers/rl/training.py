@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from dip_env.model import pendulum_record
+
 from .config import (ALGORITHMS, NON_SB3_KEYS, algorithm_class, complete_env_settings,
                      load_hyperparams, require_rl)
 from .logs import plot_learning_curve
@@ -32,7 +34,8 @@ __all__ = ["train"]
 
 def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="runs/sac",
           tensorboard: bool = False, max_seconds: float | None = None, hyperparams=None,
-          progress_bar: bool = True, benchmark_eval: bool = True, verbose: int = 0) -> dict:
+          pendulum=None, progress_bar: bool = True, benchmark_eval: bool = True,
+          verbose: int = 0) -> dict:
     """Train a policy and write it, its logs and its learning curve to ``out``.
 
     Parameters
@@ -55,10 +58,18 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
     hyperparams : dict, str or Path, optional
         A hyperparameter dictionary (layout of the YAML) or a YAML file; default
         the shipped ``controllers/rl/hyperparams/<algo>.yml``.
+    pendulum : None, str, os.PathLike, dict or PendulumParams
+        The pendulum to train on (a shipped name such as ``"tip"``, a YAML/JSON
+        parameter file, a mapping of its fields, or the parameters); it replaces
+        the hyperparameters' ``env.pendulum``. None keeps theirs (``dip`` in the
+        shipped files). The benchmark check runs the nominal scenario on it, and
+        ``rl_config.json`` records it by name and every field.
     progress_bar : bool
         SB3's progress bar (tqdm + rich).
     benchmark_eval : bool
         Run the benchmark evaluation callback.
+    verbose : int
+        SB3's verbosity (0 quiet, 1 training statistics).
 
     Returns
     -------
@@ -71,7 +82,8 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         Without the ``rl`` extra.
     ValueError
         For an unknown algorithm or env setting, a missing hyperparameter file,
-        non-positive ``steps`` or ``max_seconds``.
+        a pendulum that cannot be resolved, non-positive ``steps`` or
+        ``max_seconds``.
     """
     torch, sb3 = require_rl()
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
@@ -88,6 +100,9 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         hp["env"] = complete_env_settings({**hp["env"], **(hyperparams.get("env") or {})})
     else:
         hp = load_hyperparams(algo, hyperparams)
+    if pendulum is not None:
+        # Resolved here so that a bad name is reported as the argument, not as an env setting.
+        hp["env"] = complete_env_settings({**hp["env"], "pendulum": pendulum_record(pendulum)})
     steps = int(hp.get("n_timesteps", 100_000) if steps is None else steps)
     if steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps}")
@@ -140,7 +155,7 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
     bench = None
     if benchmark_eval:
         bench = BenchmarkEval(out, eval_freq, n_envs, env_settings["control_period"],
-                              vec_normalize)
+                              vec_normalize, pendulum=env_settings["pendulum"])
         callbacks.append(bench)
     clock = None
     if max_seconds is not None:
@@ -186,7 +201,8 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
             (out / sub / "rl_config.json").write_text(json.dumps(config, indent=2) + "\n")
     try:
         plot_learning_curve(out, out / "learning_curve.png",
-                            title=f"{algo.upper()} on DIPSwingUp-v0")
+                            title=f"{algo.upper()} on DIPSwingUp-v0, pendulum "
+                                  f"'{env_settings['pendulum']['name']}'")
     except Exception as exc:  # a failed plot must not lose a finished run
         print(f"learning curve not drawn: {exc}", file=sys.stderr)
     venv.close()

@@ -119,7 +119,8 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
     ----------
     env_settings : dict, optional
         Keys of :data:`controllers.rl.config.ENV_DEFAULTS` (missing ones take
-        their default).
+        their default), among them ``pendulum``, the pendulum of the
+        environment (default ``"dip"``).
     seed : int, optional
         Seeds the environment's generator and the action space.
     monitor_file : str, optional
@@ -128,14 +129,17 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
     Returns
     -------
     stable_baselines3.common.monitor.Monitor
-        The wrapped environment; observations of shape (3N+2,), actions of shape (1,).
+        The wrapped environment; observations of shape (3N+2,) for the N links of
+        the pendulum, actions of shape (1,) (the action 1 is the pendulum's
+        ``force_limit``).
 
     Raises
     ------
     ImportError
         Without the ``rl`` extra.
     ValueError
-        For an unknown setting or an episode shorter than one control period.
+        For an unknown setting, a pendulum that cannot be resolved, or an episode
+        shorter than one control period.
     """
     require_rl()
     from stable_baselines3.common.monitor import Monitor
@@ -146,8 +150,8 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
     if steps < 1:
         raise ValueError(f"episode_seconds {settings['episode_seconds']} is shorter than one "
                          f"control period {dt}")
-    env = gym.make("DIPSwingUp-v0", control_period=dt, max_episode_steps=steps,
-                   reset_noise_scale=settings["reset_noise_scale"])
+    env = gym.make("DIPSwingUp-v0", pendulum=settings["pendulum"], control_period=dt,
+                   max_episode_steps=steps, reset_noise_scale=settings["reset_noise_scale"])
     env = SwingUpTrainingWrapper(
         env, reward=settings["reward"], balance_weight=settings["balance_weight"],
         balance_angle_margin=settings["balance_angle_margin"],

@@ -3,6 +3,7 @@
 # here) but needs many more steps than SAC. See sac.yml for the ``env``,
 # ``normalize`` and ``eval`` keys.
 env:
+  pendulum: dip
   control_period: 0.02
   episode_seconds: 8.0
   reward: balance

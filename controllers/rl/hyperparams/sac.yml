@@ -5,6 +5,10 @@
 # ``n_timesteps`` (default of --steps), ``n_envs``, ``normalize`` (VecNormalize
 # kwargs or false) and ``eval`` (callback settings).
 env:
+  # The pendulum trained on: a shipped name (dip, tip), a YAML/JSON parameter file
+  # (relative to the working directory) or a mapping of its fields; train-rl
+  # --pendulum overrides it. rl_config.json records its name and every field.
+  pendulum: dip
   # 50 Hz decisions: the balance problem is easy at this rate and an episode has
   # 4x fewer decisions than at 0.005 s, so credit assignment is shorter. The
   # policy controller holds each action over 4 steps of the 5 ms benchmark.

@@ -2,6 +2,7 @@
 # rl-baselines3-zoo manner. About half the speed of SAC per env step here.
 # See sac.yml for the meaning of the ``env``, ``normalize`` and ``eval`` keys.
 env:
+  pendulum: dip
   control_period: 0.02
   episode_seconds: 8.0
   reward: balance

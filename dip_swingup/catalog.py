@@ -135,7 +135,8 @@ def make_controller(name: str, scenario: dict) -> Controller:
     Raises
     ------
     ValueError
-        For an unknown name.
+        For an unknown name, or ``rl`` on a scenario whose pendulum is not the
+        committed policy's (``dip``).
     ImportError
         For ``rl`` without the ``rl`` extra (the message says what to install).
     controllers._bvp.SolverDidNotConverge
@@ -147,13 +148,11 @@ def make_controller(name: str, scenario: dict) -> Controller:
     delay_steps = int(round(scenario["delay"] / dt))
     params = scenario_params(scenario)
     if name == "rl":
-        if params != PendulumParams():
-            raise ValueError("the committed RL policy was trained on the 'dip' pendulum; "
-                             f"scenario {scenario['name']!r} has another one "
-                             f"({scenario['pendulum'].get('name')!r})")
         from controllers.rl import load_policy_controller
 
-        return load_policy_controller()
+        controller = load_policy_controller()
+        controller.check_scenario(scenario)
+        return controller
     from controllers.tvlqr import TVLQRController
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"

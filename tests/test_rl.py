@@ -19,7 +19,8 @@ import pytest
 import dip_env  # noqa: F401
 from controllers import rl
 from controllers.rl.config import NON_SB3_KEYS, algorithm_class
-from dip_env.model import load_pendulum, pendulum_record
+from dip_env.model import PendulumParams, load_pendulum, pendulum_record, save_pendulum
+from dip_env.robustness import load_scenario, validate_scenario, with_pendulum
 
 _RL_EXTRA = ("torch", "stable_baselines3", "sb3_contrib")
 
@@ -42,6 +43,28 @@ def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("sac_short")
     config = rl.train("sac", steps=2000, seed=3, out=out, hyperparams=_SHORT, progress_bar=False)
     return out, config
+
+
+#: A few hundred steps of SAC on the triple pendulum: enough to write every file, not to learn.
+_TINY = {"learning_starts": 100, "buffer_size": 1000, "batch_size": 32,
+         "policy_kwargs": {"net_arch": [16, 16]},
+         "eval": {"eval_freq": 300, "n_eval_episodes": 1},
+         "env": {"episode_seconds": 1.0}}
+
+
+@pytest.fixture(scope="module")
+def tip_run(tmp_path_factory):
+    """A run on the shipped triple pendulum given as a relative file path, deleted afterwards
+    (the saved configuration must not depend on it)."""
+    _require_rl_extra()
+    root = tmp_path_factory.mktemp("sac_tip")
+    save_pendulum(load_pendulum("tip"), root / "tip3.yaml")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(root)
+        config = rl.train("sac", steps=300, seed=0, out=root / "run", hyperparams=_TINY,
+                          pendulum="tip3.yaml", progress_bar=False)
+    (root / "tip3.yaml").unlink()
+    return root / "run", config
 
 
 def test_short_training_run_saves_and_loads(short_run):
@@ -96,6 +119,50 @@ def test_training_is_deterministic(short_run, tmp_path):
     assert a.act(0.0, obs) == b.act(0.0, obs)
     np.testing.assert_array_equal(rl.read_monitor_logs(out / "monitor")["reward"],
                                   rl.read_monitor_logs(tmp_path / "monitor")["reward"])
+
+
+def test_a_policy_trained_on_another_pendulum_records_it_and_runs_only_on_it(tip_run):
+    out, config = tip_run
+    tip = load_pendulum("tip")
+    saved = json.loads((out / "rl_config.json").read_text())
+    assert config["env"]["pendulum"] == saved["env"]["pendulum"] == {"name": "tip3",
+                                                                     **tip.to_dict()}
+    assert saved["force_limit"] == tip.force_limit == 150.0
+    assert len(json.loads((out / "obs_normalization.json").read_text())["mean"]) == 3 * 3 + 2
+    # A failed benchmark check only prints: its row shows it ran on the triple pendulum.
+    rows = (out / "benchmark_evals.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("300,")
+    controller = rl.load_policy_controller(out)
+    assert controller.pendulum == tip and controller.pendulum_name == "tip3"
+    assert controller.force_limit == 150.0
+    summary = rl.evaluate(out, episodes=1, scenario=with_pendulum(load_scenario("nominal"), "tip"))
+    assert summary["pendulum"] == "tip" and summary["trials"] == 1
+    assert 0.0 < summary["max_force_mean"] <= 150.0
+    with pytest.raises(ValueError, match=r"trained on pendulum 'tip3' \(3 links\); scenario "
+                                         r"'nominal' has pendulum 'dip' \(2 links\)"):
+        rl.evaluate(out, episodes=1, scenario="nominal")
+
+
+def test_a_controller_refuses_a_scenario_on_another_pendulum():
+    nominal = load_scenario("nominal")
+    controller = rl.PolicyController(lambda o: np.zeros(1), pendulum="dip")
+    assert controller.pendulum == PendulumParams() and controller.pendulum_name == "dip"
+    controller.check_scenario(nominal)
+    # Parameter errors perturb the scenario's pendulum; they do not make it another one.
+    controller.check_scenario(validate_scenario({**nominal, "param_scales": {"m1": 1.2},
+                                                 "param_spread": 0.1}))
+    on_tip = with_pendulum(nominal, "tip")
+    message = (r"trained on pendulum 'dip' \(2 links\); scenario 'nominal' has pendulum 'tip' "
+               r"\(3 links\): a policy runs only on the pendulum it was trained on")
+    with pytest.raises(ValueError, match=message):
+        controller.check_scenario(on_tip)
+    with pytest.raises(ValueError, match=message):
+        rl.evaluate(controller, episodes=1, scenario=on_tip)
+    heavier = with_pendulum(nominal, {**pendulum_record("dip"), "cart_mass": 1.0})
+    with pytest.raises(ValueError, match="has pendulum 'dip' with other parameters"):
+        controller.check_scenario(heavier)
+    # Without a known pendulum there is nothing to check against.
+    rl.PolicyController(lambda o: np.zeros(1)).check_scenario(on_tip)
 
 
 def test_the_training_env_is_of_the_chosen_pendulum():
@@ -287,3 +354,22 @@ def test_committed_policy_swings_up_and_holds():
     summary = rl.evaluate(None, episodes=5, seed=0, scenario="nominal")
     assert documented["success_rate"] >= 0.9
     assert summary["success_rate"] >= documented["success_rate"] - 0.2
+
+
+@pytest.mark.skipif(not (rl.DEFAULT_POLICY_DIR / "model.zip").is_file(),
+                    reason="no committed policy")
+def test_committed_policy_is_of_the_dip_and_refused_on_another_pendulum():
+    _require_rl_extra()
+    from dip_swingup.catalog import make_controller
+
+    # Written before pendulums could be chosen: no env.pendulum, which means the DIP.
+    assert "pendulum" not in json.loads((rl.DEFAULT_POLICY_DIR / "rl_config.json").read_text())["env"]
+    controller = rl.load_policy_controller()
+    assert controller.pendulum == PendulumParams() and controller.pendulum_name == "dip"
+    on_tip = with_pendulum(load_scenario("nominal"), "tip")
+    message = (r"trained on pendulum 'dip' \(2 links\); scenario 'nominal' has pendulum 'tip' "
+               r"\(3 links\)")
+    with pytest.raises(ValueError, match=message):
+        rl.evaluate(None, episodes=1, scenario=on_tip)
+    with pytest.raises(ValueError, match=message):
+        make_controller("rl", on_tip)

@@ -93,7 +93,8 @@ class BenchmarkEval(BaseCallback):
 
         controller = PolicyController.from_model(self.model, self.vec_normalize,
                                                  control_period=self.control_period,
-                                                 force_limit=self.pendulum["force_limit"])
+                                                 force_limit=self.pendulum["force_limit"],
+                                                 pendulum=self.pendulum)
         try:
             result = run_trial(controller, self.scenario, 0, 0)
         except Exception as exc:  # a failed check must not end hours of training

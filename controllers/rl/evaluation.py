@@ -12,7 +12,7 @@ import os
 
 from dip_env.robustness import load_scenario, run_trials, summarise, validate_scenario
 
-from .policy import load_policy_controller
+from .policy import PolicyController, load_policy_controller
 
 __all__ = ["evaluate"]
 
@@ -35,7 +35,10 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     seed : int
         Run seed of :func:`dip_env.robustness.run_trials`.
     scenario : str or dict
-        Scenario name, file, or validated dictionary (default "nominal").
+        Scenario name, file, or validated dictionary (default "nominal"). Its
+        pendulum must be the policy's own (a policy runs only on the pendulum it
+        was trained on; :func:`dip_env.robustness.with_pendulum` replaces a
+        scenario's pendulum).
     n_jobs : int
         joblib workers.
     progress : callable, optional
@@ -44,7 +47,8 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     Returns
     -------
     dict
-        ``scenario`` (its name), ``seed``, and the benchmark's summary
+        ``scenario`` (its name), ``pendulum`` (the scenario's pendulum, by
+        name), ``seed``, and the benchmark's summary
         (:func:`dip_env.robustness.summarise`): ``trials`` (the number of
         episodes), ``successes``, ``success_rate``, ``ci_low``, ``ci_high`` (95 %
         Wilson), ``J_mean`` (mean of int 0.5 u^2 dt of the applied force,
@@ -54,8 +58,9 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     Raises
     ------
     ValueError
-        For ``episodes`` that is not a positive integer, an unknown scenario, or
-        a policy directory without its files.
+        For ``episodes`` that is not a positive integer, an unknown scenario, a
+        policy directory without its files, or a scenario whose pendulum is not
+        the policy's (:meth:`controllers.rl.policy.PolicyController.check_scenario`).
     TypeError
         For a controller without ``reset()`` and ``act(t, observation)``.
     ImportError
@@ -71,6 +76,9 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
                         f"path; got {type(controller).__name__}")
     sc = (validate_scenario(dict(scenario)) if isinstance(scenario, dict)
           else load_scenario(scenario))
+    if isinstance(controller, PolicyController):
+        controller.check_scenario(sc)
     results = run_trials(controller, sc, trials=episodes, seed=seed, n_jobs=n_jobs,
                          progress=progress)
-    return {"scenario": sc["name"], "seed": seed, **summarise(results)}
+    return {"scenario": sc["name"], "pendulum": sc["pendulum"]["name"], "seed": seed,
+            **summarise(results)}

@@ -8,12 +8,15 @@ file                        content
 ``model.zip``               the SB3 model (no replay buffer)
 ``obs_normalization.json``  VecNormalize observation statistics (mean, var, clip)
 ``vecnormalize.pkl``        the same statistics as SB3 pickles them (for resuming)
-``rl_config.json``          algorithm, training-env settings, seed, steps, timing
+``rl_config.json``          algorithm, training-env settings (among them the
+                            pendulum, by name and every field), seed, steps, timing
 ==========================  =====================================================
 
 :func:`save_policy` writes it and :func:`load_policy_controller` reads it. The
 controller normalises observations itself from ``obs_normalization.json``, so
 only the model needs PyTorch and Stable-Baselines3, loaded on its first action.
+A configuration without ``env.pendulum`` (written before pendulums could be
+chosen, like the committed policy's) is of the paper's DIP, ``dip``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+from dip_env.model import DEFAULT_PENDULUM, PendulumFileError, pendulum_record, resolve_pendulum
+from dip_env.robustness import scenario_params
 
 from .config import algorithm_class, require_rl
 
@@ -56,10 +62,21 @@ class PolicyController:
         Decision period of the policy (s).
     force_limit : float
         Force of the action +1 (N).
+    pendulum : None, str, os.PathLike, dict or PendulumParams
+        The pendulum the policy was trained on (anything
+        :func:`dip_env.model.resolve_pendulum` reads); :meth:`check_scenario`
+        refuses any other. None: not known, nothing is checked.
+
+    Attributes
+    ----------
+    pendulum : PendulumParams or None
+        The pendulum the policy was trained on.
+    pendulum_name : str or None
+        Its name (``"dip"``, ``"tip"``, a file's stem, or ``"custom"``).
     """
 
     def __init__(self, predict, *, obs_mean=None, obs_var=None, clip_obs=10.0, epsilon=1e-8,
-                 control_period=0.02, force_limit=80.0):
+                 control_period=0.02, force_limit=80.0, pendulum=None):
         if not callable(predict):
             raise TypeError(f"predict must be callable, got {type(predict).__name__}")
         if not (control_period > 0 and math.isfinite(control_period)):
@@ -71,7 +88,42 @@ class PolicyController:
         self.clip_obs = float(clip_obs)
         self.control_period = float(control_period)
         self.force_limit = float(force_limit)
+        record = None if pendulum is None else pendulum_record(pendulum)
+        self.pendulum = None if record is None else resolve_pendulum(record)
+        self.pendulum_name = None if record is None else record["name"]
         self.reset()
+
+    def check_scenario(self, scenario: dict) -> None:
+        """Refuse a scenario whose nominal pendulum is not the one the policy was trained on.
+
+        A policy trained on one pendulum sees observations of another size on a
+        pendulum with another number of links, and controls a machine it never
+        met on one with other parameters. The scenario's parameter errors
+        (``param_scales``, ``param_spread``) are perturbations of its nominal
+        pendulum and are not refused.
+
+        Parameters
+        ----------
+        scenario : dict
+            A validated scenario (:func:`dip_env.robustness.validate_scenario`).
+
+        Raises
+        ------
+        ValueError
+            When the scenario's pendulum differs from :attr:`pendulum`, naming both.
+        """
+        if self.pendulum is None:
+            return
+        theirs = scenario_params(scenario)
+        if theirs == self.pendulum:
+            return
+        their_name = scenario["pendulum"]["name"]
+        what = (" with other parameters" if their_name == self.pendulum_name
+                else f" ({theirs.n_links} links)")
+        raise ValueError(f"the policy was trained on pendulum {self.pendulum_name!r} "
+                         f"({self.pendulum.n_links} links); scenario {scenario['name']!r} has "
+                         f"pendulum {their_name!r}{what}: a policy runs only on the pendulum "
+                         f"it was trained on")
 
     def reset(self) -> None:
         """Forget the held action: the next :meth:`act` decides afresh."""
@@ -96,7 +148,7 @@ class PolicyController:
 
     @classmethod
     def from_model(cls, model, vec_normalize=None, *, control_period: float,
-                   force_limit: float = 80.0):
+                   force_limit: float = 80.0, pendulum=None):
         """A controller from an in-memory SB3 model and its VecNormalize (or None).
 
         Parameters
@@ -109,6 +161,8 @@ class PolicyController:
             Decision period of the policy (s).
         force_limit : float
             Force of the action +1 (N).
+        pendulum : None, str, os.PathLike, dict or PendulumParams
+            The pendulum the model is trained on (None: not known).
 
         Returns
         -------
@@ -123,7 +177,8 @@ class PolicyController:
             kwargs = dict(obs_mean=vec_normalize.obs_rms.mean.copy(),
                           obs_var=vec_normalize.obs_rms.var.copy(),
                           clip_obs=vec_normalize.clip_obs, epsilon=vec_normalize.epsilon)
-        return cls(predict, control_period=control_period, force_limit=force_limit, **kwargs)
+        return cls(predict, control_period=control_period, force_limit=force_limit,
+                   pendulum=pendulum, **kwargs)
 
 
 class _LazyPolicy:
@@ -172,19 +227,26 @@ def load_policy_controller(path=None) -> PolicyController:
     -------
     PolicyController
         Its ``act(t, observation)`` may be called at any period dividing the
-        training period (0.005 s in the benchmark).
+        training period (0.005 s in the benchmark); its ``pendulum`` is the
+        training pendulum (``dip`` for a configuration that does not record one).
 
     Raises
     ------
     ImportError
         Without the ``rl`` extra.
     ValueError
-        When the directory lacks the model or its configuration.
+        When the directory lacks the model or its configuration, or the
+        configuration's pendulum is not valid.
     """
     directory = _policy_dir(path)
     # Here rather than at the first action, deep inside a benchmark trial.
     require_rl()
     config = json.loads((directory / "rl_config.json").read_text())
+    try:
+        pendulum = pendulum_record(config["env"].get("pendulum", DEFAULT_PENDULUM))
+    except PendulumFileError as exc:
+        raise ValueError(f"policy directory {directory}: rl_config.json env.pendulum: {exc}") \
+            from exc
     norm = {}
     norm_file = directory / "obs_normalization.json"
     if norm_file.is_file():
@@ -193,7 +255,8 @@ def load_policy_controller(path=None) -> PolicyController:
                     epsilon=stats["epsilon"])
     return PolicyController(_LazyPolicy(directory / "model.zip", config["algo"]),
                             control_period=config["env"]["control_period"],
-                            force_limit=config.get("force_limit", 80.0), **norm)
+                            force_limit=config.get("force_limit", pendulum["force_limit"]),
+                            pendulum=pendulum, **norm)
 
 
 def save_policy(directory: Path, model, vec_normalize, config: dict | None = None) -> None:

@@ -305,6 +305,10 @@ def _add_train_rl_parser(sub):
     p.add_argument("--out", default=None, help="output directory (default runs/<algo>_seed<S>)")
     p.add_argument("--hyperparams", metavar="YAML",
                    help="hyperparameter file (default: controllers/rl/hyperparams/<algo>.yml)")
+    p.add_argument("--pendulum", metavar="NAME|FILE",
+                   help="the pendulum to train on: a shipped name (dip, tip) or a YAML/JSON "
+                   "parameter file (default: the hyperparameters' env.pendulum, dip in the "
+                   "shipped files)")
     p.add_argument("--max-minutes", type=float,
                    help="wall-clock budget: stop after this many minutes, keeping the best models")
     p.add_argument("--tensorboard", action="store_true", help="also log to <out>/tensorboard")
@@ -323,12 +327,13 @@ def _run_train_rl(args) -> int:
         out = args.out or f"runs/{args.algo}_seed{args.seed}"
         config = train(args.algo, steps=args.steps, seed=args.seed, out=out,
                        tensorboard=args.tensorboard, hyperparams=args.hyperparams,
+                       pendulum=args.pendulum,
                        max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
                        progress_bar=not args.no_progress_bar)
     except (ImportError, ValueError) as exc:
-        print(f"dip-swingup train-rl: {exc}", file=sys.stderr)
-        return 2
-    print(f"{args.algo}: {config['timesteps']} steps in {config['wall_seconds']:.0f} s "
+        return _fail("train-rl", exc)
+    print(f"{args.algo} on pendulum '{config['env']['pendulum']['name']}': "
+          f"{config['timesteps']} steps in {config['wall_seconds']:.0f} s "
           f"({config['steps_per_second']:.0f} steps/s); policy in {out}")
     return 0
 
@@ -340,6 +345,10 @@ def _add_eval_rl_parser(sub):
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     p.add_argument("--scenario", default="nominal",
                    help="scenario name or file (default nominal)")
+    p.add_argument("--pendulum", metavar="NAME|FILE",
+                   help="the pendulum, replacing the scenario's: a shipped name (dip, tip) or a "
+                   "YAML/JSON parameter file (default: the policy's own; a policy runs only on "
+                   "the pendulum it was trained on)")
     p.add_argument("--jobs", type=int, default=1, help="parallel workers (default 1)")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     return p
@@ -347,18 +356,25 @@ def _add_eval_rl_parser(sub):
 
 def _run_eval_rl(args) -> int:
     try:
-        from controllers.rl import evaluate
+        from controllers.rl import evaluate, load_policy_controller
+        from dip_env.robustness import load_scenario, with_pendulum
 
         if args.episodes < 1:
             raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")
-        summary = evaluate(args.model, episodes=args.episodes, seed=args.seed,
-                           scenario=args.scenario, n_jobs=args.jobs)
+        controller = load_policy_controller(args.model)
+        # The policy's own pendulum by default, so that a policy trained on another
+        # pendulum runs on the shipped scenarios without naming it again.
+        pendulum = args.pendulum or {"name": controller.pendulum_name,
+                                     **controller.pendulum.to_dict()}
+        scenario = with_pendulum(load_scenario(args.scenario), pendulum)
+        summary = evaluate(controller, episodes=args.episodes, seed=args.seed,
+                           scenario=scenario, n_jobs=args.jobs)
     except (ImportError, ValueError) as exc:
-        print(f"dip-swingup eval-rl: {exc}", file=sys.stderr)
-        return 2
+        return _fail("eval-rl", exc)
     summary["model"] = str(args.model) if args.model else "committed (controllers/rl/policies/sac_dip)"
     swing_up = summary["swing_up_time_mean"]
-    print(f"RL policy on '{summary['scenario']}': {summary['successes']}/{summary['trials']} = "
+    print(f"RL policy on '{summary['scenario']}' with pendulum '{summary['pendulum']}': "
+          f"{summary['successes']}/{summary['trials']} = "
           f"{summary['success_rate']:.3f} [{summary['ci_low']:.3f}, {summary['ci_high']:.3f}], "
           f"J_mean {summary['J_mean']:.2f} N^2 s, max force {summary['max_force_mean']:.1f} N, "
           + (f"swing-up time {swing_up:.2f} s" if swing_up is not None else "never balanced"))

@@ -43,6 +43,37 @@ def test_rl_without_the_extra_is_one_line(monkeypatch, capsys, command):
     assert "'rl' extra" in _one_line_error(capsys, command)
 
 
+@pytest.mark.parametrize("command", ["train-rl", "eval-rl"])
+def test_the_rl_commands_without_the_extra_are_one_line(monkeypatch, capsys, tmp_path, command):
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    args = ["--steps", "1", "--out", str(tmp_path / "run")] if command == "train-rl" else \
+        ["--episodes", "1"]
+    assert main([command, *args]) == 2
+    assert "'rl' extra" in _one_line_error(capsys, command)
+
+
+def _require_rl_extra():
+    for module in ("torch", "stable_baselines3", "sb3_contrib"):
+        pytest.importorskip(module)
+
+
+@pytest.mark.parametrize("command", ["train-rl", "eval-rl"])
+def test_an_unknown_pendulum_is_one_line_in_the_rl_commands(capsys, tmp_path, command):
+    _require_rl_extra()
+    run = tmp_path / "run"
+    args = ["--steps", "1", "--out", str(run)] if command == "train-rl" else ["--episodes", "1"]
+    assert main([command, "--pendulum", "quad", *args]) == 2
+    assert "unknown pendulum 'quad'" in _one_line_error(capsys, command)
+    assert not run.exists()  # refused before anything was written
+
+
+def test_eval_rl_refuses_the_committed_policy_on_another_pendulum_in_one_line(capsys):
+    _require_rl_extra()
+    assert main(["eval-rl", "--episodes", "1", "--pendulum", "tip"]) == 2
+    err = _one_line_error(capsys, "eval-rl")
+    assert "trained on pendulum 'dip' (2 links)" in err and "pendulum 'tip' (3 links)" in err
+
+
 def test_a_swing_up_that_cannot_be_solved_is_one_line_in_robustness(monkeypatch, capsys):
     from controllers._bvp import SolverDidNotConverge
     from dip_swingup import catalog

@@ -143,6 +143,22 @@ def test_a_policy_trained_on_another_pendulum_records_it_and_runs_only_on_it(tip
         rl.evaluate(out, episodes=1, scenario="nominal")
 
 
+def test_eval_rl_runs_a_policy_on_its_own_pendulum_unless_told(tip_run, tmp_path, capsys):
+    from dip_swingup.cli import main
+
+    out, _ = tip_run
+    summary_file = tmp_path / "eval.json"
+    assert main(["eval-rl", "--model", str(out), "--episodes", "1", "--scenario", "realistic",
+                 "--json", str(summary_file)]) == 0
+    summary = json.loads(summary_file.read_text())
+    assert summary["pendulum"] == "tip3" and summary["scenario"] == "realistic"
+    assert "on 'realistic' with pendulum 'tip3'" in capsys.readouterr().out
+    assert main(["eval-rl", "--model", str(out), "--episodes", "1", "--pendulum", "dip"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dip-swingup eval-rl: the policy was trained on pendulum 'tip3'")
+    assert err.count("\n") == 1
+
+
 def test_a_controller_refuses_a_scenario_on_another_pendulum():
     nominal = load_scenario("nominal")
     controller = rl.PolicyController(lambda o: np.zeros(1), pendulum="dip")
@@ -363,7 +379,8 @@ def test_committed_policy_is_of_the_dip_and_refused_on_another_pendulum():
     from dip_swingup.catalog import make_controller
 
     # Written before pendulums could be chosen: no env.pendulum, which means the DIP.
-    assert "pendulum" not in json.loads((rl.DEFAULT_POLICY_DIR / "rl_config.json").read_text())["env"]
+    committed = json.loads((rl.DEFAULT_POLICY_DIR / "rl_config.json").read_text())
+    assert "pendulum" not in committed["env"]
     controller = rl.load_policy_controller()
     assert controller.pendulum == PendulumParams() and controller.pendulum_name == "dip"
     on_tip = with_pendulum(load_scenario("nominal"), "tip")

@@ -68,9 +68,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, resolve_pendulum,
-                           upright_error)
 from dip_env.env import RATE_MEASUREMENTS
+from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, pendulum_record,
+                           resolve_pendulum, upright_error)
 from dip_env.protocols import Controller, DeclaresBackgroundWork
 
 __all__ = ["SCENARIO_DEFAULTS", "load_scenario", "validate_scenario", "summarise", "scenario_names", "wilson_interval",
@@ -206,13 +206,14 @@ def validate_scenario(data: dict) -> dict:
         raise ValueError(f"param_scales must be an object, got {sc['param_scales']!r}")
     sc["param_scales"] = {k: _magnitude(f"param_scales.{k}", v, positive=True)
                           for k, v in sc["param_scales"].items()}
-    params = scenario_params(sc)
     # A mapping of the fields travels with the scenario to workers on other machines, where
     # a file named by a relative path would not exist.
-    label = sc["pendulum"].get("name") if isinstance(sc["pendulum"], dict) else \
-        Path(str(sc["pendulum"])).stem
-    sc["pendulum"] = {"name": label or "custom", **params.to_dict()}
-    params.scaled(**{k: _upper(v) for k, v in sc["param_scales"].items()})  # names checked there
+    try:
+        sc["pendulum"] = pendulum_record(sc["pendulum"])
+    except PendulumFileError as exc:
+        raise ValueError(f"scenario key 'pendulum': {exc}") from exc
+    # Names checked there (a range's ends share the checks of one value).
+    scenario_params(sc).scaled(**{k: _upper(v) for k, v in sc["param_scales"].items()})
     return sc
 
 

@@ -141,6 +141,7 @@ def _run_track(args) -> int:
         "J_applied": result.effort,
         "max_force": result.max_force,
         "swing_up_time": result.swing_up_time,
+        "residual_rms_rad": result.residual_rms,
         "solve_and_design_seconds": design_seconds,
     }
     if reference is not None:
@@ -151,7 +152,8 @@ def _run_track(args) -> int:
     print(f"{args.controller} on '{scenario['name']}' with pendulum "
           f"'{scenario['pendulum']['name']}' (seed {args.seed}): "
           f"{'SUCCESS' if result.success else 'FAILURE'}")
-    print(f"  final angle error {result.final_angle_error:.2e} rad, "
+    print(f"  final angle error {result.final_angle_error:.2e} rad, residual "
+          f"{result.residual_rms:.2e} rad, "
           f"J of applied force {result.effort:.2f} N^2 s"
           + (f" (reference {reference.cost:.2f})" if reference is not None else "")
           + f", peak force {result.max_force:.1f} N")

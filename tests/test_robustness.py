@@ -2,7 +2,6 @@
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -232,36 +231,49 @@ def test_the_residual_is_the_rms_upright_error_over_the_success_window(nominal):
     assert 0 < result.residual_rms < 0.01
 
 
+class _Clock:
+    """A perf_counter that only the controller below moves: timing without machine speed."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
 class _SlowReplanner:
-    """Feedforward of zero that declares 30 ms of background work at step 5."""
+    """Takes 1 ms a call, and 31 ms at step 5, 30 of them declared background work."""
 
     background_lead = 0.01
+
+    def __init__(self, clock):
+        self.clock = clock
 
     def reset(self):
         self._last = 0.0
 
     def act(self, t, observation):
-        self._last = 0.0
-        if round(t / 0.005) == 5:
-            time.sleep(0.03)
-            self._last = 0.03
+        self._last = 0.03 if round(t / 0.005) == 5 else 0.0
+        self.clock.now += 0.001 + self._last
         return 0.0
 
     def background_seconds(self):
         return self._last
 
 
-def test_timing_separates_declared_background_work_and_counts_its_misses(nominal):
+def test_timing_separates_declared_background_work_and_counts_its_misses(nominal, monkeypatch):
+    import dip_env.robustness as harness
     from dip_env.robustness import summarise_timing, time_controller
 
-    timings = time_controller(_SlowReplanner(), nominal, runs=2)
-    stats = summarise_timing(timings, nominal["control_period"])
+    clock = _Clock()
+    monkeypatch.setattr(harness.time, "perf_counter", clock)
+    stats = summarise_timing(time_controller(_SlowReplanner(clock), nominal, runs=2),
+                             nominal["control_period"])
     assert stats["timed_runs"] == 2
+    assert stats["act_ms_p50"] == pytest.approx(1.0) and stats["act_ms_max"] == pytest.approx(1.0)
+    assert stats["deadline_misses_per_run"] == 0
     assert stats["background_lead_ms"] == pytest.approx(10.0)
     assert stats["background_misses"] == 2 and stats["background_ms_max"] == pytest.approx(30.0)
-    # With the sleep declared as background work, no call misses the 5 ms period.
-    assert stats["deadline_misses_per_run"] == 0
     plain = summarise_timing(time_controller(make_controller("feedforward", nominal), nominal,
                                              runs=1), nominal["control_period"])
     assert plain["background_ms_max"] is None and plain["background_misses"] is None
-    assert 0 < plain["act_ms_p50"] <= plain["act_ms_p99"] <= plain["act_ms_max"]

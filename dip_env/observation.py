@@ -24,32 +24,32 @@ def observation_size(n_links: int) -> int:
 
 
 def state_from_observation(observation, n_links: int) -> np.ndarray:
-    """Paper state from a ``DIPSwingUp`` observation.
+    """Paper state from a ``DIPSwingUp`` observation, or from a batch of them.
 
     Parameters
     ----------
-    observation : ndarray, shape (3N+2,)
-        [x, sin th_1..N, cos th_1..N, x', th_1'..th_N'].
+    observation : ndarray, shape (3N+2,) or (B, 3N+2)
+        [x, sin th_1..N, cos th_1..N, x', th_1'..th_N'], one row per episode for a batch.
     n_links : int
         N.
 
     Returns
     -------
-    ndarray, shape (2(N+1),)
+    ndarray, shape (2(N+1),) or (B, 2(N+1))
         [x, th_1..N, x', th_1'..th_N'] with angles in (-pi, pi].
 
     Raises
     ------
     ValueError
-        If the observation does not have 3N + 2 entries.
+        If the observation (or a row) does not have 3N + 2 entries.
     """
     obs = np.asarray(observation, float)
     n = int(n_links)
-    if obs.shape != (observation_size(n),):
-        raise ValueError(f"observation must have shape ({observation_size(n)},) for {n} links, "
-                         f"got {obs.shape}")
-    angles = np.arctan2(obs[1:1 + n], obs[1 + n:1 + 2 * n])
-    return np.concatenate(([obs[0]], angles, obs[1 + 2 * n:]))
+    if obs.ndim not in (1, 2) or obs.shape[-1] != observation_size(n):
+        raise ValueError(f"observation must have shape ({observation_size(n)},) or "
+                         f"(B, {observation_size(n)}) for {n} links, got {obs.shape}")
+    angles = np.arctan2(obs[..., 1:1 + n], obs[..., 1 + n:1 + 2 * n])
+    return np.concatenate((obs[..., :1], angles, obs[..., 1 + 2 * n:]), axis=-1)
 
 
 def observation_from_state(x, n_links: int) -> np.ndarray:

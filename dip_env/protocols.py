@@ -13,7 +13,7 @@ import numpy as np
 
 from dip_env.model import PendulumParams
 
-__all__ = ["Controller", "ReportsDiagnostics", "ReferenceTrajectory"]
+__all__ = ["Controller", "BatchController", "ReportsDiagnostics", "ReferenceTrajectory"]
 
 
 @runtime_checkable
@@ -29,6 +29,26 @@ class Controller(Protocol):
     def reset(self) -> None: ...
 
     def act(self, t: float, observation: np.ndarray) -> float: ...
+
+
+@runtime_checkable
+class BatchController(Protocol):
+    """A feedback law that can run B episodes in lockstep (see :mod:`dip_env.batch`).
+
+    ``reset_batch(n_trials)`` is called once before B = ``n_trials`` episodes
+    start together; ``act_batch(t, observations)`` once per control period with
+    the time since reset ``t`` (s) and the B observations, shape (B, 3N+2), one
+    row per episode. It returns the B cart forces (N), shape (B,).
+
+    Row b must get exactly the force that ``act`` would return in a lone episode
+    that saw row b's observations: the benchmark relies on the two paths agreeing
+    trial for trial, to the last bit. A row whose episode has ended keeps
+    receiving its last observation; its force is ignored.
+    """
+
+    def reset_batch(self, n_trials: int) -> None: ...
+
+    def act_batch(self, t: float, observations: np.ndarray) -> np.ndarray: ...
 
 
 @runtime_checkable

@@ -14,6 +14,8 @@ import numpy as np
 
 from dip_env.model import wrap_angle
 
+from ._batched import matvec_rows
+
 __all__ = ["PositionKalmanEstimator"]
 
 
@@ -99,12 +101,62 @@ class PositionKalmanEstimator:
                 self._e = Ad @ self._e + Bd * self._applied.pop(j, 0.0)
                 self._P = Ad @ self._P @ Ad.T + self._W
         self._last_k = k
-        C, P = self._C, self._P
+        C = self._C
         innovation = np.asarray(measured_error, float)[:self._nq] - C @ self._e
         innovation[1:] = wrap_angle(innovation[1:])
+        gain, self._P = self._correct_covariance(self._P)
+        self._e = self._e + gain @ innovation
+        return self._e.copy()
+
+    def _correct_covariance(self, P):
+        """Kalman gain (n, N+1) and corrected covariance for the prior covariance P."""
+        C = self._C
         S = C @ P @ C.T + self._V
         gain = np.linalg.solve(S, C @ P).T
-        self._e = self._e + gain @ innovation
         I_KC = np.eye(self._n) - gain @ C
-        self._P = I_KC @ P @ I_KC.T + gain @ self._V @ gain.T
-        return self._e.copy()
+        return gain, I_KC @ P @ I_KC.T + gain @ self._V @ gain.T
+
+    # --- lockstep episodes (used by TVLQRController.act_batch) ------------------------------
+    def reset_batch(self, n_trials: int):
+        """Start ``n_trials`` filters, all at zero error with the prior covariance.
+
+        The covariance does not depend on the measurements, so the batch shares one;
+        only the estimates (B, n) differ.
+        """
+        self._e_batch = np.zeros((int(n_trials), self._n))
+        self._P_batch = self._P0.copy()
+        self._last_k_batch = None
+        self._applied_batch = {}
+
+    def command_batch(self, k, du):
+        """Record the force deviations du (B,) (N) that will act during step k."""
+        self._applied_batch[int(k)] = np.array(du, float)
+
+    def update_batch(self, k, measured_errors):
+        """:meth:`update` for every row: predict to step k and correct.
+
+        Parameters
+        ----------
+        k : int
+            Control step index.
+        measured_errors : ndarray, shape (B, n)
+            Measured state minus reference, one row per episode.
+
+        Returns
+        -------
+        ndarray, shape (B, n)
+            The error estimates, row b exactly what :meth:`update` gives episode b.
+        """
+        if self._last_k_batch is not None:
+            for j in range(self._last_k_batch, k):
+                Ad, Bd = self._linearisation(j)
+                du = self._applied_batch.pop(j, None)
+                drive = Bd * 0.0 if du is None else Bd * du[:, None]
+                self._e_batch = matvec_rows(Ad, self._e_batch) + drive
+                self._P_batch = Ad @ self._P_batch @ Ad.T + self._W
+        self._last_k_batch = k
+        innovation = np.asarray(measured_errors, float)[:, :self._nq] - matvec_rows(self._C, self._e_batch)
+        innovation[:, 1:] = wrap_angle(innovation[:, 1:])
+        gain, self._P_batch = self._correct_covariance(self._P_batch)
+        self._e_batch = self._e_batch + matvec_rows(gain, innovation)
+        return self._e_batch.copy()

@@ -28,6 +28,7 @@ import numpy as np
 from dip_env.model import ChainDynamics, PendulumParams, wrap_angle_error
 from dip_env.observation import state_from_observation
 
+from ._batched import dot_rows, matvec_rows
 from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
@@ -306,4 +307,76 @@ class TVLQRController:
             self.estimator.command(k_apply, u - u_ff)
         if self.delay_steps:
             self._in_flight = self._in_flight[1:] + [u - u_ff]
+        return u
+
+    # --- lockstep episodes (dip_env.protocols.BatchController) ------------------------------
+    @property
+    def batchable(self) -> bool:
+        """Whether :meth:`act_batch` can run: always, unless the estimator cannot batch."""
+        return self.estimator is None or all(
+            hasattr(self.estimator, m) for m in ("reset_batch", "update_batch", "command_batch"))
+
+    def reset_batch(self, n_trials: int):
+        """Start ``n_trials`` episodes stepped together by :meth:`act_batch`.
+
+        The batch has its own commands in flight and estimator state, apart from
+        those of :meth:`reset`/:meth:`act`.
+        """
+        if isinstance(n_trials, bool) or int(n_trials) != n_trials or n_trials < 1:
+            raise ValueError(f"n_trials must be a positive integer, got {n_trials!r}")
+        if not self.batchable:
+            raise ValueError(f"the estimator {type(self.estimator).__name__} has no "
+                             f"reset_batch/update_batch/command_batch; use reset/act")
+        self._batch_size = int(n_trials)
+        self._in_flight_batch = np.zeros((self.delay_steps, self._batch_size))
+        if self.estimator is not None:
+            self.estimator.reset_batch(self._batch_size)
+
+    def act_batch(self, t, observations) -> np.ndarray:
+        """Cart forces (N) of B episodes at the same time, row b exactly ``act``'s for episode b.
+
+        Parameters
+        ----------
+        t : float
+            Time since reset (s), the same for every episode.
+        observations : ndarray, shape (B, 3N+2)
+            The environments' observations, B as given to :meth:`reset_batch`.
+
+        Returns
+        -------
+        ndarray, shape (B,)
+
+        Raises
+        ------
+        ValueError
+            Before :meth:`reset_batch`, or for observations of the wrong shape.
+        """
+        batch = getattr(self, "_batch_size", None)
+        if batch is None:
+            raise ValueError("call reset_batch(n_trials) before act_batch")
+        obs = np.asarray(observations, float)
+        if obs.ndim != 2 or obs.shape[0] != batch:
+            raise ValueError(f"observations must have shape ({batch}, {3 * self.params.n_links + 2}) "
+                             f"after reset_batch({batch}), got {obs.shape}")
+        k = int(round(float(t) / self.dt))
+        if not self.feedback:
+            u = self.design.u_ref[k] if k < self.design.steps else 0.0
+            return np.full(batch, float(np.clip(u, -self.force_limit, self.force_limit)))
+        # The operations of act, row by row (see controllers._batched).
+        measured = state_from_observation(obs, self.params.n_links)
+        x_ref = self._reference(k)[0]
+        error = wrap_angle_error(measured - x_ref, self._n_dof)
+        if self.estimator is not None:
+            error = self.estimator.update_batch(k, error)
+        for j in range(self.delay_steps):
+            _, _, _, Ad, Bd = self._reference(k + j)
+            error = matvec_rows(Ad, error) + Bd * self._in_flight_batch[j][:, None]
+        k_apply = k + self.delay_steps
+        _, u_ff, K, _, _ = self._reference(k_apply)
+        du = -dot_rows(K, error)
+        u = np.clip(u_ff + du, -self.force_limit, self.force_limit)
+        if self.estimator is not None:
+            self.estimator.command_batch(k_apply, u - u_ff)
+        if self.delay_steps:
+            self._in_flight_batch = np.concatenate([self._in_flight_batch[1:], (u - u_ff)[None]])
         return u

@@ -211,6 +211,14 @@ def trial_scales(scenario: dict, seed: int, trial: int) -> dict:
     return scales
 
 
+def trial_pulse(scenario: dict, seed: int, trial: int) -> tuple[float, float, float]:
+    """The force pulse of one trial: (force N with its random sign, start s, end s)."""
+    rng = np.random.default_rng([seed, trial, 1])
+    force = scenario["pulse_force"] * rng.choice([-1.0, 1.0])
+    start = rng.uniform(*scenario["pulse_window"])
+    return float(force), float(start), float(start + scenario["pulse_duration"])
+
+
 def env_kwargs(scenario: dict, scales: dict) -> dict:
     """Keyword arguments of ``DIPSwingUp-v0`` that realise a scenario."""
     dt = scenario["control_period"]
@@ -275,10 +283,7 @@ def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None,
                    **env_kwargs(scenario, trial_scales(scenario, seed, trial)))
     try:
         obs, info = env.reset(seed=seed + trial)
-        rng = np.random.default_rng([seed, trial, 1])
-        pulse_force = scenario["pulse_force"] * rng.choice([-1.0, 1.0])
-        pulse_start = rng.uniform(*scenario["pulse_window"])
-        pulse_end = pulse_start + scenario["pulse_duration"]
+        pulse_force, pulse_start, pulse_end = trial_pulse(scenario, seed, trial)
         data = env.unwrapped.data
         controller.reset()
         n_links = env.unwrapped.params.n_links
@@ -320,8 +325,11 @@ def run_trial(controller, scenario: dict, seed: int, trial: int, *, record=None,
                        effort=float(effort), max_force=float(max_force), swing_up_time=float(swing_up))
 
 
-def _run_chunk(controller, scenario, seed, trials):
-    return [run_trial(controller, scenario, seed, i) for i in trials]
+def _run_chunk(controller, scenario, seed, trials, progress=None):
+    # A controller that batches runs its trials in lockstep (same results, faster).
+    from dip_env.batch import run_chunk
+
+    return run_chunk(controller, scenario, seed, trials, progress=progress)
 
 
 def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs: int = 1,
@@ -334,12 +342,7 @@ def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs
     number of finished trials.
     """
     if n_jobs == 1:
-        out = []
-        for i in range(trials):
-            out.append(run_trial(controller, scenario, seed, i))
-            if progress:
-                progress(1)
-        return out
+        return _run_chunk(controller, scenario, seed, list(range(trials)), progress)
     from joblib import Parallel, cpu_count, delayed
 
     workers = cpu_count() if n_jobs < 0 else n_jobs

@@ -1,0 +1,145 @@
+"""Lockstep rollouts (dip_env.batch) give every trial exactly what the per-trial path gives it."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from controllers.catalog import make_controller
+from dip_env.batch import run_batch, run_chunk, supports_batch
+from dip_env.observation import state_from_observation
+from dip_env.robustness import load_scenario, run_trial, run_trials, validate_scenario
+
+SEED = 4
+
+
+@pytest.fixture(scope="module")
+def every_setting():
+    """``realistic`` (parameter spread, frictions, noise, delay) with every other knob on too."""
+    return validate_scenario({
+        **load_scenario("realistic"), "name": "every-setting", "hold_seconds": 1.0,
+        "success_window": 0.5, "action_noise": 2.0, "force_lag": 0.01, "delay": 0.01,
+        "quantization": [0.0005, 0.001], "pulse_force": 30.0, "pulse_window": [0.3, 1.0],
+        "extra_cart_damping": 0.1, "extra_joint_damping": 0.002})
+
+
+def _fields(result):
+    return np.array(dataclasses.astuple(result), float)
+
+
+@pytest.mark.parametrize("name", ["tvlqr", "tvlqr-kf", "feedforward"])
+def test_lockstep_equals_per_trial_to_the_last_bit(every_setting, name):
+    controller = make_controller(name, every_setting)
+    trials = [0, 1, 2, 5]
+    records = {}
+    batched = run_batch(controller, every_setting, SEED, trials, records=records)
+    for trial, result in zip(trials, batched):
+        record = []
+        alone = run_trial(controller, every_setting, SEED, trial, record=record)
+        assert np.array_equal(_fields(alone), _fields(result), equal_nan=True), (trial, alone, result)
+        assert alone == result or np.isnan(alone.swing_up_time)
+        assert len(records[trial]) == len(record)
+        assert [r[0] for r in records[trial]] == [r[0] for r in record]
+        assert np.array_equal(np.array([r[1] for r in records[trial]]), np.array([r[1] for r in record]))
+        assert [r[2] for r in records[trial]] == [r[2] for r in record]
+    if name == "feedforward":
+        # Open loop the cart leaves the track, at a different step in each trial: the
+        # finished rows must not disturb the ones still running.
+        assert all(r.terminated for r in batched)
+        assert len({len(records[t]) for t in trials}) > 1
+    else:
+        assert any(r.success for r in batched)
+
+
+def test_batches_of_any_size_give_the_same_trials(every_setting):
+    controller = make_controller("tvlqr-kf", every_setting)
+    whole = run_batch(controller, every_setting, SEED, [0, 1, 2])
+    ticks = []
+    split = run_chunk(controller, every_setting, SEED, [0, 1, 2], batch_size=2, progress=ticks.append)
+    assert ticks == [2, 1]
+    assert np.array_equal([_fields(r) for r in whole], [_fields(r) for r in split], equal_nan=True)
+    assert run_batch(controller, every_setting, SEED, [1]) == [whole[1]]
+
+
+def test_run_trials_batches_a_batching_controller(nominal):
+    short = validate_scenario({**nominal, "hold_seconds": 0.5, "success_window": 0.5})
+    controller = make_controller("tvlqr", short)
+    assert supports_batch(controller)
+    serial = run_trials(controller, short, trials=3, seed=1, n_jobs=1)
+    assert serial == [run_trial(controller, short, 1, i) for i in range(3)]
+    assert all(r.success for r in serial)
+
+
+class _PerTrialOnly:
+    """A controller without a batch path: a constant push."""
+
+    def reset(self):
+        pass
+
+    def act(self, t, observation):
+        return 5.0
+
+
+def test_controllers_that_cannot_batch_run_one_by_one(nominal):
+    short = validate_scenario({**nominal, "hold_seconds": 0.2, "success_window": 0.2})
+    assert not supports_batch(_PerTrialOnly())
+    one_by_one = run_chunk(_PerTrialOnly(), short, 0, [0, 1])
+    alone = [run_trial(_PerTrialOnly(), short, 0, i) for i in (0, 1)]
+    assert np.array_equal([_fields(r) for r in one_by_one], [_fields(r) for r in alone], equal_nan=True)
+    with pytest.raises(ValueError, match="no reset_batch/act_batch"):
+        run_batch(_PerTrialOnly(), short, 0, [0])
+    # A TVLQR controller whose estimator has no batch methods says it cannot batch.
+    controller = make_controller("tvlqr", short)
+    controller.estimator = type("Plain", (), {"reset": lambda self: None})()
+    assert not supports_batch(controller)
+    with pytest.raises(ValueError, match="estimator"):
+        controller.reset_batch(2)
+
+
+class _Broken:
+    def __init__(self, output):
+        self.output = output
+
+    def reset(self):
+        pass
+
+    def act(self, t, observation):
+        return 0.0
+
+    def reset_batch(self, n_trials):
+        pass
+
+    def act_batch(self, t, observations):
+        return self.output
+
+
+def test_bad_batch_input_is_refused(nominal):
+    with pytest.raises(ValueError, match=r"shape \(3,\) for 2 trials"):
+        run_batch(_Broken(np.zeros(3)), nominal, 0, [0, 1])
+    with pytest.raises(ValueError, match=r"non-finite force .* trials \[1\]"):
+        run_batch(_Broken(np.array([0.0, np.nan])), nominal, 0, [0, 1])
+    with pytest.raises(ValueError, match="non-negative integers"):
+        run_batch(_Broken(np.zeros(1)), nominal, 0, [-1])
+    with pytest.raises(ValueError, match="no trials"):
+        run_batch(_Broken(np.zeros(0)), nominal, 0, [])
+    with pytest.raises(ValueError, match="batch_size"):
+        run_chunk(_Broken(np.zeros(1)), nominal, 0, [0], batch_size=0)
+    controller = make_controller("tvlqr", nominal)
+    with pytest.raises(ValueError, match="reset_batch"):
+        type(controller)(controller.trajectory, design=controller.design).act_batch(0.0, np.zeros((1, 8)))
+    controller.reset_batch(2)
+    with pytest.raises(ValueError, match=r"\(2, 8\)"):
+        controller.act_batch(0.0, np.zeros((3, 8)))
+    with pytest.raises(ValueError, match="positive integer"):
+        controller.reset_batch(0)
+
+
+def test_state_from_observation_takes_a_batch():
+    rng = np.random.default_rng(0)
+    th = rng.uniform(-3, 3, (5, 2))
+    obs = np.column_stack([rng.normal(size=5), np.sin(th), np.cos(th), rng.normal(size=(5, 3))])
+    batch = state_from_observation(obs, 2)
+    assert batch.shape == (5, 6)
+    assert np.array_equal(batch, [state_from_observation(o, 2) for o in obs])
+    with pytest.raises(ValueError, match=r"\(B, 8\)"):
+        state_from_observation(np.zeros((5, 7)), 2)

@@ -337,16 +337,23 @@ def run_trials(controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs
     """Many seeded trials, in parallel with joblib's loky backend when ``n_jobs != 1``.
 
     The trials are sent to the workers in a few chunks, so the controller is
-    pickled a few times rather than once per trial. Results are in trial order and
-    identical to a serial run. ``progress`` is an optional callable taking the
-    number of finished trials.
+    pickled a few times rather than once per trial. A controller with
+    ``reset_batch``/``act_batch`` runs each chunk in lockstep
+    (:func:`dip_env.batch.run_chunk`). Results are in trial order and identical to
+    a serial run, and to ``run_trial`` trial by trial. ``progress`` is an optional
+    callable taking the number of finished trials.
     """
     if n_jobs == 1:
         return _run_chunk(controller, scenario, seed, list(range(trials)), progress)
     from joblib import Parallel, cpu_count, delayed
 
+    from dip_env.batch import DEFAULT_BATCH_SIZE, supports_batch
+
     workers = cpu_count() if n_jobs < 0 else n_jobs
-    chunks = [c for c in np.array_split(np.arange(trials), 4 * workers) if c.size]
+    # Lockstep batches are only fast when they are large: one chunk per worker, unless
+    # that makes chunks larger than a batch. Otherwise a few chunks per worker balance the load.
+    n_chunks = max(workers, -(-trials // DEFAULT_BATCH_SIZE)) if supports_batch(controller) else 4 * workers
+    chunks = [c for c in np.array_split(np.arange(trials), n_chunks) if c.size]
     results = []
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")
     for part in parallel(delayed(_run_chunk)(controller, scenario, seed, c.tolist())

@@ -235,7 +235,8 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             self.params, timestep=physics_timestep, cart_frictionloss=self.cart_friction,
             joint_frictionloss=tuple(self.joint_friction),
             extra_cart_damping=self.extra_cart_damping,
-            extra_joint_damping=tuple(self.extra_joint_damping), force_lag=self.force_lag))
+            extra_joint_damping=tuple(self.extra_joint_damping), force_lag=self.force_lag,
+            textures=render_mode is not None))  # textures are most of the compile time
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.height)
         self.data = mujoco.MjData(self.model)

@@ -196,6 +196,15 @@ def test_same_seed_gives_bit_identical_episodes_with_all_noise():
     assert not _identical(first, _rollout(env_b, seed=8))
 
 
+def test_textures_of_a_rendering_env_leave_the_physics_bit_identical():
+    # Without a render mode the model is built without textures (a faster compile).
+    plain = DIPSwingUpEnv(**ALL_NOISE, force_lag=0.01, extra_joint_damping=0.002)
+    drawn = DIPSwingUpEnv(**ALL_NOISE, force_lag=0.01, extra_joint_damping=0.002,
+                          render_mode="rgb_array")
+    assert plain.model.ntex == 0 and drawn.model.ntex == 2
+    assert _identical(_rollout(plain, seed=3, steps=200), _rollout(drawn, seed=3, steps=200))
+
+
 def test_noise_is_actually_applied():
     env = DIPSwingUpEnv(**ALL_NOISE)
     _, info = env.reset(seed=0)

@@ -75,7 +75,7 @@ def _per_joint(name: str, value, n_links: int) -> tuple[float, ...]:
 def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
                cart_frictionloss: float = 0.0, joint_frictionloss=0.0,
                extra_cart_damping: float = 0.0, extra_joint_damping=0.0,
-               force_lag: float = 0.0) -> str:
+               force_lag: float = 0.0, textures: bool = True) -> str:
     """MJCF text of the cart with N pendulum links.
 
     Parameters
@@ -96,6 +96,10 @@ def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
         Time constant (s) of a first-order lag between the commanded and the
         applied force (MuJoCo ``filterexact`` actuator dynamics, integrated with
         the rest of the state); 0 applies the command at once.
+    textures : bool
+        Whether to include the sky and floor textures. They only matter to a
+        picture, and generating them is most of MuJoCo's compile time (about 5 of
+        7 ms); without them the floor is plain and the physics the same to the bit.
 
     Returns
     -------
@@ -157,11 +161,13 @@ def build_mjcf(params: PendulumParams | None = None, *, timestep: float = 0.001,
         '    <geom contype="0" conaffinity="0"/>',
         "  </default>",
         "  <asset>",
-        '    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" '
-        'rgb2="0.95 0.97 1" width="256" height="256"/>',
-        '    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.8" '
-        'rgb2="0.72 0.72 0.7" width="256" height="256"/>',
-        '    <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>',
+        *([
+            '    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" '
+            'rgb2="0.95 0.97 1" width="256" height="256"/>',
+            '    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.8" '
+            'rgb2="0.72 0.72 0.7" width="256" height="256"/>',
+            '    <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>',
+        ] if textures else ['    <material name="floor" rgba="0.77 0.77 0.75 1" reflectance="0.05"/>']),
         '    <material name="rail" rgba="0.45 0.45 0.5 1"/>',
         '    <material name="stop" rgba="0.75 0.15 0.15 1"/>',
         '    <material name="cart" rgba="0.2 0.35 0.6 1"/>',

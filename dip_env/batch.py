@@ -80,15 +80,17 @@ class _Lockstep:
         # compiled model: the compile is a sizeable part of a rollout.
         compiled: dict[str, DIPSwingUpEnv] = {}
         self.datas = []
-        for i in trials:
-            kwargs = env_kwargs(scenario, trial_scales(scenario, seed, i))
-            key = repr(sorted(kwargs.items()))
+        settings = [env_kwargs(scenario, trial_scales(scenario, seed, i)) for i in trials]
+        keys = [repr(sorted(kwargs.items())) for kwargs in settings]
+        for i, kwargs, key in zip(trials, settings, keys):
             env = compiled.get(key)
             if env is None:
                 env = compiled[key] = DIPSwingUpEnv(**kwargs)
             obs, _ = env.reset(seed=seed + i)
-            data = mujoco.MjData(env.model)
-            mujoco.mj_copyData(data, env.model, env.data)
+            data = env.data
+            if keys.count(key) > 1:  # the next reset of this env must not move this trial
+                data = mujoco.MjData(env.model)
+                mujoco.mj_copyData(data, env.model, env.data)
             # reset() made a fresh generator; this trial keeps it after the next reset.
             envs.append((env, env.np_random))
             self.datas.append(data)

@@ -159,9 +159,16 @@ def main(argv=None):
         expected_final = np.array([records[i][-1][1] for i in trials])
         reference = None
         times = {mode: [] for mode in [*modes, "physics"]}
+        order = [*modes, "physics"]
         for repeat in range(args.repeats):
-            order = list(modes)[repeat % len(modes):] + list(modes)[:repeat % len(modes)]
-            for mode in order:
+            for mode in order[repeat % len(order):] + order[:repeat % len(order)]:
+                if mode == "physics":
+                    elapsed, finals = _physics_replay(scenario, seed, trials, records)
+                    if not np.array_equal(finals, expected_final):
+                        raise SystemExit(f"{name}: the physics replay does not end in the closed "
+                                         f"loop's states")
+                    times["physics"].append(elapsed)
+                    continue
                 start = time.perf_counter()
                 results = modes[mode]()
                 times[mode].append(time.perf_counter() - start)
@@ -169,13 +176,8 @@ def main(argv=None):
                     reference = _fields(results)
                 elif not np.array_equal(reference, _fields(results), equal_nan=True):
                     raise SystemExit(f"{name}: {mode} results differ from the other modes")
-            elapsed, finals = _physics_replay(scenario, seed, trials, records)
-            if not np.array_equal(finals, expected_final):
-                raise SystemExit(f"{name}: the physics replay does not end in the closed loop's states")
-            times["physics"].append(elapsed)
         rows[name] = {mode: statistics.median(v) / args.trials for mode, v in times.items()}
         rows[name]["batching"] = batching
-        r = rows[name]
         print(f"  {name}: done ({'batched' if batching else 'per trial'}), "
               f"load {os.getloadavg()[0]:.2f}", flush=True)
 

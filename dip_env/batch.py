@@ -128,14 +128,14 @@ class _Lockstep:
         self._qfrc = [d.qfrc_applied for d in self.datas]
 
     def step(self, k: int, forces: np.ndarray, active: np.ndarray):
-        """Apply the commanded forces (N) of step k to the active trials, as ``env.step`` does.
+        """Apply the commanded forces (N, float32-rounded, finite) of step k to the active trials,
+        as ``env.step`` does.
 
         Returns the applied forces (B,) and the termination flags (B,); the state and
         observation of the active trials are updated in place.
         """
         limit = self.limit
-        # run_trial hands the environment a float32 action.
-        commanded = np.clip(forces.astype(np.float32).astype(float), -limit, limit)
+        commanded = np.clip(forces, -limit, limit)
         applied = commanded
         if self.delay:
             applied = self.buffer[self.buffer_index].copy()
@@ -229,10 +229,14 @@ def run_batch(controller, scenario: dict, seed: int, trials: Sequence[int], *,
     states = np.zeros((B, steps, 2 * sim.nq)) if records is not None else None
     controller.reset_batch(B)
     for k in range(steps):
-        forces = np.asarray(controller.act_batch(k * dt, sim.observation), dtype=float)
+        # A copy: the controller may keep what it is given.
+        forces = np.asarray(controller.act_batch(k * dt, sim.observation.copy()), dtype=float)
         if forces.shape != (B,):
             raise ValueError(f"{type(controller).__name__}.act_batch returned shape {forces.shape} "
                              f"for {B} trials; expected ({B},)")
+        # run_trial hands the environment a float32 action, which must be finite.
+        with np.errstate(over="ignore"):
+            forces = forces.astype(np.float32).astype(float)
         if not np.all(np.isfinite(forces[active])):
             bad = [trials[b] for b in np.flatnonzero(active & ~np.isfinite(forces))]
             raise ValueError(f"action must be finite: {type(controller).__name__}.act_batch "

@@ -129,8 +129,9 @@ def run_many_on_cluster(jobs: Sequence[tuple[object, dict]], *, trials: int, sch
     try:
         tasks = []  # (job index, future), in job then trial order
         for j, (controller, scenario) in enumerate(jobs):
-            # Sent once per job rather than once per task.
-            [shared] = client.scatter([controller], hash=False)
+            # Sent once, not once per task; content-hashed, so that the many equal
+            # controllers of a sweep (one per level) go over the wire once.
+            [shared] = client.scatter([controller], hash=True)
             for chunk in _chunks(trials, chunk_size):
                 tasks.append((j, client.submit(_run_chunk_task, shared, scenario, seed, chunk,
                                                chunk_size, pure=False)))

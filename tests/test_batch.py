@@ -118,6 +118,9 @@ def test_bad_batch_input_is_refused(nominal):
         run_batch(_Broken(np.zeros(3)), nominal, 0, [0, 1])
     with pytest.raises(ValueError, match=r"non-finite force .* trials \[1\]"):
         run_batch(_Broken(np.array([0.0, np.nan])), nominal, 0, [0, 1])
+    # As in run_trial, a force beyond float32's range is not finite once the env gets it.
+    with pytest.raises(ValueError, match=r"non-finite force .* trials \[0\]"):
+        run_batch(_Broken(np.array([1e39, 0.0])), nominal, 0, [0, 1])
     with pytest.raises(ValueError, match="non-negative integers"):
         run_batch(_Broken(np.zeros(1)), nominal, 0, [-1])
     with pytest.raises(ValueError, match="no trials"):

@@ -1,6 +1,9 @@
 """Lockstep rollouts (dip_env.batch) give every trial exactly what the per-trial path gives it."""
 
 import dataclasses
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -146,3 +149,11 @@ def test_state_from_observation_takes_a_batch():
     assert np.array_equal(batch, [state_from_observation(o, 2) for o in obs])
     with pytest.raises(ValueError, match=r"\(B, 8\)"):
         state_from_observation(np.zeros((5, 7)), 2)
+
+
+def test_the_harness_does_not_import_controllers():
+    code = ("import sys, dip_env.batch, dip_env.cluster, dip_env.robustness; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'controllers'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.strip() == "[]"

@@ -37,7 +37,7 @@ from dip_env.env import DIPSwingUpEnv
 from dip_env.model import upright_error
 from dip_env.protocols import BatchController
 
-__all__ = ["DEFAULT_BATCH_SIZE", "run_batch", "run_chunk", "supports_batch"]
+__all__ = ["DEFAULT_BATCH_SIZE", "run_batch", "run_chunk", "run_many", "supports_batch"]
 
 #: Trials stepped together by :func:`run_chunk`. Past a few dozen the per-step
 #: cost of the array operations is spread thin; more only delays the progress bar.
@@ -324,6 +324,58 @@ def run_chunk(controller, scenario: dict, seed: int, trials: Sequence[int], *,
     for start in range(0, len(trials), batch_size):
         part = run_batch(controller, scenario, seed, trials[start:start + batch_size])
         out.extend(part)
+        if progress:
+            progress(len(part))
+    return out
+
+
+def run_many(jobs: Sequence[tuple[object, dict]], *, trials: int, seed: int = 0, n_jobs: int = 1,
+             progress: Callable[[int], object] | None = None) -> list[list]:
+    """The trials of several (controller, scenario) pairs, on joblib's loky workers when ``n_jobs != 1``.
+
+    Unlike one :func:`dip_env.robustness.run_trials` call per pair, every pair's
+    chunks go to one pool at once: with the few trials per level of a criteria
+    sweep, the workers do not wait for each other at the end of every pair.
+
+    Parameters
+    ----------
+    jobs : sequence of (controller, scenario)
+        Each controller with a validated scenario.
+    trials : int
+        Trials per pair, 0 .. trials-1, seeded as in ``run_trials``.
+    seed : int
+        Run seed.
+    n_jobs : int
+        Worker processes; 1 runs here, -1 on every CPU.
+    progress : callable, optional
+        Called with the number of trials finished, chunk by chunk.
+
+    Returns
+    -------
+    list of list of TrialResult
+        One list per pair, in trial order; identical to ``run_trials`` for each.
+    """
+    if isinstance(trials, bool) or not isinstance(trials, numbers.Integral) or trials < 1:
+        raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, numbers.Integral) or n_jobs == 0:
+        raise ValueError(f"n_jobs must be a non-zero integer (-1 for every CPU), got {n_jobs!r}")
+    jobs = list(jobs)
+    if n_jobs == 1:
+        return [run_chunk(controller, scenario, seed, range(trials), progress=progress)
+                for controller, scenario in jobs]
+    from joblib import Parallel, cpu_count, delayed
+
+    workers = cpu_count() if n_jobs < 0 else n_jobs
+    tasks = []  # (pair index, trial indices)
+    for j, (controller, _) in enumerate(jobs):
+        # A lockstep batch is fast when large; one-by-one trials balance better in small chunks.
+        size = DEFAULT_BATCH_SIZE if supports_batch(controller) else max(1, -(-trials // (4 * workers)))
+        tasks += [(j, c.tolist()) for c in np.array_split(np.arange(trials), -(-trials // size))]
+    out = [[] for _ in jobs]
+    parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")
+    for (j, _), part in zip(tasks, parallel(delayed(run_chunk)(jobs[j][0], jobs[j][1], seed, chunk)
+                                            for j, chunk in tasks)):
+        out[j].extend(part)
         if progress:
             progress(len(part))
     return out

@@ -157,3 +157,21 @@ def test_the_harness_does_not_import_controllers():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1])
     assert out.stdout.strip() == "[]"
+
+
+def test_run_many_equals_run_trials_pair_by_pair(nominal):
+    from dip_env.batch import run_many
+
+    short = validate_scenario({**nominal, "hold_seconds": 0.3, "success_window": 0.3,
+                               "position_noise": 0.001, "delay": 0.005})
+    jobs = [(make_controller("tvlqr", short), short), (_PerTrialOnly(), short)]
+    ticks = []
+    together = run_many(jobs, trials=3, seed=2, n_jobs=2, progress=ticks.append)
+    assert sum(ticks) == 6
+    for (controller, scenario), results in zip(jobs, together):
+        alone = run_trials(controller, scenario, trials=3, seed=2)
+        assert np.array_equal([_fields(r) for r in results], [_fields(r) for r in alone], equal_nan=True)
+    with pytest.raises(ValueError, match="n_jobs"):
+        run_many(jobs, trials=3, n_jobs=0)
+    with pytest.raises(ValueError, match="trials"):
+        run_many(jobs, trials=0)

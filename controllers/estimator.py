@@ -146,7 +146,18 @@ class PositionKalmanEstimator:
         -------
         ndarray, shape (B, n)
             The error estimates, row b exactly what :meth:`update` gives episode b.
+
+        Raises
+        ------
+        ValueError
+            Before :meth:`reset_batch`, or for errors of the wrong shape.
         """
+        if not hasattr(self, "_e_batch"):
+            raise ValueError("call reset_batch(n_trials) before update_batch")
+        measured_errors = np.asarray(measured_errors, float)
+        if measured_errors.shape != self._e_batch.shape:
+            raise ValueError(f"measured_errors must have shape {self._e_batch.shape}, "
+                             f"got {measured_errors.shape}")
         if self._last_k_batch is not None:
             for j in range(self._last_k_batch, k):
                 Ad, Bd = self._linearisation(j)
@@ -155,7 +166,7 @@ class PositionKalmanEstimator:
                 self._e_batch = matvec_rows(Ad, self._e_batch) + drive
                 self._P_batch = Ad @ self._P_batch @ Ad.T + self._W
         self._last_k_batch = k
-        innovation = np.asarray(measured_errors, float)[:, :self._nq] - matvec_rows(self._C, self._e_batch)
+        innovation = measured_errors[:, :self._nq] - matvec_rows(self._C, self._e_batch)
         innovation[:, 1:] = wrap_angle(innovation[:, 1:])
         gain, self._P_batch = self._correct_covariance(self._P_batch)
         self._e_batch = self._e_batch + matvec_rows(gain, innovation)

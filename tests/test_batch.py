@@ -138,6 +138,12 @@ def test_bad_batch_input_is_refused(nominal):
         controller.act_batch(0.0, np.zeros((3, 8)))
     with pytest.raises(ValueError, match="positive integer"):
         controller.reset_batch(0)
+    kf = make_controller("tvlqr-kf", nominal).estimator
+    with pytest.raises(ValueError, match="reset_batch"):
+        type(kf)(kf.design).update_batch(0, np.zeros((2, 6)))
+    kf.reset_batch(2)
+    with pytest.raises(ValueError, match=r"shape \(2, 6\)"):
+        kf.update_batch(0, np.zeros((3, 6)))
 
 
 def test_state_from_observation_takes_a_batch():

@@ -371,6 +371,14 @@ def trial_scales(scenario: dict, seed: int, trial: int) -> dict:
     return scales
 
 
+def trial_pulse(scenario: dict, seed: int, trial: int) -> tuple[float, float, float]:
+    """The force pulse of one trial: (force N with its random sign, start s, end s)."""
+    rng = np.random.default_rng([seed, trial, 1])
+    force = scenario["pulse_force"] * rng.choice([-1.0, 1.0])
+    start = rng.uniform(*scenario["pulse_window"])
+    return float(force), float(start), float(start + scenario["pulse_duration"])
+
+
 def env_kwargs(scenario: dict, scales: dict) -> dict:
     """Keyword arguments of ``DIPSwingUp-v0`` that realise a concrete scenario (no ranges:
     see :func:`trial_scenario`) with the given parameter scale factors."""
@@ -468,10 +476,7 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
                    **env_kwargs(scenario, trial_scales(scenario, seed, trial)))
     try:
         obs, info = env.reset(seed=seed + trial)
-        rng = np.random.default_rng([seed, trial, 1])
-        pulse_force = scenario["pulse_force"] * rng.choice([-1.0, 1.0])
-        pulse_start = rng.uniform(*scenario["pulse_window"])
-        pulse_end = pulse_start + scenario["pulse_duration"]
+        pulse_force, pulse_start, pulse_end = trial_pulse(scenario, seed, trial)
         data = env.unwrapped.data
         controller.reset()
         n_links = env.unwrapped.params.n_links
@@ -534,8 +539,11 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
                        residual_rms=residual)
 
 
-def _run_chunk(controller, scenario, seed, trials):
-    return [run_trial(controller, scenario, seed, i) for i in trials]
+def _run_chunk(controller, scenario, seed, trials, progress=None):
+    # A controller that batches runs its trials in lockstep (same results, faster).
+    from dip_env.batch import run_chunk
+
+    return run_chunk(controller, scenario, seed, trials, progress=progress)
 
 
 def run_trials(controller: Controller, scenario: dict, *, trials: int, seed: int = 0, n_jobs: int = 1,
@@ -543,21 +551,24 @@ def run_trials(controller: Controller, scenario: dict, *, trials: int, seed: int
     """Many seeded trials, in parallel with joblib's loky backend when ``n_jobs != 1``.
 
     The trials are sent to the workers in a few chunks, so the controller is
-    pickled a few times rather than once per trial. Results are in trial order and
-    identical to a serial run. ``progress`` is an optional callable taking the
-    number of finished trials.
+    pickled a few times rather than once per trial. A controller with
+    ``reset_batch``/``act_batch`` runs each chunk in lockstep
+    (:func:`dip_env.batch.run_chunk`). Results are in trial order and identical to
+    a serial run, and to ``run_trial`` trial by trial. ``progress`` is an optional
+    callable taking the number of finished trials.
     """
     if n_jobs == 1:
-        out = []
-        for i in range(trials):
-            out.append(run_trial(controller, scenario, seed, i))
-            if progress:
-                progress(1)
-        return out
+        return _run_chunk(controller, scenario, seed, list(range(trials)), progress)
     from joblib import Parallel, cpu_count, delayed
 
+    from dip_env.batch import DEFAULT_BATCH_SIZE, batchable_scenario, supports_batch
+
     workers = cpu_count() if n_jobs < 0 else n_jobs
-    chunks = [c for c in np.array_split(np.arange(trials), 4 * workers) if c.size]
+    # Lockstep batches are only fast when they are large: one chunk per worker, unless
+    # that makes chunks larger than a batch. Otherwise a few chunks per worker balance the load.
+    lockstep = supports_batch(controller) and batchable_scenario(scenario)
+    n_chunks = max(workers, -(-trials // DEFAULT_BATCH_SIZE)) if lockstep else 4 * workers
+    chunks = [c for c in np.array_split(np.arange(trials), n_chunks) if c.size]
     results = []
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator")
     for part in parallel(delayed(_run_chunk)(controller, scenario, seed, c.tolist())

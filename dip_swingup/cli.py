@@ -199,7 +199,11 @@ def _add_robustness_parser(sub):
     p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
                    help="comma-separated controller names")
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
-    p.add_argument("--jobs", type=int, default=2, help="parallel workers (joblib loky; default 2)")
+    p.add_argument("--jobs", type=int, default=2,
+                   help="parallel workers on this machine (joblib loky; default 2)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run the trials on a Dask distributed cluster instead (the 'cluster' "
+                        "extra); the results are those of a local run")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--merge", metavar="FILE",
                    help="add the controllers of an earlier result file of the same run "
@@ -214,9 +218,10 @@ def _run_robustness(args) -> int:
     from tqdm import tqdm
 
     from controllers._bvp import SolverDidNotConverge
-    from dip_env.robustness import (check_results_schema, criteria_for, criterion_scenarios,
-                                    load_scenario, merge_results, run_trials, scenario_params,
-                                    summarise, summarise_timing, time_controller, TIMED_RUNS,
+    from dip_env.batch import run_many
+    from dip_env.robustness import (TIMED_RUNS, check_results_schema, criteria_for,
+                                    criterion_scenarios, load_scenario, merge_results,
+                                    scenario_params, summarise, summarise_timing, time_controller,
                                     with_pendulum)
     from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
 
@@ -242,43 +247,48 @@ def _run_robustness(args) -> int:
                 raise ValueError(f"cannot read --merge file: {exc}") from exc
             check_results_schema(earlier, f"--merge file {args.merge}")
 
+        # Every controller is built before the first trial runs, so that a missing extra or
+        # a swing-up that cannot be solved stops the command at once; then every
+        # (controller, scenario) pair goes to the workers at once, under one progress bar.
         if not args.criteria:
-            # Every controller is built before the first trial runs, so that a missing extra
-            # or a swing-up that cannot be solved stops the command at once.
-            controllers = {name: make_controller(name, scenario) for name in names}
+            pairs = [(name, None, scenario) for name in names]
+        else:
+            pairs = [(name, (crit, level), sc) for crit, levels in plan.items()
+                     for name in names for level, sc in levels]
+        jobs = [(make_controller(name, sc), sc) for name, _, sc in pairs]
+        with tqdm(total=len(jobs) * args.trials, unit="run",
+                  desc=scenario["name"] if not args.criteria else "sweep") as bar:
+            if args.scheduler:
+                from dip_env.cluster import run_many_on_cluster
+
+                results = run_many_on_cluster(jobs, trials=args.trials, seed=args.seed,
+                                              scheduler=args.scheduler, progress=bar.update)
+            else:
+                results = run_many(jobs, trials=args.trials, seed=args.seed, n_jobs=args.jobs,
+                                   progress=bar.update)
+        if not args.criteria:
             out = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
                    "seed": args.seed, "controllers": {}}
-            with tqdm(total=args.trials * len(names), desc=scenario["name"], unit="run") as bar:
-                for name, controller in controllers.items():
-                    res = run_trials(controller, scenario, trials=args.trials, seed=args.seed,
-                                     n_jobs=args.jobs, progress=bar.update)
-                    timing = time_controller(controller, scenario, seed=args.seed,
-                                             runs=min(TIMED_RUNS, args.trials))
-                    out["controllers"][name] = {
-                        **summarise(res),
-                        **summarise_timing(timing, scenario["control_period"])}
+            for (name, _, _), (controller, _), res in zip(pairs, jobs, results):
+                # Timed here, alone, whatever ran the trials (batches, workers, a cluster).
+                timing = time_controller(controller, scenario, seed=args.seed,
+                                         runs=min(TIMED_RUNS, args.trials))
+                out["controllers"][name] = {
+                    **summarise(res), **summarise_timing(timing, scenario["control_period"])}
         else:
-            total = sum(len(v) for v in plan.values()) * args.trials * len(names)
             out = {"pendulum": base["pendulum"]["name"], "seed": args.seed,
-                   "trials": args.trials, "criteria": {}}
-            with tqdm(total=total, desc="sweep", unit="run") as bar:
-                for crit, levels in plan.items():
-                    entry = {"levels": [lvl for lvl, _ in levels], "controllers": {}}
-                    for name in names:
-                        stats = []
-                        for level, sc in levels:
-                            res = run_trials(make_controller(name, sc), sc, trials=args.trials,
-                                             seed=args.seed, n_jobs=args.jobs,
-                                             progress=bar.update)
-                            stats.append(summarise(res))
-                        entry["controllers"][name] = stats
-                    out["criteria"][crit] = entry
+                   "trials": args.trials,
+                   "criteria": {crit: {"levels": [lvl for lvl, _ in levels],
+                                       "controllers": {name: [] for name in names}}
+                                for crit, levels in plan.items()}}
+            for (name, (crit, _), _), res in zip(pairs, results):
+                out["criteria"][crit]["controllers"][name].append(summarise(res))
         if earlier is not None:
             try:
                 out = merge_results(earlier, out)
             except (ValueError, KeyError, TypeError) as exc:
                 raise ValueError(f"cannot merge {args.merge}: {exc}") from exc
-    except (SolverDidNotConverge, ValueError, ImportError) as exc:
+    except (SolverDidNotConverge, ValueError, ImportError, ConnectionError) as exc:
         return _fail("robustness", exc)
 
     if "controllers" in out:

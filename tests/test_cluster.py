@@ -71,3 +71,24 @@ def test_missing_dask_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(ImportError, match=r"dip-swingup\[cluster\]"):
         connect("tcp://127.0.0.1:8786")
+
+
+def test_robustness_command_on_a_cluster_writes_the_local_results(client, tmp_path, capsys):
+    import json
+
+    from dip_env.robustness import SUMMARY_KEYS
+    from dip_swingup.cli import main
+
+    base = ["robustness", "--scenario", "realistic", "--trials", "3", "--controllers",
+            "tvlqr,tvlqr-kf"]
+    remote, local = tmp_path / "remote.json", tmp_path / "local.json"
+    assert main(base + ["--scheduler", client.scheduler.address, "--json", str(remote)]) == 0
+    assert main(base + ["--jobs", "1", "--json", str(local)]) == 0
+    a, b = (json.loads(p.read_text())["controllers"] for p in (remote, local))
+    for name in ("tvlqr", "tvlqr-kf"):
+        # Everything but the machine-speed timing is the local run's.
+        assert {k: a[name][k] for k in SUMMARY_KEYS} == {k: b[name][k] for k in SUMMARY_KEYS}
+    capsys.readouterr()
+    assert main(base + ["--scheduler", "tcp://127.0.0.1:9", "--trials", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "no Dask scheduler answered" in err.splitlines()[-1]

@@ -16,11 +16,12 @@ the ODE exactly at those points:
 
 with C[r, j] = l_r'(tau_j), E[r] = l_r(1) for the Lagrange basis l_r on
 (0, tau_1, ..., tau_s). This is the s-stage Gauss method: order 2s at the nodes,
-stage order s. All unknowns stay in the system (no condensing), so the Jacobian
-is the constant sparse matrix of the linear terms plus n x n (and n x n_p)
-blocks h_k dF/dy, h_k dF/dp at the collocation points; it is assembled into a
-fixed CSC pattern and factorised by SuperLU (after the collocation unknowns
-of every interval are eliminated with its LAPACK-factorised dense block).
+stage order s. The Newton Jacobian is the constant sparse matrix of the linear
+terms plus n x n (and n x n_p) blocks h_k dF/dy, h_k dF/dp at the collocation
+points. Every Newton system is condensed: the collocation unknowns Y_kj of each
+interval are eliminated with its dense (n s) x (n s) block (one LAPACK LU per
+interval), which leaves a sparse system in the node values Y_k and p alone,
+assembled into a fixed CSC pattern and factorised by SuperLU.
 Newton is damped by the affine-invariant natural monotonicity test (as in
 scipy's ``solve_bvp``); a factorisation is reused (chord steps) while the
 iteration contracts fast, and a mesh that will be refined is only solved to a
@@ -35,6 +36,7 @@ the interpolated solution.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -130,12 +132,6 @@ class CollocationResult:
         lv = self.basis.values(sigma)  # (m, s+1)
         return np.einsum("mr,mrn->nm", lv, self.values[k])
 
-    def derivative(self, t):
-        """y'(t) of the dense polynomial, shape (n, m)."""
-        k, sigma, h = self._locate(np.atleast_1d(t))
-        ld = self.basis.derivatives(sigma) / h[:, None]
-        return np.einsum("mr,mrn->nm", ld, self.values[k])
-
     def sample_times(self):
         """Nodes and collocation points in increasing order, shape (K (s+1) + 1,)."""
         h = np.diff(self.mesh)
@@ -147,11 +143,6 @@ class CollocationResult:
         h = np.diff(self.mesh)
         inner = self.mesh[:-1, None] + h[:, None] * (np.arange(per_interval) / per_interval)
         return np.concatenate([inner.ravel(), self.mesh[-1:]])
-
-    def samples(self):
-        """The unknowns as samples: values at :meth:`sample_times`, shape (n, K (s+1) + 1)."""
-        n = self.end.size
-        return np.concatenate([self.values.reshape(-1, n), self.end[None, :]]).T
 
 
 class GaussCollocation:
@@ -172,6 +163,13 @@ class GaussCollocation:
         (rows, cols), each of shape (nnz,): the structural nonzeros of dF/dy.
         If given, ``jac`` returns dF/dy as its nonzeros only, shape (nnz, m)
         (in this order), which saves converting mostly-zero dense blocks.
+
+    Notes
+    -----
+    The instance caches sparsity patterns and work buffers per mesh size, so
+    one instance must not solve in two threads at once. :meth:`bound` gives a
+    solver for another right-hand side or boundary value of the same family
+    that shares those caches without changing this instance.
     """
 
     def __init__(self, rhs, jac, bc, stages: int = 5, jac_sparsity=None):
@@ -210,6 +208,27 @@ class GaussCollocation:
         # interval block (C order).
         self._jac_flat_t = ((j * n + cols[None, :]) * ns + (j * n + rows[None, :])).ravel()
         self._patterns = {}
+
+    def bound(self, rhs=None, jac=None, bc_c=None) -> "GaussCollocation":
+        """This solver with another ``rhs``/``jac`` (same sizes and sparsity) or
+        boundary values ``c`` (shape (n + n_p,)); ``self`` is left unchanged.
+
+        The copy shares the cached sparsity patterns (which depend only on n,
+        n_p, s, the boundary matrices and the mesh size), so e.g. one
+        inversion problem serves every t_f and the TPBVP every end state
+        without rebuilding them.
+        """
+        other = copy.copy(self)
+        if rhs is not None:
+            other.rhs = rhs
+        if jac is not None:
+            other.jac = jac
+        if bc_c is not None:
+            c = np.asarray(bc_c, float)
+            if c.shape != self.bc_c.shape:
+                raise ValueError(f"bc_c must have shape {self.bc_c.shape}, got {c.shape}")
+            other.bc_c = c
+        return other
 
     # --- structure --------------------------------------------------------------------
     def _pattern(self, K: int):

@@ -92,6 +92,11 @@ class IndirectProblem:
                                        for a in jac.sparsity().get_triplet())
         self._rhs_jac_nz = ca.Function("tpbvp_jac_nz", [z], [jac.nz[:]])
         self._u = ca.Function("u_opt", [z], [u_opt])
+        # What the solvers evaluate on hundreds of points per call: compiled once here
+        # (see jit_compiled), never swapped afterwards.
+        self._rhs_batch = BatchEvaluator(jit_compiled(self._rhs))
+        self._rhs_jac_nz_batch = BatchEvaluator(jit_compiled(self._rhs_jac_nz))
+        self._u_batch = BatchEvaluator(self._u)
         self._hamiltonian = ca.Function("H", [z], [ca.substitute(hamiltonian, u, u_opt)])
         # dH/du at an arbitrary u, to check the stationarity condition along a solution.
         self._dH_du = ca.Function("dH_du", [z, u], [ca.gradient(hamiltonian, u)])
@@ -100,11 +105,17 @@ class IndirectProblem:
             "AB_dense", [x, u], [ca.densify(ca.vec(ca.jacobian(f, x))), ca.densify(B)]))
         self.start = self.dynamics.hanging_state
         self.end = self.dynamics.upright_state
+        dza, dzb = self.bc_jacobian()
+        self._collocation = GaussCollocation(
+            lambda _t, zz, _p: self.rhs(zz),
+            lambda _t, zz, _p: (self.rhs_jacobian_nonzeros(zz), None),
+            (dza, dzb, np.zeros((2 * n, 0)), np.concatenate([self.start, self.end])),
+            stages=COLLOCATION_STAGES, jac_sparsity=self.jacobian_sparsity)
 
     # --- vectorised evaluation (z has shape (2n, m)) -----------------------------------
     def rhs(self, z):
         """[x', lambda'] at z = [x, lambda], shape (2n, m)."""
-        return np.asarray(self._rhs(z))
+        return np.asarray(self._rhs_batch(z))
 
     def rhs_jacobian(self, z):
         """Exact d(rhs)/dz, shape (2n, 2n, m)."""
@@ -113,11 +124,11 @@ class IndirectProblem:
     def rhs_jacobian_nonzeros(self, z):
         """The structural nonzeros of d(rhs)/dz, shape (nnz, m), in the order of
         ``jacobian_sparsity`` (rows, cols)."""
-        return np.asarray(self._rhs_jac_nz(z))
+        return np.asarray(self._rhs_jac_nz_batch(z))
 
     def control(self, z):
         """u* = -B(x)' lambda (N), shape (m,)."""
-        return np.asarray(self._u(z)).ravel()
+        return np.asarray(self._u_batch(z)).ravel()
 
     def hamiltonian(self, z):
         """H(x, lambda, u*) (N^2), shape (m,)."""
@@ -151,23 +162,14 @@ class IndirectProblem:
         return solve_bvp(lambda _t, zz: self.rhs(zz), self.bc, t, z, **kwargs)
 
     def collocation(self, stages: int = COLLOCATION_STAGES) -> GaussCollocation:
-        """The Gauss-Legendre collocation solver of this TPBVP (built once per stage count)."""
-        cache = self.__dict__.setdefault("_collocations", {})
-        if not cache:
-            # Compiled once per model and process (see jit_compiled); rhs() and the
-            # Jacobian below then use the compiled versions.
-            self._rhs = BatchEvaluator(jit_compiled(self._rhs))
-            self._rhs_jac_nz = BatchEvaluator(jit_compiled(self._rhs_jac_nz))
-            self._u = BatchEvaluator(self._u)
-        if stages not in cache:
-            n = self.n_state
-            dza, dzb = self.bc_jacobian()
-            cache[stages] = GaussCollocation(
-                lambda _t, z, _p: self.rhs(z),
-                lambda _t, z, _p: (self.rhs_jacobian_nonzeros(z), None),
-                (dza, dzb, np.zeros((2 * n, 0)), np.concatenate([self.start, self.end])),
-                stages=stages, jac_sparsity=self.jacobian_sparsity)
-        return cache[stages]
+        """The Gauss-Legendre collocation solver of this TPBVP (the default stage count's
+        is built with the problem; another is built on request)."""
+        if stages == COLLOCATION_STAGES:
+            return self._collocation
+        return GaussCollocation(self._collocation.rhs, self._collocation.jac,
+                                (self._collocation.bc_a, self._collocation.bc_b,
+                                 self._collocation.bc_p, self._collocation.bc_c),
+                                stages=stages, jac_sparsity=self.jacobian_sparsity)
 
     def collocation_trajectory(self, tf, res, settings, extra) -> Trajectory:
         """Trajectory of a converged collocation result.

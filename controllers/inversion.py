@@ -170,10 +170,21 @@ class InversionProblem:
         rhs = ca.vertcat(y[n:], thdd)
         qdd = ca.vertcat(cart[2], thdd)
         force = ca.mtimes(D[0, :], qdd) + b[0] + h[0]
-        self._rhs = ca.Function("internal_rhs", [y, cart], [rhs])
-        self._jac = ca.Function("internal_jac", [y, cart],
-                                [ca.jacobian(rhs, y), ca.jacobian(rhs, cart)])
-        self._force = ca.Function("cart_force", [y, cart], [force])
+        # Compiled once here (see jit_compiled): the collocation solver evaluates them
+        # on hundreds of points per Newton step.
+        self._rhs = BatchEvaluator(jit_compiled(ca.Function("internal_rhs", [y, cart], [rhs])))
+        self._jac = BatchEvaluator(jit_compiled(ca.Function(
+            "internal_jac", [y, cart], [ca.jacobian(rhs, y), ca.jacobian(rhs, cart)])))
+        self._force = BatchEvaluator(ca.Function("cart_force", [y, cart], [force]))
+        eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
+        start = np.zeros(2 * n)
+        end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
+        # One solver (and its cached sparsity patterns) serves every t_f: only the
+        # right-hand side depends on it, bound per solve (GaussCollocation.bound).
+        self._collocation = GaussCollocation(
+            None, None, (np.vstack([eye, zero]), np.vstack([zero, eye]),
+                         np.zeros((4 * n, self.n_params)), np.concatenate([start, end])),
+            stages=COLLOCATION_STAGES)
 
     # --- pieces of the BVP -------------------------------------------------------------
     def cart_motion(self, t, p, tf):
@@ -238,23 +249,7 @@ class InversionProblem:
     def solve_collocation(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):
         """Gauss-Legendre collocation from a sampled guess; a solve_bvp-like result object."""
         fun, fun_jac, _, _ = self._functions(tf)
-        n, k = self.n_links, self.n_params
-        col = self.__dict__.get("_collocation")
-        if col is None:
-            # Compiled once per model and process (see jit_compiled).
-            self._rhs = BatchEvaluator(jit_compiled(self._rhs))
-            self._jac = BatchEvaluator(jit_compiled(self._jac))
-            self._force = BatchEvaluator(self._force)
-            eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
-            start = np.zeros(2 * n)
-            end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
-            col = self._collocation = GaussCollocation(
-                fun, fun_jac, (np.vstack([eye, zero]), np.vstack([zero, eye]),
-                               np.zeros((4 * n, k)), np.concatenate([start, end])),
-                stages=COLLOCATION_STAGES)
-        # One solver (and its cached sparsity patterns) serves every t_f: only the
-        # right-hand side depends on it.
-        col.rhs, col.jac = fun, fun_jac
+        col = self._collocation.bound(fun, fun_jac)
         spline = CubicSpline(np.asarray(t_guess, float), np.asarray(y_guess, float), axis=1)
         max_intervals = max(1, (max_nodes - 1) // (COLLOCATION_STAGES + 1))
         k0 = min(COLLOCATION_INTERVALS, max_intervals)
@@ -329,8 +324,9 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
     params : PendulumParams, optional
         The model (default: the paper's DIP).
     tol : float
-        solve_bvp tolerance on the relative collocation residual; boundary
-        conditions are met to 1e-10.
+        Bound on every mesh interval's relative RMS residual of the dense
+        solution, (y' - F) / (1 + |F|), the measure both solvers use (scipy's
+        ``solve_bvp`` defines it); boundary conditions are met to 1e-10.
     max_nodes : int
         Mesh size limit per solve.
     select : {"first", "best"}

@@ -137,8 +137,10 @@ class DirectCollocation:
             raise SolverDidNotConverge("direct", tf, viol, K + 1, stats["return_status"])
         X, U, Xm, Um = self._mesh.unpack(w)
         nu = np.asarray(sol["lam_g"]).ravel()[:self._n_simpson].reshape(K, n).T
-        lam_mid = -nu / 1.0
-        # Simpson defect multipliers carry the costate at interval midpoints.
+        # The Simpson defects are in state units (not divided by h), so their multipliers
+        # are the costate at the interval midpoints without rescaling; the sign is
+        # IPOPT's (Lagrangian J + nu'g, see the module docstring).
+        lam_mid = -nu
         t_all, x_all, u_all = HermiteSimpsonMesh.interleave(t_nodes, X, U, Xm, Um)
         lam_all = np.empty((n, 2 * K + 1))
         lam_all[:, 1::2] = lam_mid

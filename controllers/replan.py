@@ -18,7 +18,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
+from dip_env.model import (PendulumParams, accelerations_from_terms, lumped_parameter_names,
+                           lumped_parameters, lumped_terms)
 
 from ._bvp import SolverDidNotConverge
 from ._hermite_simpson import HermiteSimpsonMesh
@@ -52,9 +53,8 @@ class ReplanProblem:
         us = ca.SX.sym("u")
         ths = ca.SX.sym("theta", nt)
         D, b, h = lumped_terms(ths, xs[:nq], xs[nq:], float(gravity), n)
-        tau = ca.vertcat(us, ca.SX.zeros(n))
         f = self._f = ca.Function("f_lumped", [xs, us, ths],
-                                  [ca.vertcat(xs[nq:], ca.solve(D, tau - b - h))])
+                                  [ca.vertcat(xs[nq:], accelerations_from_terms(D, b, h, us))])
 
         T = ca.MX.sym("T")
         x0 = ca.MX.sym("x0", nx)

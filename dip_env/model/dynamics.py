@@ -32,7 +32,7 @@ import numpy as np
 
 from .params import PendulumParams
 
-__all__ = ["ChainDynamics", "symbolic_terms", "lumped_terms", "lumped_parameters",
+__all__ = ["ChainDynamics", "symbolic_terms", "lumped_terms", "accelerations_from_terms", "lumped_parameters",
            "lumped_parameter_names", "params_from_lumped"]
 
 
@@ -179,6 +179,29 @@ def lumped_terms(theta, q, qd, gravity: float, n_links: int):
     return D, ca.vertcat(*b), ca.vertcat(*h)
 
 
+def accelerations_from_terms(D, b, h, u):
+    """q'' = D^-1 (tau - b - h) with tau = [u, 0, ..., 0], as a CasADi expression.
+
+    The one place the equations of motion are solved for the accelerations
+    (:class:`ChainDynamics` and re-planning's parametric model both use it).
+
+    Parameters
+    ----------
+    D, b, h : casadi.SX or casadi.MX
+        From :func:`symbolic_terms` or :func:`lumped_terms`, shapes (N+1, N+1), (N+1,), (N+1,).
+    u : casadi.SX or casadi.MX, scalar
+        Cart force (N).
+
+    Returns
+    -------
+    casadi.SX or casadi.MX, shape (N+1,)
+        [x'', th_1'', ..., th_N''] (m/s^2, rad/s^2).
+    """
+    sym = ca.MX if isinstance(D, ca.MX) else ca.SX
+    tau = ca.vertcat(u, sym.zeros(D.shape[0] - 1))
+    return ca.solve(D, tau - b - h)
+
+
 def symbolic_terms(p: PendulumParams, q, qd):
     """D(q), b(q, q') and h(q) as CasADi expressions.
 
@@ -227,9 +250,7 @@ class ChainDynamics:
         u = ca.SX.sym("u")
         q, qd = x[:nq], x[nq:]
         D, b, h = symbolic_terms(p, q, qd)
-        tau = ca.vertcat(u, ca.SX.zeros(nq - 1))
-        qdd = ca.solve(D, tau - b - h)
-        xdot = ca.vertcat(qd, qdd)
+        xdot = ca.vertcat(qd, accelerations_from_terms(D, b, h, u))
 
         self._x_sym, self._u_sym, self._xdot_sym = x, u, xdot
         self._terms = ca.Function("terms", [x], [D, b, h])
@@ -310,25 +331,6 @@ class ChainDynamics:
             if i < p.n_links - 1:
                 height = height + p.joint_distances[i] * ca.cos(th)
         return kinetic + potential
-
-    # --- kinematics -------------------------------------------------------------------
-    def joint_positions(self, x):
-        """Horizontal and vertical positions (m) of the cart joint, each joint and the tip.
-
-        Returns
-        -------
-        ndarray, shape (N+2, 2)
-            Row 0 is joint 1 on the cart, row N+1 the tip of the last drawn link.
-        """
-        p = self.params
-        x = np.asarray(x, float)
-        pts = np.zeros((p.n_links + 2, 2))
-        pts[0] = (x[0], 0.0)
-        reach = list(p.joint_distances) + [p.link_lengths[-1]]
-        for i in range(p.n_links):
-            th = x[i + 1]
-            pts[i + 1] = pts[i] + reach[i] * np.array([np.sin(th), -np.cos(th)])
-        return pts
 
     @cached_property
     def upright_state(self) -> np.ndarray:

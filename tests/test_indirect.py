@@ -43,6 +43,14 @@ def test_boundary_conditions(optimum):
     assert "from the guess" in optimum.extra["starts"]["inversion"]["indirect"]
 
 
+def test_optimal_effort_is_the_published_value(optimum):
+    # J*(2.2) for the end state (pi, pi): 74.1594878 N^2 s, the Richardson limit of the
+    # direct transcription (100..800 intervals) and the indirect value at residuals 1e-6
+    # and 1e-8 from two solvers (README, "The optimal swing-up").
+    assert optimum.cost == pytest.approx(74.1594878, abs=1e-6)
+    assert f"{optimum.cost:.4f}" == "74.1595"
+
+
 def test_direct_seed_reaches_the_same_extremal(optimum):
     seeded = solve(TF, starts=("inversion",), coarse_intervals=50)
     assert seeded.settings["direct_seed"] is True
@@ -67,7 +75,7 @@ def test_hamiltonian_constant(optimum, problem):
 
 def test_cost_matches_direct_transcription(optimum, direct_fine):
     # Hermite-Simpson is fourth order: with 400 intervals the error of J is far
-    # below 1e-4 relative (the 200-interval value differs from it by < 1e-6).
+    # below 1e-4 relative (9e-8; the 200-interval value is 1.4e-6 below the optimum).
     assert direct_fine.cost == pytest.approx(optimum.cost, rel=1e-4)
     assert direct_fine.cart_range == pytest.approx(optimum.cart_range, rel=1e-3)
 

@@ -28,6 +28,7 @@ from dip_env.model import ChainDynamics, PendulumParams
 from ._bvp import SolverDidNotConverge, check_tf
 from ._hermite_simpson import HermiteSimpsonMesh
 from .trajectory import Trajectory
+from .winding import check_winding, end_state, paper_winding, winding_of
 
 __all__ = ["DirectCollocation", "solve_direct"]
 
@@ -67,15 +68,21 @@ class DirectCollocation:
                 "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
                 "ipopt.max_iter": 500}
         self._solver = ca.nlpsol("hermite_simpson", "ipopt", nlp, opts)
-        # Boundary conditions as bounds on the first and last node.
-        lbw = np.full(w.shape[0], -np.inf)
-        ubw = np.full(w.shape[0], np.inf)
-        start, end = self.dynamics.hanging_state, self.dynamics.upright_state
+        self._n_decisions = w.shape[0]
+
+    def _bounds(self, winding):
+        """Boundary conditions as bounds on the first and last node: hanging, and upright
+        in the given winding."""
+        lbw = np.full(self._n_decisions, -np.inf)
+        ubw = np.full(self._n_decisions, np.inf)
+        mesh, K = self._mesh, self.n_intervals
+        start, end = self.dynamics.hanging_state, end_state(self.params.n_links, winding)
         lbw[mesh.node_state_slice(0)] = ubw[mesh.node_state_slice(0)] = start
         lbw[mesh.node_state_slice(K)] = ubw[mesh.node_state_slice(K)] = end
-        self._lbw, self._ubw = lbw, ubw
+        return lbw, ubw
 
-    def solve(self, tf, guess: Trajectory | None = None, start: str | None = None) -> Trajectory:
+    def solve(self, tf, guess: Trajectory | None = None, start: str | None = None,
+              winding=None) -> Trajectory:
         """Solve the NLP for swing-up time ``tf`` (s) from a guess trajectory.
 
         Parameters
@@ -87,13 +94,16 @@ class DirectCollocation:
             as pi (1 - cos(pi t / tf)) / 2, cart at rest, u = 0.
         start : str, optional
             Label stored in ``extra["start"]``.
+        winding : sequence of odd int, optional
+            The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`);
+            default the winding the guess ends in, or (1, ..., 1) without one.
 
         Returns
         -------
         Trajectory
             ``method="direct"``, sampled at nodes and midpoints (2K+1 samples);
             costate from the defect multipliers, interpolated from the
-            midpoints (end values extrapolated).
+            midpoints (end values extrapolated); ``extra["winding"]``.
 
         Raises
         ------
@@ -102,6 +112,12 @@ class DirectCollocation:
         """
         tf = check_tf(tf)
         n, K = self.n_state, self.n_intervals
+        n_links = self.params.n_links
+        if winding is None:
+            winding = (winding_of(guess.x[-1], n_links) if guess is not None
+                       else paper_winding(n_links))
+        winding = check_winding(winding, n_links)
+        lbw, ubw = self._bounds(winding)
         t_nodes = np.linspace(0.0, tf, K + 1)
         t_mid = 0.5 * (t_nodes[:-1] + t_nodes[1:])
         nq = n // 2
@@ -109,8 +125,9 @@ class DirectCollocation:
             def guess_xu(tt):
                 w = np.pi / tf
                 x = np.zeros((n, tt.size))
-                x[1:nq] = 0.5 * np.pi * (1 - np.cos(w * tt))
-                x[nq + 1:] = 0.5 * np.pi * w * np.sin(w * tt)
+                ends = np.pi * np.asarray(winding, float)[:, None]
+                x[1:nq] = 0.5 * ends * (1 - np.cos(w * tt))
+                x[nq + 1:] = 0.5 * ends * w * np.sin(w * tt)
                 return x, np.zeros(tt.size)
             label = start or "generic"
         else:
@@ -126,7 +143,7 @@ class DirectCollocation:
         X0, U0 = guess_xu(t_nodes)
         Xm0, Um0 = guess_xu(t_mid)
         t0 = time.perf_counter()
-        sol = self._solver(x0=self._mesh.pack(X0, U0, Xm0, Um0), p=tf, lbx=self._lbw, ubx=self._ubw,
+        sol = self._solver(x0=self._mesh.pack(X0, U0, Xm0, Um0), p=tf, lbx=lbw, ubx=ubw,
                            lbg=0.0, ubg=0.0)
         stats = self._solver.stats()
         seconds = time.perf_counter() - t0
@@ -152,7 +169,7 @@ class DirectCollocation:
                     "ipopt_status": stats["return_status"], "solve_seconds": seconds}
         return Trajectory(t=t_all, x=x_all, u=u_all, costate=lam_all.T, params=self.params,
                           tf=tf, cost=cost, max_residual=viol, method="direct",
-                          settings=settings, extra={"start": label})
+                          settings=settings, extra={"start": label, "winding": list(winding)})
 
 
 @lru_cache(maxsize=8)
@@ -161,7 +178,8 @@ def _collocation(params: PendulumParams, n_intervals: int) -> DirectCollocation:
 
 
 def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory | None = None,
-                 n_intervals: int = 200, start: str | None = None) -> Trajectory:
+                 n_intervals: int = 200, start: str | None = None,
+                 winding=None) -> Trajectory:
     """Hermite-Simpson collocation of the swing-up (cached NLP per model and mesh size).
 
     Parameters
@@ -176,6 +194,8 @@ def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory 
         K, number of collocation intervals (default 200).
     start : str, optional
         Label stored in ``extra["start"]``.
+    winding : sequence of odd int, optional
+        End state th_i(t_f) = pi w_i; default the guess's, or (1, ..., 1).
 
     Returns
     -------
@@ -185,4 +205,4 @@ def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory 
     """
     if params is None:
         params = guess.params if guess is not None else PendulumParams()
-    return _collocation(params, int(n_intervals)).solve(tf, guess, start)
+    return _collocation(params, int(n_intervals)).solve(tf, guess, start, winding)

@@ -45,6 +45,7 @@ from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_t
                    effort_quadrature, jit_compiled)
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
+from .winding import check_winding, end_state, paper_winding, winding_of
 
 __all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_costate",
            "SOLVERS", "COLLOCATION_STAGES"]
@@ -138,10 +139,16 @@ class IndirectProblem:
         """dH/du = u + lambda' B(x) at the given controls u (m,), shape (m,)."""
         return np.asarray(self._dH_du(z, np.atleast_1d(u)[None, :])).ravel()
 
-    def bc(self, za, zb):
+    def end_state(self, winding=None) -> np.ndarray:
+        """x(t_f): upright at rest with th_i = pi w_i (default winding (1, ..., 1))."""
+        if winding is None:
+            return self.end
+        return end_state(self.params.n_links, winding)
+
+    def bc(self, za, zb, winding=None):
         """Residuals of Eq. (25): x(0) - x_start and x(tf) - x_end, shape (2n,)."""
         n = self.n_state
-        return np.concatenate([za[:n] - self.start, zb[:n] - self.end])
+        return np.concatenate([za[:n] - self.start, zb[:n] - self.end_state(winding)])
 
     def bc_jacobian(self):
         n = self.n_state
@@ -152,24 +159,28 @@ class IndirectProblem:
         return dza, dzb
 
     # --- solving -----------------------------------------------------------------------
-    def solve_bvp(self, t, z, *, tol=1e-6, max_nodes=10000, exact_jacobian=True):
+    def solve_bvp(self, t, z, *, tol=1e-6, max_nodes=10000, exact_jacobian=True,
+                  winding=None):
         """One ``solve_bvp`` run from mesh t (m,) and guess z (2n, m); scipy's result."""
         dza, dzb = self.bc_jacobian()
         kwargs = dict(tol=tol, max_nodes=max_nodes, bc_tol=1e-10)
         if exact_jacobian:
             kwargs.update(fun_jac=lambda _t, zz: self.rhs_jacobian(zz),
                           bc_jac=lambda za, zb: (dza, dzb))
-        return solve_bvp(lambda _t, zz: self.rhs(zz), self.bc, t, z, **kwargs)
+        return solve_bvp(lambda _t, zz: self.rhs(zz), lambda za, zb: self.bc(za, zb, winding),
+                         t, z, **kwargs)
 
-    def collocation(self, stages: int = COLLOCATION_STAGES) -> GaussCollocation:
-        """The Gauss-Legendre collocation solver of this TPBVP (the default stage count's
-        is built with the problem; another is built on request)."""
-        if stages == COLLOCATION_STAGES:
-            return self._collocation
-        return GaussCollocation(self._collocation.rhs, self._collocation.jac,
-                                (self._collocation.bc_a, self._collocation.bc_b,
-                                 self._collocation.bc_p, self._collocation.bc_c),
-                                stages=stages, jac_sparsity=self.jacobian_sparsity)
+    def collocation(self, stages: int = COLLOCATION_STAGES, winding=None) -> GaussCollocation:
+        """The Gauss-Legendre collocation solver of this TPBVP for an end winding (default
+        (1, ..., 1)). The default stage count's is built with the problem and shared
+        (other windings are bound to a copy); another stage count is built on request."""
+        col = self._collocation
+        if stages != COLLOCATION_STAGES:
+            col = GaussCollocation(col.rhs, col.jac, (col.bc_a, col.bc_b, col.bc_p, col.bc_c),
+                                   stages=stages, jac_sparsity=self.jacobian_sparsity)
+        if winding is None:
+            return col
+        return col.bound(bc_c=np.concatenate([self.start, self.end_state(winding)]))
 
     def collocation_trajectory(self, tf, res, settings, extra) -> Trajectory:
         """Trajectory of a converged collocation result.
@@ -279,7 +290,7 @@ def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None,
 def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
                    tol: float = 1e-6, max_nodes: int = 10000, n_nodes: int = 101,
                    exact_jacobian: bool = True, start: str | None = None,
-                   solver: str = "collocation", n_intervals: int = 20,
+                   winding=None, solver: str = "collocation", n_intervals: int = 20,
                    stages: int = COLLOCATION_STAGES) -> Trajectory:
     """Solve the Pontryagin TPBVP from a guess trajectory.
 
@@ -319,6 +330,9 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         scipy solver only: CasADi Jacobians (default) or finite differences.
     start : str, optional
         Label of the start, stored in ``extra["start"]``.
+    winding : sequence of odd int, optional
+        The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`); default
+        the winding the guess ends in.
     solver : {"collocation", "scipy"}
     n_intervals : int
         Collocation solver: intervals of the initial uniform mesh.
@@ -328,7 +342,8 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
     Returns
     -------
     Trajectory
-        ``method="indirect"`` with costates; ``settings["solver"]`` says which.
+        ``method="indirect"`` with costates; ``settings["solver"]`` says which,
+        ``extra["winding"]`` the end state's winding.
 
     Raises
     ------
@@ -346,6 +361,9 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         raise ValueError(f"n_intervals must be a positive integer, got {n_intervals!r}")
     prob = _problem(guess.params)
     n = prob.n_state
+    n_links = guess.params.n_links
+    winding = check_winding(winding_of(guess.x[-1], n_links) if winding is None else winding,
+                            n_links)
     t0 = time.perf_counter()
     scale = tf / guess.tf
     t = np.linspace(0.0, tf, n_nodes)
@@ -371,11 +389,12 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
 
     settings = {"solver": solver, "tol": tol, "max_nodes": max_nodes,
                 "costate_guess": lam_source, "guess_method": guess.method}
-    extra = {"start": start if start is not None else guess.method, "guess_cost": guess.cost}
+    extra = {"start": start if start is not None else guess.method, "guess_cost": guess.cost,
+             "winding": list(winding)}
     if "p_inversion" in guess.extra:
         extra["p_inversion"] = list(guess.extra["p_inversion"])
     if solver == "collocation":
-        col = prob.collocation(stages)
+        col = prob.collocation(stages, None if winding == paper_winding(n_links) else winding)
         max_intervals = max(1, (max_nodes - 1) // (stages + 1))
         k0 = min(int(n_intervals), max_intervals)
         res = col.solve(np.linspace(0.0, tf, k0 + 1), z_guess, tol=tol,
@@ -392,7 +411,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
                         solve_seconds=seconds)
         return prob.collocation_trajectory(tf, res, settings, extra)
     res = prob.solve_bvp(t, z_guess(t), tol=tol, max_nodes=max_nodes,
-                         exact_jacobian=exact_jacobian)
+                         exact_jacobian=exact_jacobian, winding=winding)
     seconds = time.perf_counter() - t0
     if res.status != 0:
         resid = float(np.max(res.rms_residuals)) if res.rms_residuals is not None else float("nan")

@@ -46,6 +46,7 @@ from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_t
                    effort_quadrature, jit_compiled)
 from ._collocation import GaussCollocation
 from .trajectory import Trajectory
+from .winding import check_winding, paper_winding, winding_of
 
 __all__ = ["InversionProblem", "solve_inversion", "cart_basis", "link_rise", "GUESS_KINDS",
            "SOLVERS"]
@@ -71,10 +72,11 @@ class _CollocationOutcome:
 GUESS_KINDS = ("monotone", "preswing")
 
 
-def link_rise(t, tf: float, n_links: int, kind: str = "monotone"):
+def link_rise(t, tf: float, n_links: int, kind: str = "monotone", winding=None):
     """Smooth, model-independent link angles from hanging to upright, and their derivatives.
 
-    Every link rises as th(t) = pi (1 - cos(w t)) / 2, w = pi / tf; then
+    Every link rises as th_i(t) = pi w_i (1 - cos(w t)) / 2, w = pi / tf, to its
+    upright in the winding (w_1..w_N) (default all 1); then
 
     * ``"monotone"``: nothing more;
     * ``"preswing"``: the outermost link adds + sin(2 w t) rad (swings out ahead, then lags),
@@ -90,6 +92,8 @@ def link_rise(t, tf: float, n_links: int, kind: str = "monotone"):
     n_links : int
         N.
     kind : {"monotone", "preswing", "counterswing"}
+    winding : sequence of odd int, optional
+        End angles th_i(tf) = pi w_i (:mod:`controllers.winding`).
 
     Returns
     -------
@@ -99,10 +103,13 @@ def link_rise(t, tf: float, n_links: int, kind: str = "monotone"):
     shifts = {"monotone": None, "preswing": (n_links - 1, 1.0), "counterswing": (0, -1.0)}
     if kind not in shifts:
         raise ValueError(f"kind must be one of {tuple(shifts)}, got {kind!r}")
+    ends = np.pi * np.asarray(paper_winding(n_links) if winding is None
+                              else check_winding(winding, n_links), float)[:, None]
     w = np.pi / tf
-    th = np.tile(0.5 * np.pi * (1.0 - np.cos(w * t)), (n_links, 1))
-    thd = np.tile(0.5 * np.pi * w * np.sin(w * t), (n_links, 1))
-    thdd = np.tile(0.5 * np.pi * w ** 2 * np.cos(w * t), (n_links, 1))
+    t = np.asarray(t, float)
+    th = 0.5 * ends * (1.0 - np.cos(w * t))[None, :]
+    thd = 0.5 * ends * w * np.sin(w * t)[None, :]
+    thdd = 0.5 * ends * w ** 2 * np.cos(w * t)[None, :]
     if shifts[kind] is not None:
         i, sign = shifts[kind]
         th[i] += sign * np.sin(2 * w * t)
@@ -178,7 +185,7 @@ class InversionProblem:
         self._force = BatchEvaluator(ca.Function("cart_force", [y, cart], [force]))
         eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
         start = np.zeros(2 * n)
-        end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
+        end = self.end_values()
         # One solver (and its cached sparsity patterns) serves every t_f: only the
         # right-hand side depends on it, bound per solve (GaussCollocation.bound).
         self._collocation = GaussCollocation(
@@ -187,12 +194,18 @@ class InversionProblem:
             stages=COLLOCATION_STAGES)
 
     # --- pieces of the BVP -------------------------------------------------------------
+    def end_values(self, winding=None) -> np.ndarray:
+        """[th(t_f), th'(t_f)] upright at rest, th_i = pi w_i (default winding all 1), (2N,)."""
+        w = paper_winding(self.n_links) if winding is None else check_winding(winding,
+                                                                               self.n_links)
+        return np.concatenate([np.pi * np.asarray(w, float), np.zeros(self.n_links)])
+
     def cart_motion(self, t, p, tf):
         """Cart position, velocity and acceleration, shape (3, m), for parameters p (2N,)."""
         p = np.asarray(p, float)
         return np.vstack([p @ cart_basis(t, tf, self.n_params, d) for d in range(3)])
 
-    def _functions(self, tf):
+    def _functions(self, tf, winding=None):
         n, k = self.n_links, self.n_params
 
         def fun(t, y, p):
@@ -208,7 +221,7 @@ class InversionProblem:
             return J_y, J_p
 
         start = np.zeros(2 * n)
-        end = np.concatenate([np.full(n, np.pi), np.zeros(n)])
+        end = self.end_values(winding)
 
         def bc(ya, yb, p):
             return np.concatenate([ya - start, yb - end])
@@ -224,7 +237,7 @@ class InversionProblem:
 
         return fun, fun_jac, bc, bc_jac
 
-    def generic_guess(self, tf, kind: str = "monotone", n_nodes: int = 41):
+    def generic_guess(self, tf, kind: str = "monotone", n_nodes: int = 41, winding=None):
         """A model-independent starting guess, with the cart at rest (p = 0).
 
         Parameters
@@ -235,6 +248,8 @@ class InversionProblem:
             The shape of :func:`link_rise`.
         n_nodes : int
             Uniform mesh size.
+        winding : sequence of odd int, optional
+            The links' end angles pi w_i (default all 1).
 
         Returns
         -------
@@ -243,13 +258,15 @@ class InversionProblem:
         if kind not in GUESS_KINDS:
             raise ValueError(f"kind must be one of {GUESS_KINDS}, got {kind!r}")
         t = np.linspace(0.0, tf, n_nodes)
-        th, thd, _ = link_rise(t, tf, self.n_links, kind)
+        th, thd, _ = link_rise(t, tf, self.n_links, kind, winding)
         return t, np.vstack([th, thd]), np.zeros(self.n_params)
 
-    def solve_collocation(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):
+    def solve_collocation(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000,
+                          winding=None):
         """Gauss-Legendre collocation from a sampled guess; a solve_bvp-like result object."""
         fun, fun_jac, _, _ = self._functions(tf)
-        col = self._collocation.bound(fun, fun_jac)
+        col = self._collocation.bound(fun, fun_jac, bc_c=np.concatenate(
+            [np.zeros(2 * self.n_links), self.end_values(winding)]))
         spline = CubicSpline(np.asarray(t_guess, float), np.asarray(y_guess, float), axis=1)
         max_intervals = max(1, (max_nodes - 1) // (COLLOCATION_STAGES + 1))
         k0 = min(COLLOCATION_INTERVALS, max_intervals)
@@ -257,14 +274,15 @@ class InversionProblem:
                         max_intervals=max_intervals)
         return _CollocationOutcome(res, COLLOCATION_STAGES)
 
-    def solve_bvp(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000):
+    def solve_bvp(self, tf, t_guess, y_guess, p_guess, *, tol=1e-8, max_nodes=5000,
+                  winding=None):
         """One solve_bvp run; returns scipy's result object (check ``.status``)."""
-        fun, fun_jac, bc, bc_jac = self._functions(tf)
+        fun, fun_jac, bc, bc_jac = self._functions(tf, winding)
         return solve_bvp(fun, bc, t_guess, y_guess, p=np.asarray(p_guess, float), tol=tol,
                          max_nodes=max_nodes, fun_jac=fun_jac, bc_jac=bc_jac, bc_tol=1e-10)
 
     # --- result ------------------------------------------------------------------------
-    def to_trajectory(self, tf, res, settings) -> Trajectory:
+    def to_trajectory(self, tf, res, settings, winding=None) -> Trajectory:
         """Full-state trajectory, cart force and effort of a converged BVP result."""
         n, p = self.n_links, res.p
 
@@ -284,7 +302,10 @@ class InversionProblem:
         cost = effort_quadrature(mesh, lambda tq: state_force(tq)[1])
         return Trajectory(t=t, x=x.T, u=u, x_dot=x_dot.T, params=self.params, tf=tf, cost=cost,
                           max_residual=float(np.max(res.rms_residuals)), method="inversion",
-                          settings=settings, extra={"p_inversion": [float(v) for v in p]})
+                          settings=settings,
+                          extra={"p_inversion": [float(v) for v in p],
+                                 "winding": [int(v) for v in np.rint(
+                                     self.end_values(winding)[:n] / np.pi)]})
 
 
 @lru_cache(maxsize=8)
@@ -308,7 +329,7 @@ CONTINUATION_ANCHORS = ((2.2, "monotone"), (2.8, "preswing"))
 def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: float = 1e-6,
                     max_nodes: int = 3000, select: str = "first",
                     guess: Trajectory | None = None, continuation_step: float = 0.1,
-                    solver: str = "collocation") -> Trajectory:
+                    solver: str = "collocation", winding=None) -> Trajectory:
     """Graichen's inversion-based swing-up for swing-up time ``tf``.
 
     Starts are tried in order: the generic guesses of
@@ -340,12 +361,16 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
         Gauss-Legendre collocation (:mod:`controllers._collocation`, 7 points
         per interval, the default) or scipy's ``solve_bvp`` with the exact
         Jacobians; both bound the same relative RMS residual by ``tol``.
+    winding : sequence of odd int, optional
+        The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`); default
+        (1, ..., 1), the paper's; with ``guess``, the guess's.
 
     Returns
     -------
     Trajectory
         ``method="inversion"``, no costate; ``extra["p_inversion"]`` holds
-        p_1..p_2N (m); ``settings["start"]`` says which start converged.
+        p_1..p_2N (m), ``extra["winding"]`` the end winding;
+        ``settings["start"]`` says which start converged.
 
     Raises
     ------
@@ -363,9 +388,13 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
     t0 = time.perf_counter()
     last = [None]
 
+    if winding is None:
+        winding = (winding_of(guess.x[-1], n) if guess is not None else paper_winding(n))
+    winding = check_winding(winding, n)
+
     def attempt(tf_, start):
         method = prob.solve_collocation if solver == "collocation" else prob.solve_bvp
-        res = method(tf_, *start, tol=tol, max_nodes=max_nodes)
+        res = method(tf_, *start, tol=tol, max_nodes=max_nodes, winding=winding)
         last[0] = res
         return res if res.status == 0 else None
 
@@ -381,7 +410,7 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
             found.append((res, f"guess from tf={guess.tf:g}"))
     else:
         for kind in GUESS_KINDS:
-            res = attempt(tf, prob.generic_guess(tf, kind))
+            res = attempt(tf, prob.generic_guess(tf, kind, winding=winding))
             if res is not None:
                 found.append((res, kind))
                 if select == "first":
@@ -389,7 +418,7 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
         if not found:
             anchors = sorted(CONTINUATION_ANCHORS, key=lambda a: abs(a[0] - tf))
             for anchor, kind in anchors:
-                current = attempt(anchor, prob.generic_guess(anchor, kind))
+                current = attempt(anchor, prob.generic_guess(anchor, kind, winding=winding))
                 tf_cur = anchor
                 steps = max(1, int(np.ceil(abs(tf - anchor) / continuation_step)))
                 for tf_next in np.linspace(anchor, tf, steps + 1)[1:]:
@@ -410,5 +439,6 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
     candidates = []
     for res, start in found:
         candidates.append(prob.to_trajectory(tf, res, dict(settings, start=start,
-                                                           mesh_nodes=int(res.x.size))))
+                                                           mesh_nodes=int(res.x.size)),
+                                             winding))
     return min(candidates, key=lambda tr: tr.cost)

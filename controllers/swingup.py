@@ -51,25 +51,34 @@ from ._bvp import SolverDidNotConverge, check_tf
 from .direct import solve_direct
 from .indirect import solve_indirect
 from .inversion import link_rise, solve_inversion
+from .library import shipped_library
 from .trajectory import Trajectory
+from .winding import (canonical, canonical_windings, check_winding, format_winding, mirrored,
+                      paper_winding, parse_winding)
 
-__all__ = ["solve", "sweep", "shape_guess", "delayed", "SHAPE_STARTS", "DEFAULT_STARTS",
-           "SWEEP_STARTS", "DELAY_FROM_TF"]
+__all__ = ["solve", "solve_windings", "sweep", "report", "shape_guess", "delayed",
+           "windings_to_solve", "SHAPE_STARTS", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
+           "KNOWN_STARTS", "DELAY_FROM_TF"]
 
 #: Shape guesses: the offset added to every link's monotone rise, per link.
 SHAPE_STARTS = ("monotone", "preswing", "counterswing")
+#: The starts that need no library: the paper's, the shape guesses, a delayed shorter solution.
+COLD_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
 #: Starts tried by :func:`solve` by default, in order.
-DEFAULT_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
+DEFAULT_STARTS = ("library",) + COLD_STARTS
 #: Starts of :func:`sweep`: its continuation from the previous optimum replaces "delayed".
-SWEEP_STARTS = ("inversion",) + SHAPE_STARTS
+SWEEP_STARTS = ("library", "inversion") + SHAPE_STARTS
+#: Every start :func:`solve` knows.
+KNOWN_STARTS = DEFAULT_STARTS + ("continuation",)
 #: The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
 DELAY_FROM_TF = 2.5
 
 
 def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
-                n_nodes: int = 81) -> Trajectory:
+                n_nodes: int = 81, winding=None) -> Trajectory:
     """A smooth, model-independent guess trajectory (cart at rest, u = 0), with the link
-    angles of :func:`controllers.inversion.link_rise` of the given ``kind``.
+    angles of :func:`controllers.inversion.link_rise` of the given ``kind``, ending
+    upright in ``winding`` (default (1, ..., 1)).
 
     Returns
     -------
@@ -79,7 +88,7 @@ def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
     if kind not in SHAPE_STARTS:
         raise ValueError(f"kind must be one of {SHAPE_STARTS}, got {kind!r}")
     t = np.linspace(0.0, tf, n_nodes)
-    th, thd, thdd = link_rise(t, tf, params.n_links, kind)
+    th, thd, thdd = link_rise(t, tf, params.n_links, kind, winding)
     zeros = np.zeros((1, t.size))
     x = np.vstack([zeros, th, zeros, thd])
     x_dot = np.vstack([zeros, thd, zeros, thdd])
@@ -115,109 +124,113 @@ class _NotApplicable(Exception):
     """A start that does not apply to this swing-up time."""
 
 
-def _guess_for(tf, params, start, seed, solve_kwargs):
-    """The guess trajectory of one start, and the inversion-based trajectory if it is one."""
+def _guess_for(tf, params, start, seed, winding, solve_kwargs):
+    """The guess trajectory of one cold start, and the inversion-based trajectory if it is one."""
     if start == "delayed":
         if tf <= DELAY_FROM_TF:
             raise _NotApplicable(f"only for tf > {DELAY_FROM_TF:g} s")
-        short = solve(DELAY_FROM_TF, params, starts=[s for s in DEFAULT_STARTS if s != "delayed"],
-                      **solve_kwargs)
+        short = _solve_winding(DELAY_FROM_TF, params, winding,
+                               [s for s in COLD_STARTS if s != "delayed"], None, **solve_kwargs)
         return delayed(short, tf), None
     if start == "inversion":
-        inversion = solve_inversion(tf, params)
+        inversion = solve_inversion(tf, params, winding=winding)
         return inversion, inversion
     if start in SHAPE_STARTS:
-        return shape_guess(tf, params, start), None
+        return shape_guess(tf, params, start, winding=winding), None
     if start == "continuation":
         if seed is None:
-            raise ValueError("the 'continuation' start needs a seed trajectory")
+            raise _NotApplicable(f"no seed trajectory with winding {format_winding(winding)}")
         return delayed(seed, tf) if tf >= seed.tf else seed, None
-    raise ValueError(f"unknown start {start!r}; known: {DEFAULT_STARTS + ('continuation',)}")
+    raise ValueError(f"unknown start {start!r}; known: {KNOWN_STARTS}")
 
 
-def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STARTS,
-          seed: Trajectory | None = None, coarse_intervals: int = 100,
-          refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
-          direct_seed: bool = True) -> Trajectory:
-    """The minimum-effort swing-up for time ``tf``: best indirect extremal over several starts.
+def _library_for(params, use_library):
+    if not use_library:
+        return None
+    lib = shipped_library() if use_library is True else use_library
+    return lib if lib is not None and lib.applies_to(params) else None
 
-    Every start's guess is first solved by the direct method on
-    ``coarse_intervals`` intervals (robust, cheap); the distinct direct optima
-    are then refined by the indirect solver in order of increasing effort,
-    and the first that converges is returned (so the result is the lowest-J
-    extremal found). A direct optimum whose indirect refinement fails is
-    re-solved on ``refine_intervals`` intervals and refined again.
 
-    With ``direct_seed=False`` the indirect solver first starts from every
-    guess itself, with least-squares costates
-    (:func:`controllers.indirect.fit_costate`); only the starts for which that
-    fails go through the direct method as above, and the lowest-J extremal of
-    all is returned. That suits guesses with a realistic control (the
-    inversion-based one; the shape guesses have u = 0, hence zero costates):
-    ``solve(tf, starts=("inversion",), direct_seed=False)`` is the fast path.
+def _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes):
+    """The "library" start: the stored extremals of ``winding`` nearest ``tf``, rescaled in
+    time and refined by the indirect solver; if none converges to at most the cheapest
+    stored extremal of a shorter time (feasible here after a wait), that one started
+    late and its nearest neighbour go through the direct method first.
 
-    Parameters
-    ----------
-    tf : float
-        Swing-up time (s).
-    params : PendulumParams, optional
-        The model (default: the paper's DIP).
-    starts : sequence of str
-        Which starts to run (see the module docstring); ``"continuation"`` is
-        added automatically when ``seed`` is given. The default runs all of
-        them (robust; for t_f > 2.5 s it includes a solve at 2.5 s for the
-        ``"delayed"`` start); ``("inversion",)`` is the fast path.
-    seed : Trajectory, optional
-        A solution for a nearby t_f to continue from.
-    coarse_intervals, refine_intervals : int
-        Intervals of the direct solves.
-    tol : float
-        Tolerance of the indirect solve (relative RMS residual of every interval).
-    max_nodes : int
-        Indirect mesh limit per attempt.
-    direct_seed : bool
-        Seed the indirect solver with direct solutions (default), or first try
-        it from the guesses themselves (see above).
-
-    Returns
-    -------
-    Trajectory
-        ``method="indirect"``; ``extra["start"]`` names the winning start,
-        ``extra["starts"]`` maps every start to its direct J (or failure),
-        ``extra["inversion"]`` holds the inversion-based trajectory's summary
-        when that start ran; ``settings["solve_seconds"]`` is the wall time of
-        the whole pipeline.
-
-    Raises
-    ------
-    SolverDidNotConverge
-        If no start converged.
+    Returns the best extremal found or None; ``outcomes`` gets the diagnostics.
     """
-    tf = check_tf(tf)
-    params = params if params is not None else PendulumParams()
-    starts = list(starts)
-    known = DEFAULT_STARTS + ("continuation",)
-    unknown = [s for s in starts if s not in known]
-    if unknown:
-        raise ValueError(f"unknown starts {unknown}; known: {known}")
+    bound, bound_index = lib.bound(tf, winding)
+    found, notes = [], []
+    for i in lib.neighbours(tf, winding):
+        try:
+            found.append(solve_indirect(lib.trajectory(i), tf=tf, tol=tol, max_nodes=max_nodes,
+                                        start="library", winding=winding))
+            notes.append(f"from t_f = {lib.tf[i]:g}: J = {found[-1].cost:.6g}")
+            if found[-1].cost <= bound * (1 + 1e-9):
+                break
+        except SolverDidNotConverge as exc:
+            notes.append(f"from t_f = {lib.tf[i]:g}: failed ({exc.solver_message})")
+    if not found or min(tr.cost for tr in found) > bound * (1 + 1e-9):
+        seeds = [] if bound_index is None else [delayed(lib.trajectory(bound_index), tf)]
+        seeds += [lib.trajectory(i) for i in lib.neighbours(tf, winding)[:1]]
+        for guess in seeds:
+            label = (f"t_f = {guess.extra['delayed_from']:g} started late" if "delayed_from"
+                     in guess.extra else f"t_f = {guess.tf:g} rescaled")
+            try:
+                direct = solve_direct(tf, lib.params, guess=guess, n_intervals=coarse_intervals,
+                                      start="library", winding=winding)
+                found.append(solve_indirect(direct, tol=tol, max_nodes=max_nodes,
+                                            start="library", winding=winding))
+                notes.append(f"direct from {label}: J = {found[-1].cost:.6g}")
+            except SolverDidNotConverge as exc:
+                notes.append(f"direct from {label}: failed ({exc.solver_message})")
+    outcomes["library"] = {"bound": bound if bound_index is not None else None,
+                           "attempts": notes}
+    if not found:
+        return None
+    best = min(found, key=lambda tr: tr.cost)
+    outcomes["library"]["J_indirect"] = best.cost
+    return best
+
+
+def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,
+                   refine_intervals=200, tol=1e-6, max_nodes=5000, direct_seed=True,
+                   library=True):
+    """The lowest-effort extremal found for one canonical winding (see :func:`solve`)."""
     solve_kwargs = dict(coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
-                        tol=tol, max_nodes=max_nodes)
-    if seed is not None and "continuation" not in starts:
-        starts.append("continuation")
-    if not starts:
-        raise ValueError("starts must name at least one start")
+                        tol=tol, max_nodes=max_nodes, direct_seed=direct_seed, library=library)
     t0 = time.perf_counter()
     outcomes, candidates, inversion, last_error = {}, [], None, None
     extremals = []  # indirect solutions started from the guesses (direct_seed=False)
+    best = None
+    lib = _library_for(params, library) if "library" in starts else None
+    if "library" in starts:
+        if lib is None:
+            outcomes["library"] = ("skipped: no library for this model" if library
+                                   else "skipped: library=False")
+        else:
+            best = _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes)
+            bound = outcomes["library"]["bound"]
+            if best is not None and (bound is None or best.cost <= bound * (1 + 1e-9)):
+                for start in starts:
+                    if start != "library":
+                        outcomes[start] = "not run: the library start converged"
+                return _finish(best, tf, params, winding, starts, outcomes, None, t0,
+                               solve_kwargs)
+            if best is not None:
+                extremals.append(best)
+                best = None
     for start in starts:
+        if start == "library":
+            continue
         from_guess = None
         try:
-            guess, inv = _guess_for(tf, params, start, seed, solve_kwargs)
+            guess, inv = _guess_for(tf, params, start, seed, winding, solve_kwargs)
             inversion = inv if inv is not None else inversion
             if not direct_seed:
                 try:
                     extremals.append(solve_indirect(guess, tol=tol, max_nodes=max_nodes,
-                                                    start=start))
+                                                    start=start, winding=winding))
                     outcomes[start] = {"indirect": "converged from the guess "
                                                    "(least-squares costates)"}
                     continue
@@ -225,13 +238,16 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
                     from_guess = f"failed ({exc.solver_message})"
                     last_error = exc
             direct = solve_direct(tf, params, guess=guess, n_intervals=coarse_intervals,
-                                  start=start)
+                                  start=start, winding=winding)
         except _NotApplicable as exc:
             outcomes[start] = f"skipped: {exc}"
             continue
         except SolverDidNotConverge as exc:
             outcomes[start] = f"failed: {exc.method} solver ({exc.solver_message})"
             last_error = exc
+            continue
+        except (np.linalg.LinAlgError, FloatingPointError) as exc:
+            outcomes[start] = f"failed: {type(exc).__name__} ({exc})"
             continue
         outcomes[start] = {"J_direct": direct.cost}
         if from_guess is not None:
@@ -249,15 +265,15 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
                 cand.extra["start"])
             outcomes[cand.extra["start"]]["same_optimum_as"] = [twin.extra["start"]]
     distinct.sort(key=lambda tr: tr.cost)
-    best = None
     for cand in distinct:
         start = cand.extra["start"]
         for attempt in ("coarse", "refined"):
             try:
                 if attempt == "refined":
                     cand = solve_direct(tf, params, guess=cand, n_intervals=refine_intervals,
-                                        start=start)
-                best = solve_indirect(cand, tol=tol, max_nodes=max_nodes, start=start)
+                                        start=start, winding=winding)
+                best = solve_indirect(cand, tol=tol, max_nodes=max_nodes, start=start,
+                                      winding=winding)
                 outcomes[start]["indirect"] = f"converged from the {attempt} direct solution"
                 break
             except SolverDidNotConverge as exc:
@@ -271,14 +287,17 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
         resid = last_error.max_residual if last_error is not None else float("nan")
         mesh = last_error.mesh_size if last_error is not None else 0
         raise SolverDidNotConverge("swing-up pipeline", tf, resid, mesh,
-                                   "no start converged: " + "; ".join(
-                                       f"{k}: {v}" for k, v in outcomes.items()))
+                                   "no start converged: " + "; ".join(f"{k}: {v}" for k, v in outcomes.items()))
+    return _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kwargs)
+
+
+def _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kwargs):
     best.settings["solve_seconds"] = time.perf_counter() - t0
-    best.settings["starts"] = starts
-    best.settings["coarse_intervals"] = coarse_intervals
-    best.settings["refine_intervals"] = refine_intervals
-    best.settings["direct_seed"] = direct_seed
+    best.settings["starts"] = list(starts)
+    for key in ("coarse_intervals", "refine_intervals", "direct_seed"):
+        best.settings[key] = solve_kwargs[key]
     best.extra["starts"] = outcomes
+    best.extra["winding"] = list(winding)
     if inversion is not None:
         best.extra["inversion"] = {"p_inversion": inversion.extra["p_inversion"],
                                    "cost": inversion.cost, "cart_range": inversion.cart_range,
@@ -288,15 +307,182 @@ def solve(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STA
     return best
 
 
-def sweep(tfs, params: PendulumParams | None = None, *, starts=SWEEP_STARTS,
+def windings_to_solve(winding, n_links: int) -> list:
+    """The windings :func:`solve` tries for its ``winding`` argument: every canonical one
+    with |w_i| = 1 for ``"best"``, else the one given (as a tuple)."""
+    if isinstance(winding, str):
+        if winding == "best":
+            return canonical_windings(n_links)
+        return [parse_winding(winding, n_links)]
+    return [check_winding(winding, n_links)]
+
+
+def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="best",
+                   starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
+                   refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
+                   direct_seed: bool = True, library=True):
+    """:func:`solve` that also returns the extremal of every winding tried.
+
+    ``seed`` may be one Trajectory (used for its own winding) or a dict
+    {winding tuple: Trajectory}.
+
+    Returns
+    -------
+    best : Trajectory
+        As :func:`solve`.
+    per_winding : dict
+        {winding tuple: Trajectory or SolverDidNotConverge}, the windings as requested.
+    """
+    tf = check_tf(tf)
+    params = params if params is not None else PendulumParams()
+    starts = list(starts)
+    unknown = [s for s in starts if s not in KNOWN_STARTS]
+    if unknown:
+        raise ValueError(f"unknown starts {unknown}; known: {KNOWN_STARTS}")
+    if seed is not None and "continuation" not in starts:
+        starts.append("continuation")
+    if not starts:
+        raise ValueError("starts must name at least one start")
+    n = params.n_links
+    requested = windings_to_solve(winding, n)
+    seeds = {}
+    if isinstance(seed, Trajectory):
+        seeds[tuple(seed.extra.get("winding", paper_winding(n)))] = seed
+    elif seed is not None:
+        seeds = {tuple(k): v for k, v in dict(seed).items()}
+    t0 = time.perf_counter()
+    per_winding, summary = {}, {}
+    for w in requested:
+        w_solve = canonical(w)
+        flip = w_solve != w
+        s = seeds.get(w_solve)
+        if s is None and seeds.get(tuple(-v for v in w_solve)) is not None:
+            s = mirrored(seeds[tuple(-v for v in w_solve)])
+        try:
+            tr = _solve_winding(tf, params, w_solve, starts, s,
+                                coarse_intervals=coarse_intervals,
+                                refine_intervals=refine_intervals, tol=tol, max_nodes=max_nodes,
+                                direct_seed=direct_seed, library=library)
+            tr = mirrored(tr) if flip else tr
+            summary[format_winding(w)] = {"J": tr.cost, "start": tr.extra["start"],
+                                          "max_residual": tr.max_residual,
+                                          "cart_range": tr.cart_range,
+                                          "max_force": tr.max_force,
+                                          "solve_seconds": tr.settings["solve_seconds"]}
+        except SolverDidNotConverge as exc:
+            tr = exc
+            summary[format_winding(w)] = {"error": exc.solver_message}
+        per_winding[w] = tr
+    solved = [tr for tr in per_winding.values() if isinstance(tr, Trajectory)]
+    if not solved:
+        raise SolverDidNotConverge(
+            "swing-up pipeline", tf, float("nan"), 0,
+            "no winding converged: " + "; ".join(f"winding {k}: {v['error']}"
+                                                 for k, v in summary.items()))
+    best = min(solved, key=lambda tr: tr.cost)
+    best.settings["solve_seconds"] = time.perf_counter() - t0
+    best.settings["winding"] = winding if isinstance(winding, str) else list(winding)
+    best.extra["windings"] = summary
+    return best, per_winding
+
+
+def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
+          starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
+          refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
+          direct_seed: bool = True, library=True) -> Trajectory:
+    """The minimum-effort swing-up for time ``tf``: best indirect extremal over windings and starts.
+
+    For every winding of the end state (``winding``, see :mod:`controllers.winding`):
+
+    * ``"library"`` (first): the shipped extremals of that winding nearest
+      ``tf`` (:mod:`controllers.library`, built offline by a multi-start search
+      and continuation for the shipped pendulum), rescaled in time and refined
+      by the indirect solver. When that converges to at most the effort of the
+      cheapest stored extremal of a shorter time (feasible at ``tf`` after
+      waiting while hanging, so J* can never exceed it) the other starts are
+      not needed and do not run. It does not apply to another model.
+    * otherwise the cold starts: every start's guess is first solved by the
+      direct method on ``coarse_intervals`` intervals (robust, cheap); the
+      distinct direct optima are then refined by the indirect solver in order
+      of increasing effort, and the first that converges is kept (so the
+      result is the lowest-J extremal found). A direct optimum whose indirect
+      refinement fails is re-solved on ``refine_intervals`` intervals and
+      refined again. A start that fails is recorded and the others go on.
+
+    With ``direct_seed=False`` the indirect solver first starts from every
+    cold guess itself, with least-squares costates
+    (:func:`controllers.indirect.fit_costate`); only the starts for which that
+    fails go through the direct method as above, and the lowest-J extremal of
+    all is kept. ``solve(tf, winding=(1, 1), starts=("inversion",),
+    direct_seed=False)`` is the paper's fast path.
+
+    The windings w and -w are mirror images with the same effort: only the
+    canonical one (w_1 > 0) is solved and mirrored if -w was asked for.
+
+    Parameters
+    ----------
+    tf : float
+        Swing-up time (s).
+    params : PendulumParams, optional
+        The model (default: the paper's DIP).
+    winding : "best", str or sequence of odd int
+        ``"best"`` (default): the cheapest over every winding with |w_i| = 1;
+        or one winding, e.g. ``(1, 1)`` (the paper's end state) or ``"1,-1"``.
+    starts : sequence of str
+        Which starts to run (see the module docstring); ``"continuation"`` is
+        added automatically when ``seed`` is given.
+    seed : Trajectory or dict, optional
+        A solution for a nearby t_f to continue from (used for its own
+        winding), or {winding: Trajectory}.
+    coarse_intervals, refine_intervals : int
+        Intervals of the direct solves.
+    tol : float
+        Tolerance of the indirect solve (relative RMS residual of every interval).
+    max_nodes : int
+        Indirect mesh limit per attempt.
+    direct_seed : bool
+        Seed the indirect solver with direct solutions (default), or first try
+        it from the guesses themselves (see above).
+    library : bool or ExtremalLibrary
+        Use the shipped library (default), none, or the one given.
+
+    Returns
+    -------
+    Trajectory
+        ``method="indirect"``; ``extra["winding"]`` the end state's winding,
+        ``extra["windings"]`` {"w_1,w_2": {"J", "start", "max_residual",
+        "cart_range", "max_force", "solve_seconds"} or {"error"}} for every
+        winding tried; ``extra["start"]`` names the winning start,
+        ``extra["starts"]`` maps that winding's starts to their outcome,
+        ``extra["inversion"]`` holds the inversion-based trajectory's summary
+        when that start ran; ``settings["solve_seconds"]`` is the wall time of
+        the whole call.
+
+    Raises
+    ------
+    SolverDidNotConverge
+        If no start converged for any winding (the message lists every
+        winding's and start's failure).
+    ValueError
+        For an unknown start or a malformed winding.
+    """
+    return solve_windings(tf, params, winding=winding, starts=starts, seed=seed,
+                          coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
+                          tol=tol, max_nodes=max_nodes, direct_seed=direct_seed,
+                          library=library)[0]
+
+
+def sweep(tfs, params: PendulumParams | None = None, *, winding="best", starts=SWEEP_STARTS,
           progress=None, **kwargs) -> list[Trajectory]:
-    """J*(t_f): :func:`solve` for each time, continuing from the previous optimum.
+    """J*(t_f): :func:`solve` for each time, continuing every winding from its previous optimum.
 
     Parameters
     ----------
     tfs : sequence of float
         Swing-up times (s), solved in the given order.
     params : PendulumParams, optional
+    winding : "best", str or sequence of odd int
+        As :func:`solve`; every winding's J is in ``extra["windings"]``.
     starts : sequence of str
         Passed to :func:`solve`.
     progress : callable, optional
@@ -312,11 +498,13 @@ def sweep(tfs, params: PendulumParams | None = None, *, starts=SWEEP_STARTS,
     tfs = [check_tf(tf) for tf in tfs]
     if not tfs:
         raise ValueError("tfs must contain at least one swing-up time")
-    out, seed = [], None
+    out, seeds = [], {}
     for tf in tfs:
         try:
-            best = solve(tf, params, starts=starts, seed=seed, **kwargs)
-            seed = best
+            best, per_winding = solve_windings(tf, params, winding=winding, starts=starts,
+                                               seed=seeds or None, **kwargs)
+            seeds.update({canonical(w): (mirrored(tr) if canonical(w) != w else tr)
+                          for w, tr in per_winding.items() if isinstance(tr, Trajectory)})
         except SolverDidNotConverge as exc:
             best = exc
         out.append(best)
@@ -325,15 +513,23 @@ def sweep(tfs, params: PendulumParams | None = None, *, starts=SWEEP_STARTS,
     return out
 
 
-def report(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_STARTS,
-           direct_intervals: int = 200, **kwargs):
+def report(tf: float, params: PendulumParams | None = None, *, winding="best",
+           starts=DEFAULT_STARTS, direct_intervals: int = 200, **kwargs):
     """Solve, cross-check and summarise one swing-up time (what ``dip-swingup solve`` prints).
+
+    The cross-check is the minimum test: the direct method on
+    ``direct_intervals`` intervals, seeded from the optimum, must not descend
+    below it by more than its discretisation error (``direct_descent``, the
+    relative drop, is about 1e-6 at 200 intervals on a minimum; a saddle or
+    maximum gives way by orders more).
 
     Parameters
     ----------
     tf : float
         Swing-up time (s).
     params : PendulumParams, optional
+    winding : "best", str or sequence of odd int
+        Passed to :func:`solve`.
     starts : sequence of str
         Passed to :func:`solve`.
     direct_intervals : int
@@ -344,23 +540,28 @@ def report(tf: float, params: PendulumParams | None = None, *, starts=DEFAULT_ST
     Returns
     -------
     summary : dict
-        JSON-serialisable: tf, p_inversion, J_inversion, J_optimal, J_direct,
-        cart ranges (m), peak forces (N), max_residual, solve_seconds, method,
-        start, starts.
+        JSON-serialisable: tf, winding, windings (per winding: J, start, ...),
+        p_inversion, J_inversion (both for the optimum's winding), J_optimal,
+        J_direct, direct_descent, cart ranges (m), peak forces (N),
+        max_residual, solve_seconds, method, start, starts, mesh_nodes.
     optimum, inversion, direct : Trajectory
     """
     params = params if params is not None else PendulumParams()
-    optimum = solve(tf, params, starts=starts, **kwargs)
-    inversion = solve_inversion(tf, params)
+    optimum = solve(tf, params, winding=winding, starts=starts, **kwargs)
+    w = tuple(optimum.extra["winding"])
+    inversion = solve_inversion(tf, params, winding=w)
     direct = solve_direct(tf, params, guess=optimum, n_intervals=direct_intervals,
-                          start="optimum")
+                          start="optimum", winding=w)
     summary = {
         "tf": optimum.tf,
+        "winding": list(w),
+        "windings": optimum.extra["windings"],
         "p_inversion": list(inversion.extra["p_inversion"]),
         "J_inversion": inversion.cost,
         "J_optimal": optimum.cost,
         "J_direct": direct.cost,
         "direct_intervals": direct_intervals,
+        "direct_descent": (optimum.cost - direct.cost) / optimum.cost,
         "cart_range_inversion": inversion.cart_range,
         "cart_range_optimal": optimum.cart_range,
         "max_force_inversion": inversion.max_force,

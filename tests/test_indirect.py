@@ -15,8 +15,9 @@ TF = 2.2
 
 @pytest.fixture(scope="module")
 def optimum():
-    # The fast path: the inversion-based guess straight into the indirect solver.
-    return solve(TF, starts=("inversion",), direct_seed=False)
+    # The paper's fast path: its end state (pi, pi), the inversion-based guess straight
+    # into the indirect solver.
+    return solve(TF, winding=(1, 1), starts=("inversion",), direct_seed=False)
 
 
 @pytest.fixture(scope="module")
@@ -44,15 +45,16 @@ def test_boundary_conditions(optimum):
 
 
 def test_optimal_effort_is_the_published_value(optimum):
-    # J*(2.2) for the end state (pi, pi): 74.1594878 N^2 s, the Richardson limit of the
-    # direct transcription (100..800 intervals) and the indirect value at residuals 1e-6
-    # and 1e-8 from two solvers (README, "The optimal swing-up").
+    # The extremal the paper's start reaches for its end state (pi, pi) at 2.2 s:
+    # 74.1594878 N^2 s, the Richardson limit of the direct transcription (100..800
+    # intervals) and the indirect value at residuals 1e-6 and 1e-8 from two solvers
+    # (README, "The optimal swing-up").
     assert optimum.cost == pytest.approx(74.1594878, abs=1e-6)
     assert f"{optimum.cost:.4f}" == "74.1595"
 
 
 def test_direct_seed_reaches_the_same_extremal(optimum):
-    seeded = solve(TF, starts=("inversion",), coarse_intervals=50)
+    seeded = solve(TF, winding=(1, 1), starts=("inversion",), coarse_intervals=50)
     assert seeded.settings["direct_seed"] is True
     assert "J_direct" in seeded.extra["starts"]["inversion"]
     assert seeded.cost == pytest.approx(optimum.cost, rel=1e-8)
@@ -147,8 +149,8 @@ def test_unknown_solver_rejected(optimum):
 def test_standalone_solve_is_not_worse_than_a_delayed_shorter_swing_up():
     # Waiting while hanging is free, so J*(3.0) <= J*(2.5): the "delayed" start
     # must give solve() that on its own.
-    short = solve(DELAY_FROM_TF)
-    long = solve(3.0)
+    short = solve(DELAY_FROM_TF, winding=(1, 1), library=False)
+    long = solve(3.0, winding=(1, 1), library=False)
     assert long.cost <= short.cost * (1 + 1e-9)
     assert long.extra["starts"]["delayed"]["J_direct"] > 0
     assert "skipped" in short.extra["starts"]["delayed"]

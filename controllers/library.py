@@ -1,0 +1,436 @@
+"""A shipped library of minimum-effort extremals over t_f, for the shipped pendulum.
+
+The indirect method converges only from close guesses, and the swing-up has
+many local minima (for the paper's end state at t_f = 2.2 s alone: 74.16,
+57.09, 113.1, ... N^2 s). Finding the cheapest is a global search that takes
+minutes; refining a stored extremal of a nearby t_f takes tens of
+milliseconds. So the search runs offline, here, and :func:`controllers.swingup.solve`
+starts from its results (the ``"library"`` start) whenever the model is the
+one the library was built for.
+
+The build, per canonical winding (:mod:`controllers.winding`) and every t_f of
+a grid:
+
+1. multi-start: the direct method (Hermite-Simpson, ``SEARCH_INTERVALS``
+   intervals) from every guess of :func:`search_guesses` (the pipeline's
+   inversion-based and shape guesses and a family of sine perturbations of
+   every link), the distinct optima refined (direct on ``REFINE_INTERVALS``
+   intervals, then the indirect TPBVP) and the cheapest extremal kept;
+2. continuation sweeps up, down and up the grid: the neighbour's extremal,
+   rescaled in time, refined by the indirect solver, and (upwards) the
+   neighbour started late (:func:`controllers.swingup.delayed`: waiting while
+   hanging is free) through the direct method, each kept where cheaper; after
+   the upward sweeps J*(t_f) cannot rise along the grid;
+3. the check that each is a minimum, not only a stationary point: a direct
+   solve on ``REFINE_INTERVALS`` intervals seeded from it must not descend
+   (``direct_costs``; a descent would be refined and taken).
+
+File format: a NumPy ``.npz`` with ``tf`` (E,), ``winding`` (E, N) int,
+``cost`` (E,), ``direct_cost`` (E,) (the check of step 3), ``max_residual``
+(E,), and the extremals sampled at ``SAMPLES`` equally spaced times each:
+``x`` and ``costate`` (E, SAMPLES, 2(N+1)), ``u`` (E, SAMPLES) as float32 (a
+starting guess needs no more), plus ``metadata``: JSON with the format name and
+version, the model (``PendulumParams.to_dict()``), the build settings and the
+command that rebuilt it.
+
+Rebuild (about 15 minutes on 2 cores)::
+
+    python -m controllers.library --out controllers/extremals/dip.npz --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import sys
+import time
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from dip_env.model import PendulumParams
+
+from ._bvp import SolverDidNotConverge
+from .trajectory import Trajectory
+from .winding import canonical_windings, check_winding, format_winding
+
+__all__ = ["ExtremalLibrary", "LibraryFileError", "shipped_library", "build_library",
+           "search_guesses", "SHIPPED_PATH", "DEFAULT_GRID", "SAMPLES"]
+
+FORMAT_NAME = "dip-swingup-extremal-library"
+FORMAT_VERSION = 1
+#: The library shipped with the package (for the default ``PendulumParams()``).
+SHIPPED_PATH = Path(__file__).resolve().parent / "extremals" / "dip.npz"
+#: Swing-up times (s) of the shipped library.
+DEFAULT_GRID = tuple(np.round(np.arange(1.5, 6.0 + 1e-9, 0.1), 10))
+#: Samples stored per extremal.
+SAMPLES = 121
+#: Direct intervals of the multi-start search and of the refinement and minimum check.
+SEARCH_INTERVALS, REFINE_INTERVALS = 80, 200
+#: Sine perturbations of the search: amplitudes (rad) and multiples of pi / t_f.
+SINE_AMPLITUDES, SINE_HARMONICS = (-2.0, -1.0, 0.0, 1.0, 2.0), (1, 2)
+#: Distinct direct optima of the search refined per t_f, cheapest first.
+REFINED_PER_TF = 3
+#: A direct solve from an extremal that ends this much lower (relative) counts as a descent.
+DESCENT_TOLERANCE = 1e-4
+
+
+class LibraryFileError(ValueError):
+    """A library file that cannot be read or does not hold a valid library."""
+
+
+class ExtremalLibrary:
+    """Stored extremals J*(t_f) per winding for one model.
+
+    Parameters
+    ----------
+    arrays : dict of ndarray
+        As in the file format (module docstring).
+    metadata : dict
+        Its ``params`` key is ``PendulumParams.to_dict()``.
+    """
+
+    def __init__(self, arrays: dict, metadata: dict):
+        self.metadata = dict(metadata)
+        self.params = PendulumParams.from_dict(self.metadata["params"])
+        self.tf = np.asarray(arrays["tf"], float)
+        self.winding = np.asarray(arrays["winding"], int).reshape(self.tf.size, -1)
+        self.cost = np.asarray(arrays["cost"], float)
+        self.direct_cost = np.asarray(arrays["direct_cost"], float)
+        self.max_residual = np.asarray(arrays["max_residual"], float)
+        self.x = np.asarray(arrays["x"])
+        self.costate = np.asarray(arrays["costate"])
+        self.u = np.asarray(arrays["u"])
+        n, e = self.params.n_state, self.tf.size
+        if (self.winding.shape != (e, self.params.n_links) or self.cost.shape != (e,)
+                or self.x.shape[::2] != (e, n) or self.costate.shape != self.x.shape
+                or self.u.shape != self.x.shape[:2]):
+            raise LibraryFileError("library arrays have inconsistent shapes")
+
+    # --- queries ----------------------------------------------------------------------
+    def applies_to(self, params: PendulumParams) -> bool:
+        """Whether the library was built for this model."""
+        return params == self.params
+
+    @property
+    def windings(self) -> list:
+        """The windings stored, as tuples, in first-appearance order."""
+        return list(dict.fromkeys(tuple(int(v) for v in w) for w in self.winding))
+
+    def indices(self, winding) -> np.ndarray:
+        """Entries of one winding, by increasing t_f."""
+        w = np.asarray(check_winding(winding, self.params.n_links))
+        idx = np.flatnonzero(np.all(self.winding == w[None, :], axis=1))
+        return idx[np.argsort(self.tf[idx])]
+
+    def neighbours(self, tf: float, winding) -> list:
+        """The entries of ``winding`` nearest ``tf`` from below and from above (0-2 indices,
+        nearest first)."""
+        idx = self.indices(winding)
+        below = idx[self.tf[idx] <= tf + 1e-12]
+        above = idx[self.tf[idx] >= tf - 1e-12]
+        out = []
+        if below.size:
+            out.append(int(below[-1]))
+        if above.size and int(above[0]) not in out:
+            out.append(int(above[0]))
+        return sorted(out, key=lambda i: abs(self.tf[i] - tf))
+
+    def bound(self, tf: float, winding=None):
+        """The cheapest stored extremal for a swing-up time <= ``tf`` (of one winding, or of
+        any): waiting while hanging first makes it feasible at ``tf`` for the same effort.
+
+        Returns
+        -------
+        (cost, index), or (inf, None) if the library has none that short.
+        """
+        idx = np.arange(self.tf.size) if winding is None else self.indices(winding)
+        idx = idx[self.tf[idx] <= tf + 1e-12]
+        if not idx.size:
+            return float("inf"), None
+        best = int(idx[np.argmin(self.cost[idx])])
+        return float(self.cost[best]), best
+
+    def trajectory(self, index: int) -> Trajectory:
+        """Entry ``index`` as a Trajectory (``method="indirect"``, from the stored samples)."""
+        from .indirect import _problem
+
+        tf = float(self.tf[index])
+        t = np.linspace(0.0, tf, self.x.shape[1])
+        x = self.x[index].astype(float)
+        lam = self.costate[index].astype(float)
+        zp = _problem(self.params).rhs(np.vstack([x.T, lam.T]))
+        n = self.params.n_state
+        w = [int(v) for v in self.winding[index]]
+        return Trajectory(t=t, x=x, u=self.u[index].astype(float), costate=lam,
+                          x_dot=zp[:n].T, costate_dot=zp[n:].T, params=self.params, tf=tf,
+                          cost=float(self.cost[index]),
+                          max_residual=float(self.max_residual[index]), method="indirect",
+                          settings={"library": True},
+                          extra={"winding": w, "start": "library", "library_tf": tf})
+
+    # --- files ------------------------------------------------------------------------
+    @classmethod
+    def load(cls, path) -> "ExtremalLibrary":
+        """Read a library file (see the module docstring).
+
+        Raises
+        ------
+        FileNotFoundError, LibraryFileError
+        """
+        path = os.fspath(path)
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"no extremal library at {path}")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+            meta = json.loads(str(arrays.pop("metadata")))
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise LibraryFileError(f"{path}: not a readable extremal library: {exc}") from exc
+        if meta.get("format") != FORMAT_NAME or meta.get("format_version") != FORMAT_VERSION:
+            raise LibraryFileError(f"{path}: not a {FORMAT_NAME} file of version "
+                                   f"{FORMAT_VERSION}")
+        try:
+            return cls(arrays, meta)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise LibraryFileError(f"{path}: invalid contents: {exc}") from exc
+
+    def save(self, path) -> str:
+        """Write the library to ``path`` (compressed NPZ); returns the path."""
+        path = os.fspath(path)
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, tf=self.tf, winding=self.winding, cost=self.cost,
+                                direct_cost=self.direct_cost, max_residual=self.max_residual,
+                                x=self.x.astype(np.float32),
+                                costate=self.costate.astype(np.float32),
+                                u=self.u.astype(np.float32),
+                                metadata=np.array(json.dumps(self.metadata)))
+        return path
+
+
+@lru_cache(maxsize=1)
+def shipped_library() -> ExtremalLibrary | None:
+    """The library shipped with the package, or None if the file is not installed."""
+    try:
+        return ExtremalLibrary.load(SHIPPED_PATH)
+    except FileNotFoundError:
+        return None
+
+
+# --- building ---------------------------------------------------------------------------
+def search_guesses(tf: float, params: PendulumParams, winding) -> list:
+    """The guesses of the multi-start search for one t_f and winding.
+
+    The pipeline's own (inversion-based when it converges, the shape guesses of
+    :func:`controllers.swingup.shape_guess`), then th_i(t) = pi w_i (1 - cos(w t)) / 2
+    + a_i sin(k w t), w = pi / t_f, cart at rest, u = 0, for every combination of
+    amplitudes a_i in ``SINE_AMPLITUDES`` on the first and the last link and k in
+    ``SINE_HARMONICS``.
+
+    Returns
+    -------
+    list of (label, Trajectory)
+    """
+    from .inversion import solve_inversion
+    from .swingup import SHAPE_STARTS, shape_guess
+
+    n = params.n_links
+    out = []
+    try:
+        out.append(("inversion", solve_inversion(tf, params, winding=winding)))
+    except SolverDidNotConverge:
+        pass
+    out += [(kind, shape_guess(tf, params, kind, winding=winding)) for kind in SHAPE_STARTS]
+    t = np.linspace(0.0, tf, 81)
+    w = np.pi / tf
+    ends = np.pi * np.asarray(winding, float)[:, None]
+    links = sorted({0, n - 1})
+    for amps in itertools.product(SINE_AMPLITUDES, repeat=len(links)):
+        for k in SINE_HARMONICS:
+            a = np.zeros((n, 1))
+            a[links, 0] = amps
+            th = 0.5 * ends * (1 - np.cos(w * t)) + a * np.sin(k * w * t)
+            thd = 0.5 * ends * w * np.sin(w * t) + a * k * w * np.cos(k * w * t)
+            thdd = 0.5 * ends * w ** 2 * np.cos(w * t) - a * (k * w) ** 2 * np.sin(k * w * t)
+            zeros = np.zeros((1, t.size))
+            x = np.vstack([zeros, th, zeros, thd])
+            xd = np.vstack([zeros, thd, zeros, thdd])
+            out.append((f"sine a={tuple(float(v) for v in amps)} k={k}",
+                        Trajectory(t=t, x=x.T, u=np.zeros(t.size), x_dot=xd.T, params=params,
+                                   tf=tf, cost=0.0, max_residual=float("nan"), method="guess")))
+    return out
+
+
+def _refine(guess, tf, winding, tol):
+    """Direct on REFINE_INTERVALS from ``guess`` (stretched to ``tf``), then the indirect
+    TPBVP; None if either fails."""
+    from .direct import solve_direct
+    from .indirect import solve_indirect
+
+    try:
+        direct = solve_direct(tf, guess.params, guess=guess, n_intervals=REFINE_INTERVALS,
+                              winding=winding)
+        return solve_indirect(direct, tol=tol, winding=winding)
+    except SolverDidNotConverge:
+        return None
+
+
+def _indirect(guess, tf, winding, tol):
+    from .indirect import solve_indirect
+
+    try:
+        return solve_indirect(guess, tf=tf, tol=tol, winding=winding)
+    except SolverDidNotConverge:
+        return None
+
+
+def _build_winding(args):
+    """All grid entries of one winding (run in a worker process)."""
+    from .direct import solve_direct
+    from .swingup import delayed
+
+    params_dict, winding, grid, tol, log = args
+    params = PendulumParams.from_dict(params_dict)
+    best = {}
+
+    def keep(tf, cand, how):
+        if cand is not None and (tf not in best or cand.cost < best[tf].cost * (1 - 1e-9)):
+            cand.extra["found_by"] = how
+            best[tf] = cand
+            return True
+        return False
+
+    def say(text):
+        if log:
+            print(f"[{format_winding(winding)}] {text}", file=sys.stderr, flush=True)
+
+    for tf in grid:
+        optima = []
+        for label, guess in search_guesses(tf, params, winding):
+            try:
+                d = solve_direct(tf, params, guess=guess, n_intervals=SEARCH_INTERVALS,
+                                 winding=winding, start=label)
+            except SolverDidNotConverge:
+                continue
+            if all(abs(d.cost - o.cost) > 1e-6 * o.cost for o in optima):
+                optima.append(d)
+        optima.sort(key=lambda d: d.cost)
+        for d in optima[:REFINED_PER_TF]:
+            keep(tf, _refine(d, tf, winding, tol), f"search ({d.extra['start']})")
+        say(f"tf={tf:.2f} search: {len(optima)} direct optima, best extremal "
+            f"{best[tf].cost if tf in best else float('nan'):.4f}")
+    for sweep in ("up", "down", "up"):
+        order = list(grid) if sweep == "up" else list(grid)[::-1]
+        for prev, tf in zip(order[:-1], order[1:]):
+            if prev not in best:
+                continue
+            keep(tf, _indirect(best[prev], tf, winding, tol), f"continuation from {prev:g}")
+            if sweep == "up":
+                keep(tf, _refine(delayed(best[prev], tf), tf, winding, tol),
+                     f"delayed from {prev:g}")
+        say(f"sweep {sweep}: " + ", ".join(f"{best[t].cost:.3f}" for t in grid if t in best))
+    rows = []
+    for tf in grid:
+        if tf not in best:
+            say(f"tf={tf:.2f}: no extremal")
+            continue
+        tr = best[tf]
+        check = solve_direct(tf, params, guess=tr, n_intervals=REFINE_INTERVALS, winding=winding)
+        if check.cost < tr.cost * (1 - DESCENT_TOLERANCE):
+            say(f"tf={tf:.2f}: direct descends from {tr.cost:.4f} to {check.cost:.4f}")
+            better = _indirect(check, tf, winding, tol)
+            if better is not None and better.cost < tr.cost:
+                tr = better
+                check = solve_direct(tf, params, guess=tr, n_intervals=REFINE_INTERVALS,
+                                     winding=winding)
+        s = np.linspace(0.0, tf, SAMPLES)
+        rows.append(dict(tf=tf, winding=list(winding), cost=tr.cost, direct_cost=check.cost,
+                         max_residual=tr.max_residual, x=tr.state(s), costate=tr.costate_at(s),
+                         u=tr.control(s), found_by=tr.extra.get("found_by", "")))
+    return rows
+
+
+def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windings=None, *,
+                  tol: float = 1e-6, jobs: int = 1, log: bool = True,
+                  command: str = "") -> ExtremalLibrary:
+    """Search, continue and check the extremals of every winding over ``grid`` (module docstring).
+
+    Parameters
+    ----------
+    params : PendulumParams, optional
+        The model (default the shipped pendulum).
+    grid : sequence of float
+        Increasing swing-up times (s).
+    windings : sequence of winding, optional
+        Default :func:`controllers.winding.canonical_windings` (every |w_i| = 1).
+    tol : float
+        Indirect tolerance.
+    jobs : int
+        Worker processes (one winding each).
+    log : bool
+        Progress on stderr.
+    command : str
+        Recorded in the metadata as the command that built it.
+    """
+    params = params if params is not None else PendulumParams()
+    grid = [float(t) for t in grid]
+    if not grid or any(b <= a for a, b in zip(grid[:-1], grid[1:])):
+        raise ValueError("grid must be a non-empty increasing sequence of times")
+    windings = (canonical_windings(params.n_links) if windings is None
+                else [check_winding(w, params.n_links) for w in windings])
+    t0 = time.perf_counter()
+    tasks = [(params.to_dict(), tuple(w), grid, tol, log) for w in windings]
+    if jobs > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("spawn").Pool(min(jobs, len(tasks))) as pool:
+            parts = pool.map(_build_winding, tasks)
+    else:
+        parts = [_build_winding(t) for t in tasks]
+    rows = [r for part in parts for r in part]
+    arrays = {k: np.array([r[k] for r in rows]) for k in
+              ("tf", "winding", "cost", "direct_cost", "max_residual", "x", "costate", "u")}
+    meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "params": params.to_dict(),
+            "grid": grid, "windings": [list(w) for w in windings], "tol": tol,
+            "samples": SAMPLES, "search_intervals": SEARCH_INTERVALS,
+            "refine_intervals": REFINE_INTERVALS, "sine_amplitudes": list(SINE_AMPLITUDES),
+            "sine_harmonics": list(SINE_HARMONICS), "refined_per_tf": REFINED_PER_TF,
+            "found_by": [r["found_by"] for r in rows], "command": command,
+            "build_seconds": time.perf_counter() - t0}
+    return ExtremalLibrary(arrays, meta)
+
+
+def main(argv=None) -> int:
+    """``python -m controllers.library``: rebuild the library file."""
+    parser = argparse.ArgumentParser(description="Build the extremal library (offline search).")
+    parser.add_argument("--out", default=str(SHIPPED_PATH), help="output .npz")
+    parser.add_argument("--tf-min", type=float, default=DEFAULT_GRID[0])
+    parser.add_argument("--tf-max", type=float, default=DEFAULT_GRID[-1])
+    parser.add_argument("--step", type=float, default=0.1)
+    parser.add_argument("--windings", help="semicolon-separated windings, e.g. '1,1;1,-1' "
+                                           "(default every canonical |w_i| = 1)")
+    parser.add_argument("--jobs", type=int, default=1)
+    args = parser.parse_args(argv)
+    n_steps = int(round((args.tf_max - args.tf_min) / args.step))
+    grid = np.round(args.tf_min + args.step * np.arange(n_steps + 1), 10)
+    windings = None
+    if args.windings:
+        windings = [tuple(int(v) for v in w.split(",")) for w in args.windings.split(";")]
+    command = "python -m controllers.library " + " ".join(argv if argv is not None
+                                                          else sys.argv[1:])
+    lib = build_library(grid=grid, windings=windings, jobs=args.jobs, command=command)
+    path = lib.save(args.out)
+    print(f"{path}: {lib.tf.size} extremals, {lib.metadata['build_seconds']:.0f} s")
+    for w in lib.windings:
+        idx = lib.indices(w)
+        print(f"  winding {format_winding(w)}: " + ", ".join(
+            f"J*({lib.tf[i]:g}) = {lib.cost[i]:.4f}" for i in idx))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import atexit
+import hashlib
 import os
 import shutil
+import subprocess
 import tempfile
 import time
 
@@ -12,53 +14,102 @@ import casadi as ca
 import numpy as np
 
 __all__ = ["SolverDidNotConverge", "effort_quadrature", "batch_jacobian", "check_tf",
-           "jit_compiled", "JIT_ENV", "JIT_BUILD_SECONDS", "BatchEvaluator"]
+           "jit_compiled", "jit_cache_directory", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS",
+           "JIT_SOURCE", "BatchEvaluator"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
 #: virtual machine instead of compiling them.
 JIT_ENV = "DIP_SWINGUP_JIT"
-#: Wall time (s) spent compiling each JIT function in this process, by name.
+#: The folder of compiled functions kept between processes (default
+#: ``$XDG_CACHE_HOME/dip-swingup`` or ``~/.cache/dip-swingup``).
+JIT_CACHE_ENV = "DIP_SWINGUP_CACHE"
+#: Wall time (s) spent compiling or loading each function in this process, by name.
 JIT_BUILD_SECONDS: dict = {}
-_JIT_DIR = []
+#: How each function was obtained in this process: "compiled" or "cached" (loaded).
+JIT_SOURCE: dict = {}
+_COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
+_TMP_DIR = []
 
 
-def _jit_directory() -> str:
-    if not _JIT_DIR:
+def _temporary_directory() -> str:
+    if not _TMP_DIR:
         path = tempfile.mkdtemp(prefix="dip_swingup_jit_")
         atexit.register(shutil.rmtree, path, True)
-        _JIT_DIR.append(path)
-    return _JIT_DIR[0]
+        _TMP_DIR.append(path)
+    return _TMP_DIR[0]
+
+
+def jit_cache_directory() -> str:
+    """Where compiled functions are kept between processes (see ``JIT_CACHE_ENV``)."""
+    if os.environ.get(JIT_CACHE_ENV):
+        return os.environ[JIT_CACHE_ENV]
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "dip-swingup")
+
+
+def _shared_library(fn: ca.Function) -> tuple:
+    """Path of ``fn`` compiled to a shared library, and whether it was already there.
+
+    The file name carries a hash of the generated C code, CasADi's version and the
+    compiler flags, so a changed model or CasADi compiles anew and a stale file is
+    never loaded. Written to a temporary name and renamed, so concurrent processes
+    never load a half-written file. If the cache folder cannot be written, the
+    library goes to a folder removed at exit.
+    """
+    gen = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
+    gen.add(fn)
+    code = gen.dump()
+    key = hashlib.sha256("\n".join([code, ca.__version__, *_COMPILER_FLAGS]).encode()).hexdigest()
+    name = f"{fn.name()}_{key[:20]}"
+    for folder in (jit_cache_directory(), None):
+        try:
+            folder = folder if folder is not None else _temporary_directory()
+            target = os.path.join(folder, name + ".so")
+            if os.path.exists(target):
+                return target, True
+            os.makedirs(folder, exist_ok=True)
+            fd, c_path = tempfile.mkstemp(suffix=".c", prefix=name + "_", dir=folder)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(code)
+            so_tmp = c_path[:-2] + ".so"
+            try:
+                subprocess.run(["gcc", *_COMPILER_FLAGS, c_path, "-o", so_tmp, "-lm"],
+                               check=True, capture_output=True)
+                os.replace(so_tmp, target)
+            finally:
+                for leftover in (c_path, so_tmp):
+                    if os.path.exists(leftover):
+                        os.remove(leftover)
+            return target, False
+        except OSError:
+            continue
+    raise OSError("no writable folder for the compiled functions")
 
 
 def jit_compiled(fn: ca.Function) -> ca.Function:
-    """``fn`` compiled to machine code by CasADi's JIT, or ``fn`` itself if that is not possible.
+    """``fn`` compiled to machine code, or ``fn`` itself if that is not possible.
 
     The solvers evaluate their right-hand sides and Jacobians on hundreds of
     points per call, 3-4 times faster compiled than in CasADi's SX virtual
-    machine. Compiling needs a C compiler (``gcc``) and takes a few tenths of
-    a second per function, once per process (the callers cache the result;
-    the time is recorded in ``JIT_BUILD_SECONDS``). Without a compiler, with
-    ``DIP_SWINGUP_JIT=0``, or if compilation fails for any reason, the
-    uncompiled function is returned: same results, slower.
+    machine. Compiling needs a C compiler (``gcc``) and takes a few tenths of a
+    second per function; the shared library is kept in
+    :func:`jit_cache_directory`, so later processes only load it (a few
+    milliseconds). The time is recorded in ``JIT_BUILD_SECONDS``, how it was
+    obtained in ``JIT_SOURCE``. Without a compiler, with ``DIP_SWINGUP_JIT=0``,
+    or if compilation fails for any reason, the uncompiled function is
+    returned: same results, slower.
     """
     if os.environ.get(JIT_ENV, "1") == "0" or shutil.which("gcc") is None:
         return fn
     t0 = time.perf_counter()
     try:
-        inputs = fn.sx_in()
-        compiled = ca.Function(fn.name() + "_jit", inputs, fn.call(inputs),
-                               fn.name_in(), fn.name_out(),
-                               {"jit": True, "compiler": "shell", "jit_name": fn.name() + "_jit",
-                                # The process's temporary directory is removed at exit
-                                # (CasADi's own clean-up would run after that and warn).
-                                "jit_cleanup": False,
-                                "jit_options": {"flags": ["-O2"], "compiler": "gcc",
-                                                "directory": _jit_directory(),
-                                                "cleanup": False}})
-        compiled(*[np.zeros(x.shape) for x in inputs])
+        path, cached = _shared_library(fn)
+        compiled = ca.external(fn.name(), path)
+        compiled(*[np.zeros(fn.sparsity_in(i).shape) for i in range(fn.n_in())])
     except Exception:  # noqa: BLE001 - any failure means: use the VM version
         return fn
     JIT_BUILD_SECONDS[fn.name()] = time.perf_counter() - t0
+    JIT_SOURCE[fn.name()] = "cached" if cached else "compiled"
     return compiled
 
 # 6-point Gauss-Legendre on [0, 1]: exact for polynomials of degree 11, so the

@@ -182,9 +182,30 @@ def test_jit_compiled_function_agrees_with_casadi(problem):
         pytest.skip("no C compiler")
     z = np.random.default_rng(0).normal(size=(2 * problem.n_state, 7))
     fast = bvp.jit_compiled(problem._rhs_jac_nz)
-    assert fast.name().endswith("_jit") and "tpbvp_jac_nz" in bvp.JIT_BUILD_SECONDS
+    assert fast is not problem._rhs_jac_nz and "tpbvp_jac_nz" in bvp.JIT_BUILD_SECONDS
     np.testing.assert_allclose(np.asarray(fast(z)), np.asarray(problem._rhs_jac_nz(z)),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_functions_are_kept_between_processes(tmp_path, monkeypatch, problem):
+    # The first build compiles into the cache folder, the next one (as a fresh process
+    # would) loads the same file instead of compiling again.
+    import shutil
+
+    import controllers._bvp as bvp
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv(bvp.JIT_CACHE_ENV, str(tmp_path))
+    bvp.jit_compiled(problem._rhs)
+    assert bvp.JIT_SOURCE["tpbvp_rhs"] == "compiled"
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert len(files) == 1 and files[0].startswith("tpbvp_rhs_") and files[0].endswith(".so")
+    again = bvp.jit_compiled(problem._rhs)
+    assert bvp.JIT_SOURCE["tpbvp_rhs"] == "cached"
+    z = np.random.default_rng(2).normal(size=(2 * problem.n_state, 5))
+    np.testing.assert_allclose(np.asarray(again(z)), np.asarray(problem._rhs(z)),
+                               rtol=1e-13, atol=1e-13)
 
 
 def test_batch_evaluator_matches_casadi(problem):

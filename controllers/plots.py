@@ -99,29 +99,62 @@ def plot_swingup(trajectories, directory, labels=None, n_points: int = 600) -> l
     return written
 
 
-def plot_effort_curve(tfs, costs, path, inversion_costs=None, winners=None) -> str:
-    """J*(t_f) (and optionally the inversion-based J) against the swing-up time; returns the path."""
+def plot_effort_curve(tfs, costs, path, inversion_costs=None, winners=None, per_winding=None,
+                      points=None) -> str:
+    """J*(t_f) against the swing-up time, optionally per winding and with marked points.
+
+    Parameters
+    ----------
+    tfs : sequence of float, shape (m,)
+        Swing-up times (s).
+    costs : sequence of float, shape (m,)
+        J* (N^2 s): the envelope over windings when ``per_winding`` is given; NaN
+        where none was found.
+    path : str or path
+        PNG file to write (folders created).
+    inversion_costs : sequence of float, shape (m,), optional
+        The inversion-based J, drawn dashed.
+    winners : sequence of str, shape (m,), optional
+        A label per point (e.g. the winning start or winding).
+    per_winding : dict, optional
+        {label: costs of shape (m,)}, one thin curve each.
+    points : sequence of (tf, J, label), optional
+        Single points to mark, e.g. the paper's value.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
     tfs = np.asarray(tfs, float)
     costs = np.asarray(costs, float)
     if tfs.shape != costs.shape:
         raise ValueError(f"tfs {tfs.shape} and costs {costs.shape} differ in shape")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig = Figure(figsize=(6.5, 4))
+    fig = Figure(figsize=(7, 4.4))
     ax = fig.subplots()
-    ax.plot(tfs, costs, "o-", label="optimal (indirect)")
+    for label, values in (per_winding or {}).items():
+        values = np.asarray(values, float)
+        if values.shape != tfs.shape:
+            raise ValueError(f"per_winding[{label!r}] has shape {values.shape}, not {tfs.shape}")
+        ax.plot(tfs, values, ".-", lw=1, label=f"winding {label}")
+    ax.plot(tfs, costs, "k-", lw=2.2, alpha=0.55,
+            label="J* (best winding)" if per_winding else "optimal (indirect)")
     if inversion_costs is not None:
-        ax.plot(tfs, np.asarray(inversion_costs, float), "s--", label="inversion-based")
+        ax.plot(tfs, np.asarray(inversion_costs, float), "s--", ms=3, label="inversion-based")
     if winners is not None:
         for tf, J, w in zip(tfs, costs, winners):
             if np.isfinite(J):
                 ax.annotate(w, (tf, J), textcoords="offset points", xytext=(0, 6), fontsize=6,
                             ha="center", rotation=60)
+    for tf, J, label in points or ():
+        ax.plot([tf], [J], "*", ms=11, label=label)
     ax.set_xlabel("swing-up time t_f (s)")
     ax.set_ylabel("J = ∫ 0.5 u² dt (N² s)")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     return str(path)

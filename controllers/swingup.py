@@ -541,30 +541,38 @@ def report(tf: float, params: PendulumParams | None = None, *, winding="best",
     -------
     summary : dict
         JSON-serialisable: tf, winding, windings (per winding: J, start, ...),
-        p_inversion, J_inversion (both for the optimum's winding), J_optimal,
+        p_inversion, J_inversion (both for the optimum's winding; None, with
+        inversion_error, where Graichen's BVP did not converge), J_optimal,
         J_direct, direct_descent, cart ranges (m), peak forces (N),
         max_residual, solve_seconds, method, start, starts, mesh_nodes.
     optimum, inversion, direct : Trajectory
+        ``inversion`` is None where it did not converge.
     """
     params = params if params is not None else PendulumParams()
     optimum = solve(tf, params, winding=winding, starts=starts, **kwargs)
     w = tuple(optimum.extra["winding"])
-    inversion = solve_inversion(tf, params, winding=w)
+    try:
+        inversion, inversion_error = solve_inversion(tf, params, winding=w), None
+    except SolverDidNotConverge as exc:
+        # Graichen's BVP need not have a solution for every winding and t_f; the
+        # optimum does not depend on it.
+        inversion, inversion_error = None, exc.solver_message
     direct = solve_direct(tf, params, guess=optimum, n_intervals=direct_intervals,
                           start="optimum", winding=w)
     summary = {
         "tf": optimum.tf,
         "winding": list(w),
         "windings": optimum.extra["windings"],
-        "p_inversion": list(inversion.extra["p_inversion"]),
-        "J_inversion": inversion.cost,
+        "p_inversion": None if inversion is None else list(inversion.extra["p_inversion"]),
+        "J_inversion": None if inversion is None else inversion.cost,
+        "inversion_error": inversion_error,
         "J_optimal": optimum.cost,
         "J_direct": direct.cost,
         "direct_intervals": direct_intervals,
         "direct_descent": (optimum.cost - direct.cost) / optimum.cost,
-        "cart_range_inversion": inversion.cart_range,
+        "cart_range_inversion": None if inversion is None else inversion.cart_range,
         "cart_range_optimal": optimum.cart_range,
-        "max_force_inversion": inversion.max_force,
+        "max_force_inversion": None if inversion is None else inversion.max_force,
         "max_force_optimal": optimum.max_force,
         "max_residual": optimum.max_residual,
         "solve_seconds": optimum.settings["solve_seconds"],

@@ -374,11 +374,14 @@ def _add_solve_parser(sub):
     p.add_argument("--out", metavar="NPZ", help="save the optimal trajectory (NPZ + JSON metadata)")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the paper's Figs. 3-9 as PNG files")
+    p.add_argument("--winding", default="best",
+                   help="end state th_i(t_f) = pi w_i: comma-separated odd integers, e.g. 1,1 "
+                        "(the paper's) or 1,-1; default 'best', the cheapest of every |w_i| = 1")
     # Resolved to controllers.swingup.DEFAULT_STARTS when run (importing it here would
     # load CasADi for every subcommand).
     p.add_argument("--starts", default=None,
                    help="comma-separated starts (default: all of swingup.DEFAULT_STARTS: "
-                        "inversion, monotone, preswing, counterswing, delayed)")
+                        "library, inversion, monotone, preswing, counterswing, delayed)")
     return p
 
 
@@ -389,27 +392,44 @@ def _run_solve(args) -> int:
     try:
         text = ",".join(DEFAULT_STARTS) if args.starts is None else args.starts
         starts = [s.strip() for s in text.split(",") if s.strip()]
-        summary, optimum, inversion, _ = report(args.tf, starts=starts)
+        summary, optimum, inversion, _ = report(args.tf, winding=args.winding, starts=starts)
     except (SolverDidNotConverge, ValueError, TypeError) as exc:
         print(f"dip-swingup solve: {exc}", file=sys.stderr)
         return 2
-    print(f"t_f = {summary['tf']:g} s, optimal extremal from the '{summary['start']}' start "
-          f"({summary['solve_seconds']:.2f} s, {summary['mesh_nodes']} nodes, "
-          f"residual {summary['max_residual']:.1e})")
-    print("  p_inversion = " + ", ".join(f"{v:.4f}" for v in summary["p_inversion"]))
-    print(f"  J: inversion {summary['J_inversion']:.2f}, optimal {summary['J_optimal']:.4f}, "
-          f"direct ({summary['direct_intervals']} intervals) {summary['J_direct']:.4f} N^2 s")
-    print(f"  cart range: inversion {summary['cart_range_inversion']:.3f} m, "
-          f"optimal {summary['cart_range_optimal']:.3f} m")
-    print(f"  peak force: inversion {summary['max_force_inversion']:.1f} N, "
-          f"optimal {summary['max_force_optimal']:.1f} N")
+    winding = ",".join(str(v) for v in summary["winding"])
+    print(f"t_f = {summary['tf']:g} s, winding {winding}, optimal extremal from the "
+          f"'{summary['start']}' start ({summary['solve_seconds']:.2f} s, "
+          f"{summary['mesh_nodes']} nodes, residual {summary['max_residual']:.1e})")
+    for key, result in summary["windings"].items():
+        print(f"  winding {key}: " + (f"J = {result['J']:.4f} N^2 s ({result['start']} start)"
+                                      if "J" in result else f"failed ({result['error']})"))
+    if inversion is None:
+        print(f"  inversion-based (winding {winding}): did not converge "
+              f"({summary['inversion_error']})")
+    else:
+        print(f"  p_inversion (winding {winding}) = "
+              + ", ".join(f"{v:.4f}" for v in summary["p_inversion"]))
+    j_inv = "n/a" if inversion is None else f"{summary['J_inversion']:.2f}"
+    print(f"  J: inversion {j_inv}, optimal {summary['J_optimal']:.4f}, "
+          f"direct ({summary['direct_intervals']} intervals, seeded from the optimum) "
+          f"{summary['J_direct']:.4f} N^2 s (relative descent {summary['direct_descent']:.1e})")
+    if inversion is not None:
+        print(f"  cart range: inversion {summary['cart_range_inversion']:.3f} m, "
+              f"optimal {summary['cart_range_optimal']:.3f} m")
+        print(f"  peak force: inversion {summary['max_force_inversion']:.1f} N, "
+              f"optimal {summary['max_force_optimal']:.1f} N")
+    else:
+        print(f"  cart range: optimal {summary['cart_range_optimal']:.3f} m")
+        print(f"  peak force: optimal {summary['max_force_optimal']:.1f} N")
     if args.out:
         print(f"trajectory: {optimum.save(args.out)}")
     if args.plots:
         from controllers.plots import plot_swingup
 
-        files = plot_swingup([inversion, optimum], args.plots,
-                             labels=["inversion-based", "optimal (indirect)"])
+        pair = [(inversion, "inversion-based"), (optimum, "optimal (indirect)")]
+        pair = [(tr, label) for tr, label in pair if tr is not None]
+        files = plot_swingup([tr for tr, _ in pair], args.plots,
+                             labels=[label for _, label in pair])
         print(f"plots: {len(files)} files in {args.plots}")
     if args.json:
         _write_json(args.json, summary)
@@ -417,10 +437,12 @@ def _run_solve(args) -> int:
 
 
 def _add_sweep_parser(sub):
-    p = sub.add_parser("sweep", help="effort-time curve J*(t_f) by continuation")
-    p.add_argument("--tf-min", type=float, default=1.8, help="shortest t_f in s (default 1.8)")
-    p.add_argument("--tf-max", type=float, default=3.5, help="longest t_f in s (default 3.5)")
-    p.add_argument("--num", type=int, default=18, help="number of times (default 18)")
+    p = sub.add_parser("sweep", help="effort-time curve J*(t_f) per winding and its envelope")
+    p.add_argument("--tf-min", type=float, default=1.5, help="shortest t_f in s (default 1.5)")
+    p.add_argument("--tf-max", type=float, default=6.0, help="longest t_f in s (default 6.0)")
+    p.add_argument("--num", type=int, default=46, help="number of times (default 46)")
+    p.add_argument("--winding", default="best",
+                   help="as for solve: 'best' (default: every |w_i| = 1, each drawn) or one")
     p.add_argument("--json", metavar="FILE", help="write the curve as JSON")
     p.add_argument("--plots", metavar="DIR", help="write effort_curve.png there")
     return p
@@ -448,27 +470,44 @@ def _run_sweep(args) -> int:
             print(f"  t_f = {tf:.3f} s: FAILED ({result})")
             return
         inv = result.extra.get("inversion", {})
-        rows.append({"tf": tf, "J_optimal": result.cost, "start": result.extra["start"],
+        winding = ",".join(str(v) for v in result.extra["winding"])
+        per = {k: v.get("J") for k, v in result.extra["windings"].items()}
+        rows.append({"tf": tf, "J_optimal": result.cost, "winding": result.extra["winding"],
+                     "J_windings": per, "start": result.extra["start"],
                      "J_inversion": inv.get("cost"), "cart_range": result.cart_range,
                      "max_force": result.max_force,
                      "solve_seconds": result.settings["solve_seconds"]})
-        print(f"  t_f = {tf:.3f} s: J* = {result.cost:.4f} N^2 s ({result.extra['start']}), "
-              f"cart range {result.cart_range:.3f} m, peak {result.max_force:.1f} N")
+        print(f"  t_f = {tf:.3f} s: J* = {result.cost:.4f} N^2 s (winding {winding}, "
+              f"{result.extra['start']}), cart range {result.cart_range:.3f} m, peak "
+              f"{result.max_force:.1f} N; " + ", ".join(
+                  f"{k}: {'failed' if v is None else f'{v:.4f}'}" for k, v in per.items()))
 
-    sweep(tfs, progress=progress)
+    try:
+        sweep(tfs, winding=args.winding, progress=progress)
+    except ValueError as exc:
+        print(f"dip-swingup sweep: {exc}", file=sys.stderr)
+        return 2
     failed = [r["tf"] for r in rows if r["J_optimal"] is None]
     if args.plots:
         from pathlib import Path
 
         from controllers.plots import plot_effort_curve
 
+        labels = list(dict.fromkeys(k for r in rows for k in r.get("J_windings", {})))
+        per_winding = {k: [np.nan if r.get("J_windings", {}).get(k) is None
+                           else r["J_windings"][k] for r in rows] for k in labels}
+        inversion = [np.nan if r.get("J_inversion") is None else r["J_inversion"] for r in rows]
+        points = [(2.2, 70.15, "paper, t_f = 2.2 s (70.15)")]
+        at_2_2 = [r for r in rows if abs(r["tf"] - 2.2) < 1e-9 and r["J_optimal"] is not None]
+        if at_2_2:
+            points.append((2.2, at_2_2[0]["J_optimal"],
+                           f"ours, t_f = 2.2 s ({at_2_2[0]['J_optimal']:.2f})"))
         path = plot_effort_curve(
             [r["tf"] for r in rows], [np.nan if r["J_optimal"] is None else r["J_optimal"]
                                       for r in rows],
             Path(args.plots) / "effort_curve.png",
-            inversion_costs=[np.nan if r.get("J_inversion") is None else r["J_inversion"]
-                             for r in rows],
-            winners=[r.get("start", "") for r in rows])
+            inversion_costs=inversion if np.any(np.isfinite(inversion)) else None,
+            per_winding=per_winding if len(per_winding) > 1 else None, points=points)
         print(f"plot: {path}")
     if args.json:
         _write_json(args.json, {"points": rows})

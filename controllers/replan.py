@@ -24,6 +24,7 @@ from dip_env.model import (PendulumParams, accelerations_from_terms, lumped_para
 from ._bvp import SolverDidNotConverge
 from ._hermite_simpson import HermiteSimpsonMesh
 from .trajectory import Trajectory
+from .winding import check_winding, end_state, winding_of
 
 __all__ = ["ReplanProblem", "replan", "replan_problem", "shifted_guess"]
 
@@ -73,7 +74,7 @@ class ReplanProblem:
                                  {"x": w, "p": ca.vertcat(T, x0, theta), "f": cost, "g": g}, opts)
 
     def solve(self, x0, horizon: float, params: PendulumParams, guess, *, cart_limit: float,
-              force_limit: float) -> Trajectory:
+              force_limit: float, winding=None) -> Trajectory:
         """Minimum-effort transfer from ``x0`` to the upright in ``horizon`` seconds.
 
         Parameters
@@ -90,6 +91,9 @@ class ReplanProblem:
             |x| bound on the cart over the plan (m).
         force_limit : float
             |u| bound (N).
+        winding : sequence of odd int, optional
+            The upright to end in, th_i(T) = pi w_i (:mod:`controllers.winding`);
+            default the one the guess ends in (that of the reference being re-planned).
 
         Returns
         -------
@@ -122,8 +126,9 @@ class ReplanProblem:
         lbw[cart], ubw[cart] = -cart_limit, cart_limit
         controls = mesh.control_rows()
         lbw[controls], ubw[controls] = -force_limit, force_limit
-        end = np.zeros(nx)
-        end[1:self.n_links + 1] = np.pi
+        winding = check_winding(winding_of(Xg[-1], self.n_links) if winding is None else winding,
+                                self.n_links)
+        end = end_state(self.n_links, winding)
         lbw[mesh.node_state_slice(K)] = ubw[mesh.node_state_slice(K)] = end
         theta = lumped_parameters(params)
         start = time.perf_counter()
@@ -143,7 +148,8 @@ class ReplanProblem:
                           max_residual=viol, method="replan",
                           settings={"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
                                     "ipopt_status": stats["return_status"], "solve_seconds": seconds,
-                                    "cart_limit": cart_limit})
+                                    "cart_limit": cart_limit},
+                          extra={"winding": list(winding)})
 
 
 @lru_cache(maxsize=8)
@@ -160,7 +166,8 @@ def shifted_guess(trajectory: Trajectory, t_start: float):
 
 
 def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: int | None = None,
-           cart_limit: float | None = None, force_limit: float | None = None) -> Trajectory:
+           cart_limit: float | None = None, force_limit: float | None = None,
+           winding=None) -> Trajectory:
     """Re-plan the swing-up's remainder (cached NLP per N, g and mesh).
 
     Parameters
@@ -179,6 +186,8 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
         Default 90% of ``params.track_half_length``.
     force_limit : float, optional
         Default ``params.force_limit``.
+    winding : sequence of odd int, optional
+        The upright to end in; default the guess's (see :meth:`ReplanProblem.solve`).
 
     Returns
     -------
@@ -187,7 +196,7 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
     cart = 0.9 * params.track_half_length if cart_limit is None else float(cart_limit)
     force = params.force_limit if force_limit is None else float(force_limit)
     return replan_problem(params, horizon, n_intervals).solve(
-        x0, horizon, params, guess, cart_limit=cart, force_limit=force)
+        x0, horizon, params, guess, cart_limit=cart, force_limit=force, winding=winding)
 
 
 def replan_problem(params: PendulumParams, horizon: float, n_intervals: int | None = None

@@ -86,7 +86,10 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams):
     if kind == "optimal":
         from controllers.swingup import solve
 
-        return solve(tf, params)
+        # The reference every README figure was measured on: the paper's end state (pi, pi)
+        # from the cold starts. The best winding and the library extremals are cheaper;
+        # which one tracking should use is for the robustness comparison to decide.
+        return solve(tf, params, winding=(1, 1), library=False)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
 
 

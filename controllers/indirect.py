@@ -54,6 +54,8 @@ __all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_cos
 SOLVERS = ("collocation", "scipy")
 #: Gauss points per interval of the default solver (order 14 at the nodes, stage order 7).
 COLLOCATION_STAGES = 7
+#: Length (s) of an interval of the default initial mesh (20 intervals at t_f = 2.2 s).
+INTERVAL_SECONDS = 0.11
 
 
 class IndirectProblem:
@@ -290,7 +292,7 @@ def fit_costate(guess: Trajectory, t, problem: IndirectProblem | None = None,
 def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
                    tol: float = 1e-6, max_nodes: int = 10000, n_nodes: int = 101,
                    exact_jacobian: bool = True, start: str | None = None,
-                   winding=None, solver: str = "collocation", n_intervals: int = 20,
+                   winding=None, solver: str = "collocation", n_intervals: int | None = None,
                    stages: int = COLLOCATION_STAGES) -> Trajectory:
     """Solve the Pontryagin TPBVP from a guess trajectory.
 
@@ -334,8 +336,10 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`); default
         the winding the guess ends in.
     solver : {"collocation", "scipy"}
-    n_intervals : int
-        Collocation solver: intervals of the initial uniform mesh.
+    n_intervals : int, optional
+        Collocation solver: intervals of the initial uniform mesh; default
+        one per ``INTERVAL_SECONDS`` of t_f, at least 20 (Newton on a mesh too
+        coarse for a long swing-up diverges before any refinement).
     stages : int
         Collocation solver: Gauss points per interval.
 
@@ -357,6 +361,8 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
     tf = guess.tf if tf is None else check_tf(tf)
     if n_nodes < 3:
         raise ValueError(f"n_nodes must be at least 3, got {n_nodes}")
+    if n_intervals is None:
+        n_intervals = max(20, int(round(tf / INTERVAL_SECONDS)))
     if int(n_intervals) != n_intervals or n_intervals < 1:
         raise ValueError(f"n_intervals must be a positive integer, got {n_intervals!r}")
     prob = _problem(guess.params)

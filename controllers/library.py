@@ -17,13 +17,16 @@ a grid:
    every link), the distinct optima refined (direct on ``REFINE_INTERVALS``
    intervals, then the indirect TPBVP) and the cheapest extremal kept;
 2. continuation sweeps up, down and up the grid: the neighbour's extremal,
-   rescaled in time, refined by the indirect solver, and (upwards) the
-   neighbour started late (:func:`controllers.swingup.delayed`: waiting while
-   hanging is free) through the direct method, each kept where cheaper; after
-   the upward sweeps J*(t_f) cannot rise along the grid;
+   rescaled in time, refined by the indirect solver and (more robust) by the
+   direct method then the indirect one, and (upwards) the neighbour started
+   late (:func:`controllers.swingup.delayed`: waiting while hanging is free)
+   through the direct method, each kept where cheaper; where these converge
+   J*(t_f) cannot rise along the grid;
 3. the check that each is a minimum, not only a stationary point: a direct
-   solve on ``REFINE_INTERVALS`` intervals seeded from it must not descend
-   (``direct_costs``; a descent would be refined and taken).
+   solve on :func:`refine_intervals` intervals seeded from it must not descend
+   (``direct_cost``; a descent is refined by the indirect solver and taken).
+
+``--improve FILE`` runs steps 2 and 3 only, from the extremals of FILE.
 
 File format: a NumPy ``.npz`` with ``tf`` (E,), ``winding`` (E, N) int,
 ``cost`` (E,), ``direct_cost`` (E,) (the check of step 3), ``max_residual``
@@ -33,7 +36,7 @@ starting guess needs no more), plus ``metadata``: JSON with the format name and
 version, the model (``PendulumParams.to_dict()``), the build settings and the
 command that rebuilt it.
 
-Rebuild (about 15 minutes on 2 cores)::
+Rebuild (the search takes about 40 minutes on 2 cores)::
 
     python -m controllers.library --out controllers/extremals/dip.npz --jobs 2
 """
@@ -265,14 +268,21 @@ def search_guesses(tf: float, params: PendulumParams, winding) -> list:
     return out
 
 
+def refine_intervals(tf: float) -> int:
+    """Direct intervals of the refinement and the minimum check: ``REFINE_INTERVALS``, or
+    80 per second of t_f if more (a long swing-up ends with a slow creep near the
+    upright that a coarser mesh leaves too rough for the indirect solver)."""
+    return max(REFINE_INTERVALS, int(round(80 * tf)))
+
+
 def _refine(guess, tf, winding, tol):
-    """Direct on REFINE_INTERVALS from ``guess`` (stretched to ``tf``), then the indirect
-    TPBVP; None if either fails."""
+    """The direct method from ``guess`` (rescaled to ``tf``), then the indirect TPBVP;
+    None if either fails."""
     from .direct import solve_direct
     from .indirect import solve_indirect
 
     try:
-        direct = solve_direct(tf, guess.params, guess=guess, n_intervals=REFINE_INTERVALS,
+        direct = solve_direct(tf, guess.params, guess=guess, n_intervals=refine_intervals(tf),
                               winding=winding)
         return solve_indirect(direct, tol=tol, winding=winding)
     except SolverDidNotConverge:
@@ -288,26 +298,16 @@ def _indirect(guess, tf, winding, tol):
         return None
 
 
-def _build_winding(args):
-    """All grid entries of one winding (run in a worker process)."""
+def _say(log, winding, text):
+    if log:
+        print(f"[{format_winding(winding)}] {text}", file=sys.stderr, flush=True)
+
+
+def _search(params, winding, grid, tol, log):
+    """Step 1: the multi-start search at every t_f; {tf: extremal}."""
     from .direct import solve_direct
-    from .swingup import delayed
 
-    params_dict, winding, grid, tol, log = args
-    params = PendulumParams.from_dict(params_dict)
     best = {}
-
-    def keep(tf, cand, how):
-        if cand is not None and (tf not in best or cand.cost < best[tf].cost * (1 - 1e-9)):
-            cand.extra["found_by"] = how
-            best[tf] = cand
-            return True
-        return False
-
-    def say(text):
-        if log:
-            print(f"[{format_winding(winding)}] {text}", file=sys.stderr, flush=True)
-
     for tf in grid:
         optima = []
         for label, guess in search_guesses(tf, params, winding):
@@ -320,33 +320,56 @@ def _build_winding(args):
                 optima.append(d)
         optima.sort(key=lambda d: d.cost)
         for d in optima[:REFINED_PER_TF]:
-            keep(tf, _refine(d, tf, winding, tol), f"search ({d.extra['start']})")
-        say(f"tf={tf:.2f} search: {len(optima)} direct optima, best extremal "
-            f"{best[tf].cost if tf in best else float('nan'):.4f}")
+            _keep(best, tf, _refine(d, tf, winding, tol), f"search ({d.extra['start']})")
+        _say(log, winding, f"tf={tf:.2f} search: {len(optima)} direct optima, best extremal "
+                           f"{best[tf].cost if tf in best else float('nan'):.4f}")
+    return best
+
+
+def _keep(best, tf, cand, how):
+    if cand is not None and (tf not in best or cand.cost < best[tf].cost * (1 - 1e-9)):
+        cand.extra["found_by"] = how
+        best[tf] = cand
+        return True
+    return False
+
+
+def _continue_and_check(params, winding, grid, tol, log, best):
+    """Steps 2 and 3 from the extremals ``best`` ({tf: Trajectory}); the library rows."""
+    from .direct import solve_direct
+    from .swingup import delayed
+
     for sweep in ("up", "down", "up"):
         order = list(grid) if sweep == "up" else list(grid)[::-1]
         for prev, tf in zip(order[:-1], order[1:]):
             if prev not in best:
                 continue
-            keep(tf, _indirect(best[prev], tf, winding, tol), f"continuation from {prev:g}")
+            _keep(best, tf, _indirect(best[prev], tf, winding, tol), f"continuation from {prev:g}")
+            # The direct method is robust where the indirect solver is not, most of all
+            # when squeezing a swing-up into a shorter time.
+            _keep(best, tf, _refine(best[prev], tf, winding, tol),
+                  f"continuation from {prev:g} (direct)")
             if sweep == "up":
-                keep(tf, _refine(delayed(best[prev], tf), tf, winding, tol),
-                     f"delayed from {prev:g}")
-        say(f"sweep {sweep}: " + ", ".join(f"{best[t].cost:.3f}" for t in grid if t in best))
+                _keep(best, tf, _refine(delayed(best[prev], tf), tf, winding, tol),
+                      f"delayed from {prev:g}")
+        _say(log, winding, f"sweep {sweep}: " + ", ".join(
+            f"{best[t].cost:.3f}" if t in best else "-" for t in grid))
     rows = []
     for tf in grid:
         if tf not in best:
-            say(f"tf={tf:.2f}: no extremal")
+            _say(log, winding, f"tf={tf:.2f}: no extremal")
             continue
         tr = best[tf]
-        check = solve_direct(tf, params, guess=tr, n_intervals=REFINE_INTERVALS, winding=winding)
+        K = refine_intervals(tf)
+        check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
         if check.cost < tr.cost * (1 - DESCENT_TOLERANCE):
-            say(f"tf={tf:.2f}: direct descends from {tr.cost:.4f} to {check.cost:.4f}")
+            _say(log, winding, f"tf={tf:.2f}: direct descends from {tr.cost:.4f} to "
+                               f"{check.cost:.4f}")
             better = _indirect(check, tf, winding, tol)
             if better is not None and better.cost < tr.cost:
+                better.extra["found_by"] = tr.extra.get("found_by", "") + ", direct descent"
                 tr = better
-                check = solve_direct(tf, params, guess=tr, n_intervals=REFINE_INTERVALS,
-                                     winding=winding)
+                check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
         s = np.linspace(0.0, tf, SAMPLES)
         rows.append(dict(tf=tf, winding=list(winding), cost=tr.cost, direct_cost=check.cost,
                          max_residual=tr.max_residual, x=tr.state(s), costate=tr.costate_at(s),
@@ -354,9 +377,23 @@ def _build_winding(args):
     return rows
 
 
+def _build_winding(args):
+    """All grid entries of one winding (run in a worker process): search, continuation,
+    check; or, given ``start`` entries ({tf: Trajectory}), continuation and check only."""
+    params_dict, winding, grid, tol, log, start = args
+    params = PendulumParams.from_dict(params_dict)
+    if start is None:
+        best = _search(params, winding, grid, tol, log)
+    else:
+        best = {}
+        for tf, tr in start.items():
+            _keep(best, tf, _indirect(tr, tf, winding, tol), "stored")
+    return _continue_and_check(params, winding, grid, tol, log, best)
+
+
 def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windings=None, *,
-                  tol: float = 1e-6, jobs: int = 1, log: bool = True,
-                  command: str = "") -> ExtremalLibrary:
+                  tol: float = 1e-6, jobs: int = 1, log: bool = True, command: str = "",
+                  start: ExtremalLibrary | None = None) -> ExtremalLibrary:
     """Search, continue and check the extremals of every winding over ``grid`` (module docstring).
 
     Parameters
@@ -375,15 +412,24 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
         Progress on stderr.
     command : str
         Recorded in the metadata as the command that built it.
+    start : ExtremalLibrary, optional
+        Skip the search: continue and check from this library's extremals (same
+        model), e.g. after a change of the refinement. Its build history is kept
+        in the metadata (``"previous"``).
     """
-    params = params if params is not None else PendulumParams()
+    params = params if params is not None else (start.params if start is not None
+                                                else PendulumParams())
+    if start is not None and not start.applies_to(params):
+        raise ValueError("the start library was built for another model")
     grid = [float(t) for t in grid]
     if not grid or any(b <= a for a, b in zip(grid[:-1], grid[1:])):
         raise ValueError("grid must be a non-empty increasing sequence of times")
     windings = (canonical_windings(params.n_links) if windings is None
                 else [check_winding(w, params.n_links) for w in windings])
     t0 = time.perf_counter()
-    tasks = [(params.to_dict(), tuple(w), grid, tol, log) for w in windings]
+    tasks = [(params.to_dict(), tuple(w), grid, tol, log, None if start is None else
+              {float(start.tf[i]): start.trajectory(i) for i in start.indices(w)})
+             for w in windings]
     if jobs > 1:
         import multiprocessing
 
@@ -401,6 +447,9 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
             "sine_harmonics": list(SINE_HARMONICS), "refined_per_tf": REFINED_PER_TF,
             "found_by": [r["found_by"] for r in rows], "command": command,
             "build_seconds": time.perf_counter() - t0}
+    if start is not None:
+        previous = {k: v for k, v in start.metadata.items() if k not in ("params", "found_by")}
+        meta["previous"] = previous
     return ExtremalLibrary(arrays, meta)
 
 
@@ -414,6 +463,8 @@ def main(argv=None) -> int:
     parser.add_argument("--windings", help="semicolon-separated windings, e.g. '1,1;1,-1' "
                                            "(default every canonical |w_i| = 1)")
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--improve", metavar="NPZ",
+                        help="skip the search: continue and check from this library's extremals")
     args = parser.parse_args(argv)
     n_steps = int(round((args.tf_max - args.tf_min) / args.step))
     grid = np.round(args.tf_min + args.step * np.arange(n_steps + 1), 10)
@@ -422,7 +473,9 @@ def main(argv=None) -> int:
         windings = [tuple(int(v) for v in w.split(",")) for w in args.windings.split(";")]
     command = "python -m controllers.library " + " ".join(argv if argv is not None
                                                           else sys.argv[1:])
-    lib = build_library(grid=grid, windings=windings, jobs=args.jobs, command=command)
+    start = ExtremalLibrary.load(args.improve) if args.improve else None
+    lib = build_library(grid=grid, windings=windings, jobs=args.jobs, command=command,
+                        start=start)
     path = lib.save(args.out)
     print(f"{path}: {lib.tf.size} extremals, {lib.metadata['build_seconds']:.0f} s")
     for w in lib.windings:

@@ -1,15 +1,27 @@
-"""The swing-up pipeline: inversion-based guess, direct start, indirect refinement, best extremal.
+"""The swing-up pipeline: windings, stored or cold starts, indirect refinement, best extremal.
 
-:func:`solve` runs several starts for one swing-up time and returns the
-indirect (Pontryagin) extremal of lowest effort; :func:`sweep` does so over a
-range of times, each time adding the previous time's optimum as a
-continuation start.
+:func:`solve` returns, for one swing-up time, the indirect (Pontryagin)
+extremal of lowest effort over the windings of the upright end state
+(:mod:`controllers.winding`; ``winding="best"`` by default, or one pinned)
+and over several starts; :func:`sweep` does so over a range of times, each
+winding continuing from its previous optimum.
 
-Why the direct method sits, by default, between a guess and the indirect solve:
-the TPBVP is violently unstable (the costate equations run the linearised
-dynamics backwards). A coarse Hermite-Simpson solution (100 intervals by
-default) started from any guess gives states and, through its defect
-multipliers, costates close enough for every indirect solver. scipy's
+The swing-up has many local minima, so which extremal a start reaches decides
+the answer. For the shipped pendulum the ``"library"`` start comes first:
+extremals stored for a grid of t_f (:mod:`controllers.library`, found offline
+by a multi-start search and continuation, each checked to be a minimum),
+rescaled to the asked t_f and refined by the indirect solver in tens of
+milliseconds. Its result is accepted when it costs no more than the cheapest
+stored extremal of any shorter time (waiting while hanging is free, so that
+one, started late, is feasible: the returned J* cannot rise with t_f); then
+the cold starts do not run. For another model, or when the library start
+fails, the cold starts run.
+
+Why the direct method sits, by default, between a cold guess and the indirect
+solve: the TPBVP is violently unstable (the costate equations run the
+linearised dynamics backwards). A coarse Hermite-Simpson solution (100
+intervals by default) started from any guess gives states and, through its
+defect multipliers, costates close enough for every indirect solver. scipy's
 ``solve_bvp`` needs it: from the inversion trajectory with least-squares
 costates (:func:`controllers.indirect.fit_costate`) it does not converge at
 t_f = 2.2 s. The package's Gauss-Legendre collocation solver (the default)
@@ -17,26 +29,28 @@ does converge from there, to the same extremal, so ``direct_seed=False``
 skips the direct step for the inversion start (the fast path below) and
 falls back to it if the indirect solve fails.
 
-Starts (each: guess -> direct with ``coarse_intervals``; the best distinct
-direct optima -> indirect):
+Starts (cold ones: guess -> direct with ``coarse_intervals``; the best
+distinct direct optima -> indirect):
 
+``"library"``
+    The stored extremals nearest t_f (see above); skipped for another model.
 ``"inversion"``
     Graichen's inversion-based trajectory (the paper's start).
 ``"monotone"``, ``"preswing"``, ``"counterswing"``
     Smooth shape guesses, see :func:`shape_guess`.
 ``"delayed"``
     For t_f > ``DELAY_FROM_TF`` (2.5 s): the optimum for 2.5 s (solved with the
-    other starts), started late by t_f - 2.5 s (:func:`delayed`). Waiting while
-    hanging is free, so J*(t_f) <= J*(2.5); without this start a standalone
-    solve for long times can end on a worse extremal than :func:`sweep` finds.
+    other cold starts), started late by t_f - 2.5 s (:func:`delayed`). Waiting
+    while hanging is free, so J*(t_f) <= J*(2.5).
 ``"continuation"``
     A given solution for a shorter time, started late (:func:`delayed`: free
     waiting while hanging), or for a longer time, squeezed; used by :func:`sweep`.
 
-``solve(tf)`` with the default starts is the robust call; the fast path (what
-``benchmarks/bench_solver.py`` times) is ``solve(tf, starts=("inversion",),
-direct_seed=False)``: the paper's start only, straight into the indirect
-solver, which at t_f = 2.2 s reaches the same extremal.
+``solve(tf)`` is the robust call; the paper's fast path (what
+``benchmarks/bench_solver.py`` times as (a)) is ``solve(tf, winding=(1, 1),
+starts=("inversion",), direct_seed=False)``: the paper's end state and start
+only, straight into the indirect solver (74.1595 N^2 s at t_f = 2.2 s, the
+extremal the paper reports; the library holds a cheaper one for that end state).
 """
 
 from __future__ import annotations
@@ -51,7 +65,7 @@ from ._bvp import SolverDidNotConverge, check_tf
 from .direct import solve_direct
 from .indirect import solve_indirect
 from .inversion import link_rise, solve_inversion
-from .library import shipped_library
+from .library import refine_intervals, shipped_library
 from .trajectory import Trajectory
 from .winding import (canonical, canonical_windings, check_winding, format_winding, mirrored,
                       paper_winding, parse_winding)
@@ -68,6 +82,9 @@ COLD_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
 DEFAULT_STARTS = ("library",) + COLD_STARTS
 #: Starts of :func:`sweep`: its continuation from the previous optimum replaces "delayed".
 SWEEP_STARTS = ("library", "inversion") + SHAPE_STARTS
+#: Relative slack of the bound check (the cheapest stored extremal of a shorter time): the
+#: same extremal re-solved to the tolerance differs from the stored J far below this.
+BOUND_SLACK = 1e-7
 #: Every start :func:`solve` knows.
 KNOWN_STARTS = DEFAULT_STARTS + ("continuation",)
 #: The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
@@ -166,24 +183,32 @@ def _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes):
             found.append(solve_indirect(lib.trajectory(i), tf=tf, tol=tol, max_nodes=max_nodes,
                                         start="library", winding=winding))
             notes.append(f"from t_f = {lib.tf[i]:g}: J = {found[-1].cost:.6g}")
-            if found[-1].cost <= bound * (1 + 1e-9):
+            if found[-1].cost <= bound * (1 + BOUND_SLACK):
                 break
         except SolverDidNotConverge as exc:
             notes.append(f"from t_f = {lib.tf[i]:g}: failed ({exc.solver_message})")
-    if not found or min(tr.cost for tr in found) > bound * (1 + 1e-9):
+    if not found or min(tr.cost for tr in found) > bound * (1 + BOUND_SLACK):
         seeds = [] if bound_index is None else [delayed(lib.trajectory(bound_index), tf)]
         seeds += [lib.trajectory(i) for i in lib.neighbours(tf, winding)[:1]]
         for guess in seeds:
             label = (f"t_f = {guess.extra['delayed_from']:g} started late" if "delayed_from"
                      in guess.extra else f"t_f = {guess.tf:g} rescaled")
-            try:
-                direct = solve_direct(tf, lib.params, guess=guess, n_intervals=coarse_intervals,
-                                      start="library", winding=winding)
-                found.append(solve_indirect(direct, tol=tol, max_nodes=max_nodes,
-                                            start="library", winding=winding))
-                notes.append(f"direct from {label}: J = {found[-1].cost:.6g}")
-            except SolverDidNotConverge as exc:
-                notes.append(f"direct from {label}: failed ({exc.solver_message})")
+            # A finer direct mesh when the indirect solver fails from the first: a long
+            # swing-up's slow creep near the upright needs it.
+            for n_intervals in (refine_intervals(tf), 2 * refine_intervals(tf)):
+                try:
+                    direct = solve_direct(tf, lib.params, guess=guess, n_intervals=n_intervals,
+                                          start="library", winding=winding)
+                    found.append(solve_indirect(direct, tol=tol, max_nodes=max_nodes,
+                                                start="library", winding=winding))
+                    notes.append(f"direct ({n_intervals} intervals) from {label}: "
+                                 f"J = {found[-1].cost:.6g}")
+                    break
+                except SolverDidNotConverge as exc:
+                    notes.append(f"direct ({n_intervals} intervals) from {label}: failed "
+                                 f"({exc.solver_message})")
+            if found and min(tr.cost for tr in found) <= bound * (1 + BOUND_SLACK):
+                break
     outcomes["library"] = {"bound": bound if bound_index is not None else None,
                            "attempts": notes}
     if not found:
@@ -211,7 +236,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,
         else:
             best = _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes)
             bound = outcomes["library"]["bound"]
-            if best is not None and (bound is None or best.cost <= bound * (1 + 1e-9)):
+            if best is not None and (bound is None or best.cost <= bound * (1 + BOUND_SLACK)):
                 for start in starts:
                     if start != "library":
                         outcomes[start] = "not run: the library start converged"

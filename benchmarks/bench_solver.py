@@ -1,12 +1,14 @@
 """Timing of the swing-up solvers at t_f = 2.2 s, all measured in this one run.
 
-(a) our pipeline, exactly what the documented fast path
-    ``solve(2.2, starts=("inversion",), direct_seed=False)`` does:
+(f) the default ``solve(2.2)``: the cheapest extremal over the windings, from
+    the shipped extremal library (what ``dip-swingup solve`` runs);
+(a) our pipeline for the paper's end state, exactly what the documented fast path
+    ``solve(2.2, winding=(1, 1), starts=("inversion",), direct_seed=False)`` does:
     inversion-based guess (Gauss collocation) -> least-squares costates
     (fit_costate) -> indirect Gauss-Legendre collocation with the exact CasADi
     Jacobian, to residual 1e-6;
 (e) the same pipeline with the 50-interval direct seed in between
-    (``solve(2.2, starts=("inversion",), coarse_intervals=50)``);
+    (``solve(2.2, winding=(1, 1), starts=("inversion",), coarse_intervals=50)``);
 (b) the bvp4c-like baseline: the same TPBVP from the 50-interval direct seed,
     solve_bvp with its default finite-difference Jacobian (indirect step only;
     from the inversion guess itself it does not converge);
@@ -21,17 +23,29 @@ variant is timed warm, interleaved repeat by repeat so that a change in the
 machine's load hits all of them alike. No results are cached between timed
 runs. Prints the median of ``--repeats`` runs, the load average, and ratios.
 
-    /work/venv/bin/python benchmarks/bench_solver.py [--repeats 7]
+With ``--fresh``, instead: the default ``solve(tf)`` in a fresh process for
+every t_f of ``--tf-min``..``--tf-max`` (step ``--tf-step``), printing its
+``solve_seconds`` (which includes building the problem: loading or compiling
+the CasADi functions, loading the library), the import time before it, and J
+per winding.
+
+    .venv/bin/python benchmarks/bench_solver.py [--repeats 7]
+    .venv/bin/python benchmarks/bench_solver.py --fresh [--tf-min 1.5 --tf-max 6 --tf-step 0.25]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
 import time
 
-from controllers._bvp import JIT_BUILD_SECONDS, SolverDidNotConverge
+import numpy as np
+
+from controllers._bvp import JIT_BUILD_SECONDS, JIT_SOURCE, SolverDidNotConverge
 from controllers.direct import solve_direct
 from controllers.indirect import solve_indirect
 from controllers.inversion import solve_inversion
@@ -56,26 +70,71 @@ def _interleaved(variants, repeats):
     return {name: statistics.median(ts) for name, ts in times.items()}, results
 
 
+_FRESH = """
+import json, sys, time
+t0 = time.perf_counter()
+from controllers.swingup import solve
+from controllers._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
+imported = time.perf_counter() - t0
+r = solve(float(sys.argv[1]))
+print(json.dumps({"import_seconds": imported, "solve_seconds": r.settings["solve_seconds"],
+                  "J": r.cost, "winding": r.extra["winding"], "windings": r.extra["windings"],
+                  "jit": {k: [JIT_SOURCE[k], v] for k, v in JIT_BUILD_SECONDS.items()}}))
+"""
+
+
+def fresh(tfs):
+    """The default solve in a fresh process per t_f; prints one line each and the worst."""
+    worst = 0.0
+    for tf in tfs:
+        out = subprocess.run([sys.executable, "-c", _FRESH, repr(float(tf))], check=True,
+                             capture_output=True, text=True)
+        row = json.loads(out.stdout.strip().splitlines()[-1])
+        worst = max(worst, row["solve_seconds"])
+        per = ", ".join(f"{k}: {v['J']:.4f}" if "J" in v else f"{k}: failed"
+                        for k, v in row["windings"].items())
+        jit = ", ".join(f"{k} {s} {t:.3f} s" for k, (s, t) in row["jit"].items())
+        print(f"t_f = {tf:5.2f} s: solve_seconds {row['solve_seconds']:.3f} (import "
+              f"{row['import_seconds']:.2f} s before it), J* = {row['J']:.4f} winding "
+              f"{row['winding']} [{per}] [{jit}]", flush=True)
+    load = os.getloadavg()
+    print(f"largest solve_seconds {worst:.3f} s (target <= 1 s: "
+          f"{'met' if worst <= 1.0 else 'NOT met'}); load average {load[0]:.2f} {load[1]:.2f} "
+          f"{load[2]:.2f} on {os.cpu_count()} CPUs")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--fresh", action="store_true",
+                        help="time the default solve in a fresh process per t_f instead")
+    parser.add_argument("--tf-min", type=float, default=1.5)
+    parser.add_argument("--tf-max", type=float, default=6.0)
+    parser.add_argument("--tf-step", type=float, default=0.25)
     args = parser.parse_args(argv)
+    if args.fresh:
+        n = int(round((args.tf_max - args.tf_min) / args.tf_step))
+        fresh(np.round(args.tf_min + args.tf_step * np.arange(n + 1), 10))
+        return
     params = PendulumParams()
     t0 = time.perf_counter()
-    solve(TF, params, starts=("inversion",), direct_seed=False)
+    solve(TF, params, winding=(1, 1), starts=("inversion",), direct_seed=False)
     print(f"first call of (a) in this process (builds the CasADi functions): "
-          f"{time.perf_counter() - t0:.3f} s, of which JIT compilation "
-          + ", ".join(f"{k} {v:.2f} s" for k, v in JIT_BUILD_SECONDS.items())
+          f"{time.perf_counter() - t0:.3f} s, of which loading or compiling them "
+          + ", ".join(f"{k} {JIT_SOURCE[k]} {v:.3f} s" for k, v in JIT_BUILD_SECONDS.items())
           + (" (none: no compiler or disabled)" if not JIT_BUILD_SECONDS else ""))
     # Warm-up: builds and caches every CasADi function and NLP used below.
     inversion = solve_inversion(TF, params)
     seed = solve_direct(TF, params, guess=inversion, n_intervals=50)
     solve_direct(TF, params, guess=inversion, n_intervals=200)
-    solve(TF, params, starts=("inversion",), coarse_intervals=50)
+    solve(TF, params, winding=(1, 1), starts=("inversion",), coarse_intervals=50)
+    solve(TF, params)
 
     variants = {
-        "a": lambda: solve(TF, params, starts=("inversion",), direct_seed=False),
-        "e": lambda: solve(TF, params, starts=("inversion",), coarse_intervals=50),
+        "f": lambda: solve(TF, params),
+        "a": lambda: solve(TF, params, winding=(1, 1), starts=("inversion",), direct_seed=False),
+        "e": lambda: solve(TF, params, winding=(1, 1), starts=("inversion",),
+                           coarse_intervals=50),
         "b": lambda: solve_indirect(seed, solver="scipy", exact_jacobian=False),
         "d": lambda: solve_indirect(seed, solver="scipy"),
         "c": lambda: solve_direct(TF, params, guess=inversion, n_intervals=200),
@@ -84,6 +143,11 @@ def main(argv=None):
     load = os.getloadavg()
     print(f"median of {args.repeats} interleaved repeats; load average "
           f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
+    best = res["f"]
+    print(f"(f) default solve, best over windings from the library: {med['f']:.3f} s  "
+          f"J = {best.cost:.7f}, winding {best.extra['winding']} ("
+          + ", ".join(f"{k}: {v['J']:.7f}" for k, v in best.extra["windings"].items() if "J" in v)
+          + ")")
     opt = res["a"]
     print(f"(a) pipeline (inversion + least-squares costates + indirect collocation): "
           f"{med['a']:.3f} s  J = {opt.cost:.7f}, residual {opt.max_residual:.1e}, "
@@ -102,12 +166,14 @@ def main(argv=None):
     print(f"(c) direct Hermite-Simpson, 200 intervals, IPOPT: {med['c']:.3f} s  "
           f"J = {res['c'].cost:.6f}")
     t_a, t_c = med["a"], med["c"]
-    print("ratios: (a)/(c) = {:.2f}, (e)/(c) = {:.2f}".format(t_a / t_c, med["e"] / t_c)
+    print("ratios: (a)/(c) = {:.2f}, (e)/(c) = {:.2f}, (f)/(c) = {:.2f}".format(
+        t_a / t_c, med["e"] / t_c, med["f"] / t_c)
           + ("" if isinstance(res["b"], SolverDidNotConverge)
              else ", (b)/(a) = {:.2f}".format(med["b"] / t_a))
           + ", (d)/(a) = {:.2f}".format(med["d"] / t_a))
     print(f"targets: (a) <= 1 s: {'met' if t_a <= 1.0 else 'NOT met'}; "
-          f"(a) <= (c)/3: {'met' if t_a <= t_c / 3 else 'NOT met'}")
+          f"(a) <= (c)/3: {'met' if t_a <= t_c / 3 else 'NOT met'}; "
+          f"(f) <= 1 s: {'met' if med['f'] <= 1.0 else 'NOT met'}")
 
 
 if __name__ == "__main__":

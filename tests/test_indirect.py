@@ -15,8 +15,9 @@ TF = 2.2
 
 @pytest.fixture(scope="module")
 def optimum():
-    # The fast path: the inversion-based guess straight into the indirect solver.
-    return solve(TF, starts=("inversion",), direct_seed=False)
+    # The paper's fast path: its end state (pi, pi), the inversion-based guess straight
+    # into the indirect solver.
+    return solve(TF, winding=(1, 1), starts=("inversion",), direct_seed=False)
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +44,17 @@ def test_boundary_conditions(optimum):
     assert "from the guess" in optimum.extra["starts"]["inversion"]["indirect"]
 
 
+def test_optimal_effort_is_the_published_value(optimum):
+    # The extremal the paper's start reaches for its end state (pi, pi) at 2.2 s:
+    # 74.1594878 N^2 s, the Richardson limit of the direct transcription (100..800
+    # intervals) and the indirect value at residuals 1e-6 and 1e-8 from two solvers
+    # (README, "The optimal swing-up").
+    assert optimum.cost == pytest.approx(74.1594878, abs=1e-6)
+    assert f"{optimum.cost:.4f}" == "74.1595"
+
+
 def test_direct_seed_reaches_the_same_extremal(optimum):
-    seeded = solve(TF, starts=("inversion",), coarse_intervals=50)
+    seeded = solve(TF, winding=(1, 1), starts=("inversion",), coarse_intervals=50)
     assert seeded.settings["direct_seed"] is True
     assert "J_direct" in seeded.extra["starts"]["inversion"]
     assert seeded.cost == pytest.approx(optimum.cost, rel=1e-8)
@@ -67,7 +77,7 @@ def test_hamiltonian_constant(optimum, problem):
 
 def test_cost_matches_direct_transcription(optimum, direct_fine):
     # Hermite-Simpson is fourth order: with 400 intervals the error of J is far
-    # below 1e-4 relative (the 200-interval value differs from it by < 1e-6).
+    # below 1e-4 relative (9e-8; the 200-interval value is 1.4e-6 below the optimum).
     assert direct_fine.cost == pytest.approx(optimum.cost, rel=1e-4)
     assert direct_fine.cart_range == pytest.approx(optimum.cart_range, rel=1e-3)
 
@@ -139,8 +149,8 @@ def test_unknown_solver_rejected(optimum):
 def test_standalone_solve_is_not_worse_than_a_delayed_shorter_swing_up():
     # Waiting while hanging is free, so J*(3.0) <= J*(2.5): the "delayed" start
     # must give solve() that on its own.
-    short = solve(DELAY_FROM_TF)
-    long = solve(3.0)
+    short = solve(DELAY_FROM_TF, winding=(1, 1), library=False)
+    long = solve(3.0, winding=(1, 1), library=False)
     assert long.cost <= short.cost * (1 + 1e-9)
     assert long.extra["starts"]["delayed"]["J_direct"] > 0
     assert "skipped" in short.extra["starts"]["delayed"]
@@ -172,9 +182,30 @@ def test_jit_compiled_function_agrees_with_casadi(problem):
         pytest.skip("no C compiler")
     z = np.random.default_rng(0).normal(size=(2 * problem.n_state, 7))
     fast = bvp.jit_compiled(problem._rhs_jac_nz)
-    assert fast.name().endswith("_jit") and "tpbvp_jac_nz" in bvp.JIT_BUILD_SECONDS
+    assert fast is not problem._rhs_jac_nz and "tpbvp_jac_nz" in bvp.JIT_BUILD_SECONDS
     np.testing.assert_allclose(np.asarray(fast(z)), np.asarray(problem._rhs_jac_nz(z)),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_functions_are_kept_between_processes(tmp_path, monkeypatch, problem):
+    # The first build compiles into the cache folder, the next one (as a fresh process
+    # would) loads the same file instead of compiling again.
+    import shutil
+
+    import controllers._bvp as bvp
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv(bvp.JIT_CACHE_ENV, str(tmp_path))
+    bvp.jit_compiled(problem._rhs)
+    assert bvp.JIT_SOURCE["tpbvp_rhs"] == "compiled"
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert len(files) == 1 and files[0].startswith("tpbvp_rhs_") and files[0].endswith(".so")
+    again = bvp.jit_compiled(problem._rhs)
+    assert bvp.JIT_SOURCE["tpbvp_rhs"] == "cached"
+    z = np.random.default_rng(2).normal(size=(2 * problem.n_state, 5))
+    np.testing.assert_allclose(np.asarray(again(z)), np.asarray(problem._rhs(z)),
+                               rtol=1e-13, atol=1e-13)
 
 
 def test_batch_evaluator_matches_casadi(problem):

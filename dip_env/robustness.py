@@ -17,6 +17,10 @@ name, description      labels
 pendulum               the pendulum: a shipped name (``dip``, the default, or ``tip``),
                        a YAML/JSON parameter file, or a mapping of its fields
 tf                     swing-up time of the reference (s)
+winding                the reference's upright end state: "paper" (every link at
+                       pi, the paper's boundary condition), "best" (the cheapest
+                       swing-up over the windings) or one pinned, [w_1, ..., w_N]
+                       with odd w_i (th_i(t_f) = pi w_i)
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)
 control_period         controller sample period (s)
@@ -90,6 +94,7 @@ SCENARIO_DEFAULTS = {
     "description": "",
     "pendulum": DEFAULT_PENDULUM,
     "rate_measurement": "sensor",
+    "winding": "paper",
     "tf": 2.2,
     "hold_seconds": 3.0,
     "success_window": 2.0,
@@ -212,9 +217,20 @@ def validate_scenario(data: dict) -> dict:
         sc["pendulum"] = pendulum_record(sc["pendulum"])
     except PendulumFileError as exc:
         raise ValueError(f"scenario key 'pendulum': {exc}") from exc
+    sc["winding"] = _checked_winding(sc["winding"], scenario_params(sc).n_links)
     # Names checked there (a range's ends share the checks of one value).
     scenario_params(sc).scaled(**{k: _upper(v) for k, v in sc["param_scales"].items()})
     return sc
+
+
+def _checked_winding(winding, n_links: int):
+    if winding in ("paper", "best"):
+        return winding
+    if (isinstance(winding, (list, tuple)) and len(winding) == n_links
+            and all(isinstance(w, int) and not isinstance(w, bool) and w % 2 for w in winding)):
+        return [int(w) for w in winding]
+    raise ValueError(f"scenario key 'winding' must be \"paper\", \"best\" or {n_links} odd integers "
+                     f"(th_i(t_f) = pi w_i), got {winding!r}")
 
 
 def has_ranges(scenario: dict) -> bool:
@@ -802,6 +818,10 @@ def merge_results(earlier: dict, later: dict) -> dict:
     pendulums = [d.get("pendulum", DEFAULT_PENDULUM) for d in (earlier, later)]
     if pendulums[0] != pendulums[1]:
         raise ValueError(f"pendulums differ ({pendulums[0]} vs {pendulums[1]})")
+    # Files written before windings could be chosen tracked the paper's (pi, pi).
+    windings = [d.get("winding", "paper") for d in (earlier, later)]
+    if windings[0] != windings[1]:
+        raise ValueError(f"reference windings differ ({windings[0]} vs {windings[1]})")
     if earlier.get("seed") != later.get("seed"):
         raise ValueError(f"seeds differ ({earlier.get('seed')} vs {later.get('seed')})")
     if kind(later) == "scenario":

@@ -69,38 +69,53 @@ CONTROLLERS = (
 CONTROLLER_NAMES = tuple(info.name for info in CONTROLLERS)
 
 
-def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None):
+def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None,
+                         winding="paper"):
     """The swing-up reference of one kind ("optimal" or "inversion") for a swing-up time (s).
 
-    Solved once per process for each kind, t_f and pendulum (default: the paper's DIP).
+    Parameters
+    ----------
+    kind : {"optimal", "inversion"}
+    tf : float
+        Swing-up time (s).
+    params : PendulumParams, optional
+        The pendulum (default: the paper's DIP).
+    winding : "paper", "best" or sequence of odd int
+        The end state's winding (:mod:`controllers.winding`): ``"paper"``, every
+        link at pi (the paper's boundary condition); ``"best"``, the cheapest; or
+        one pinned, e.g. ``(1, -1)``. The inversion-based reference (the paper's
+        baseline) ends at the paper's winding unless one is pinned.
+
+    Solved once per process for each kind, t_f, pendulum and winding.
     """
-    return _solved_reference(kind, float(tf), params if params is not None else PendulumParams())
+    params = params if params is not None else PendulumParams()
+    if winding == "paper":
+        winding = (1,) * params.n_links
+    winding = winding if isinstance(winding, str) else tuple(winding)
+    return _solved_reference(kind, float(tf), params, winding)
 
 
 @lru_cache(maxsize=16)
-def _solved_reference(kind: str, tf: float, params: PendulumParams):
+def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
     if kind == "inversion":
         from controllers.inversion import solve_inversion
 
-        return solve_inversion(tf, params)
+        return solve_inversion(tf, params, winding=None if winding == "best" else winding)
     if kind == "optimal":
         from controllers.swingup import solve
 
-        # The reference every README figure was measured on: the paper's end state (pi, pi)
-        # from the cold starts. The best winding and the library extremals are cheaper;
-        # which one tracking should use is for the robustness comparison to decide.
-        return solve(tf, params, winding=(1, 1), library=False)
+        return solve(tf, params, winding=winding)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
 
 
 @lru_cache(maxsize=16)
-def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams,
+def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, winding,
                   initial_weights: bool = False):
     from controllers.tvlqr import INITIAL_EXCURSIONS, bryson_weights, design_tvlqr
 
     Q, R = (bryson_weights(**INITIAL_EXCURSIONS, n_links=params.n_links) if initial_weights
             else (None, None))
-    return design_tvlqr(reference_trajectory(kind, tf, params), dt=dt, Q=Q, R=R)
+    return design_tvlqr(reference_trajectory(kind, tf, params, winding), dt=dt, Q=Q, R=R)
 
 
 def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | None:
@@ -118,7 +133,13 @@ def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | Non
     if name == "rl":
         return None
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
-    return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario))
+    return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario),
+                                _winding(scenario))
+
+
+def _winding(scenario: dict):
+    winding = scenario["winding"]
+    return winding if isinstance(winding, str) else tuple(winding)
 
 
 def make_controller(name: str, scenario: dict) -> Controller:
@@ -163,8 +184,9 @@ def make_controller(name: str, scenario: dict) -> Controller:
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     tf = float(scenario["tf"])
-    trajectory = reference_trajectory(kind, tf, params)
-    design = _tvlqr_design(kind, tf, float(dt), params, name == "tvlqr-initial")
+    trajectory = reference_trajectory(kind, tf, params, _winding(scenario))
+    design = _tvlqr_design(kind, tf, float(dt), params, _winding(scenario),
+                           name == "tvlqr-initial")
     if name == "feedforward":
         return TVLQRController(trajectory, design=design, feedback=False)
     if name == "tvlqr-adaptive":

@@ -18,6 +18,27 @@ __all__ = ["main"]
 
 
 # --- info -----------------------------------------------------------------------------
+_REFERENCE_WINDING_HELP = ("the reference's upright end state: paper (every link at pi), best "
+                           "(the cheapest) or a pinned winding such as 1,-1 (default: the "
+                           "scenario's; paper unless it says)")
+
+
+def _with_options(scenario: dict, args) -> dict:
+    """The scenario with the pendulum and the reference winding the command line asks for."""
+    from dip_env.robustness import validate_scenario, with_pendulum
+
+    scenario = with_pendulum(scenario, args.pendulum)
+    if args.winding is None:
+        return scenario
+    text = args.winding.strip()
+    try:
+        winding = text if text in ("paper", "best") else [int(w) for w in text.split(",")]
+    except ValueError as exc:
+        raise ValueError(f"--winding must be 'paper', 'best' or comma-separated odd integers, "
+                         f"got {args.winding!r}") from exc
+    return validate_scenario({**scenario, "winding": winding})
+
+
 _PENDULUM_HELP = ("the pendulum: a shipped name (dip, the default; tip) or a YAML/JSON "
                   "parameter file")
 
@@ -103,6 +124,7 @@ def _add_track_parser(sub):
                    help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=_PENDULUM_HELP + " (default: the scenario's)")
+    p.add_argument("--winding", metavar="best|W1,W2,..", help=_REFERENCE_WINDING_HELP)
     p.add_argument("--controller", default="tvlqr",
                    help="a name from `dip-swingup controllers` (default tvlqr)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
@@ -117,12 +139,12 @@ def _run_track(args) -> int:
 
     from controllers._bvp import SolverDidNotConverge
     from dip_env.protocols import ReportsDiagnostics
-    from dip_env.robustness import load_scenario, run_trial, with_pendulum
+    from dip_env.robustness import load_scenario, run_trial
     from dip_swingup.catalog import controller_reference, make_controller
 
     start = time.perf_counter()
     try:
-        scenario = with_pendulum(load_scenario(args.scenario), args.pendulum)
+        scenario = _with_options(load_scenario(args.scenario), args)
         controller = make_controller(args.controller, scenario)
         reference = controller_reference(args.controller, scenario)
     except (SolverDidNotConverge, ValueError, ImportError) as exc:
@@ -133,6 +155,7 @@ def _run_track(args) -> int:
     summary = {
         "scenario": scenario["name"],
         "pendulum": scenario["pendulum"]["name"],
+        "winding": scenario["winding"],
         "controller": args.controller,
         "seed": args.seed,
         "success": result.success,
@@ -195,6 +218,7 @@ def _add_robustness_parser(sub):
     what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=_PENDULUM_HELP + " (default: the scenario's; for --criteria, dip)")
+    p.add_argument("--winding", metavar="best|W1,W2,..", help=_REFERENCE_WINDING_HELP)
     p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
     p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
                    help="comma-separated controller names")
@@ -221,8 +245,7 @@ def _run_robustness(args) -> int:
     from dip_env.batch import run_many
     from dip_env.robustness import (TIMED_RUNS, check_results_schema, criteria_for,
                                     criterion_scenarios, load_scenario, merge_results,
-                                    scenario_params, summarise, summarise_timing, time_controller,
-                                    with_pendulum)
+                                    scenario_params, summarise, summarise_timing, time_controller)
     from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -234,12 +257,12 @@ def _run_robustness(args) -> int:
     earlier = None
     try:
         if args.criteria:
-            base = with_pendulum(load_scenario("nominal"), args.pendulum)
+            base = _with_options(load_scenario("nominal"), args)
             crit = (list(criteria_for(scenario_params(base).n_links)) if args.criteria == "all"
                     else [c.strip() for c in args.criteria.split(",") if c.strip()])
             plan = {c: criterion_scenarios(c, base) for c in crit}
         else:
-            scenario = with_pendulum(load_scenario(args.scenario or "realistic"), args.pendulum)
+            scenario = _with_options(load_scenario(args.scenario or "realistic"), args)
         if args.merge:
             try:
                 earlier = json.loads(Path(args.merge).read_text())
@@ -268,7 +291,7 @@ def _run_robustness(args) -> int:
                                    progress=bar.update)
         if not args.criteria:
             out = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
-                   "seed": args.seed, "controllers": {}}
+                   "winding": scenario["winding"], "seed": args.seed, "controllers": {}}
             for (name, _, _), (controller, _), res in zip(pairs, jobs, results):
                 # Timed here, alone, whatever ran the trials (batches, workers, a cluster).
                 timing = time_controller(controller, scenario, seed=args.seed,
@@ -276,7 +299,8 @@ def _run_robustness(args) -> int:
                 out["controllers"][name] = {
                     **summarise(res), **summarise_timing(timing, scenario["control_period"])}
         else:
-            out = {"pendulum": base["pendulum"]["name"], "seed": args.seed,
+            out = {"pendulum": base["pendulum"]["name"], "winding": base["winding"],
+                   "seed": args.seed,
                    "trials": args.trials,
                    "criteria": {crit: {"levels": [lvl for lvl, _ in levels],
                                        "controllers": {name: [] for name in names}}

@@ -78,7 +78,7 @@ def test_a_swing_up_that_cannot_be_solved_is_one_line_in_robustness(monkeypatch,
     from controllers._bvp import SolverDidNotConverge
     from dip_swingup import catalog
 
-    def unsolvable(kind, tf, params=None):
+    def unsolvable(kind, tf, params=None, winding="best"):
         raise SolverDidNotConverge("indirect", tf, float("nan"), 0, "every start failed")
 
     monkeypatch.setattr(catalog, "reference_trajectory", unsolvable)
@@ -129,3 +129,17 @@ def test_drawing_a_figure_leaves_the_callers_backend_alone(tmp_path, optimal):
         assert (tmp_path / "track.png").read_bytes()[:4] == b"\x89PNG"
     finally:
         matplotlib.use(before)
+
+
+def test_track_pins_the_reference_winding(tmp_path, capsys):
+    out = tmp_path / "track.json"
+    assert main(["track", "--controller", "feedforward", "--winding", "1,1",
+                 "--json", str(out)]) == 0
+    summary = _strict_load(out)
+    assert summary["winding"] == [1, 1]
+    assert summary["J_reference"] == pytest.approx(74.1595, abs=1e-4)
+    capsys.readouterr()
+    assert main(["track", "--winding", "2,1"]) == 2
+    assert "odd integers" in _one_line_error(capsys, "track")
+    assert main(["track", "--winding", "1,x"]) == 2
+    assert "--winding" in _one_line_error(capsys, "track")

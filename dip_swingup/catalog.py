@@ -59,6 +59,9 @@ CONTROLLERS = (
     ControllerInfo("tvlqr-adaptive", "tvlqr for 0.5 s, then identification of the pendulum from "
                    "that swing and a re-planned optimal remainder, tracked by a new TVLQR",
                    ("encoders", "rates")),
+    ControllerInfo("tvlqr-rig", "for a rig: encoders only; a Kalman filter with a cart "
+                   "disturbance observer, identification from smoothed encoder records, the motor "
+                   "lag in the model, two re-plans", ("encoders",)),
     ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
     ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "
                    "baseline)", ("encoders", "rates")),
@@ -169,6 +172,14 @@ def make_controller(name: str, scenario: dict) -> Controller:
         from controllers.adaptive import ReplanningTVLQRController
 
         return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
+    if name == "tvlqr-rig":
+        from controllers.rig import RigController
+
+        n = params.n_links
+        return RigController(trajectory, design, delay_steps=delay_steps,
+                             force_lag=scenario["force_lag"],
+                             position_std=[scenario["position_noise"][0]] + [scenario["position_noise"][1]] * n,
+                             quantization=[scenario["quantization"][0]] + [scenario["quantization"][1]] * n)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from controllers.estimator import PositionKalmanEstimator

@@ -1,0 +1,632 @@
+"""A swing-up controller for a rig: encoders only, model error, friction, lag, delay and pushes.
+
+On a rig the driver reports encoder counts; the rates it offers are backward
+differences of quantised, noisy positions (0.6 rad/s of quantisation noise for a
+2048-count encoder at 5 ms). :class:`RigController` never reads them. It builds
+on the adaptive controller (:mod:`controllers.adaptive`) and changes what it is fed
+and what it plans with:
+
+1. **Estimation.** Feedback uses the estimate of a Kalman filter on the
+   encoder positions (:class:`DisturbanceKalmanEstimator`), on the tracking
+   error along the reference plus one more state, a force disturbance on the cart
+   (friction left uncompensated, model error in the cart channel, pushes). The
+   estimated disturbance is subtracted from the force: a disturbance observer.
+2. **Identification from a smoother.** Identification is offline on a window, so
+   it can look ahead: the recorded encoder positions are smoothed and
+   differentiated by a centred Savitzky-Golay filter (:func:`smoothed_states`)
+   before :func:`controllers.identification.identify_lumped`.
+3. **The actuator in the model.** The forces that identification and prediction
+   use are the commands delayed by the delay and passed through the motor's
+   first-order lag (:func:`actuator_forces`); the trackers treat the lag as
+   ``round(lag / dt)`` more periods of delay, which their delay compensation
+   predicts across.
+4. **Re-planning more than once.** At each time of ``identify_at`` the model is
+   identified on everything measured so far, the state ``lead`` ahead predicted,
+   and the remainder re-planned (cart within ``cart_limit``) and tracked by a new
+   TVLQR. A later re-plan corrects what a push or the first model left.
+
+Every lever is a constructor argument, so ``benchmarks/ablate_rig.py`` can
+switch them off one at a time.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle, wrap_angle_error
+from dip_env.observation import observation_from_state, state_from_observation
+
+from ._bvp import SolverDidNotConverge
+from .adaptive import LEAD
+from .identification import identify_lumped, momentum_regressor
+from .replan import replan, replan_problem
+from .trajectory import Trajectory
+from .tvlqr import TVLQRController, TVLQRResult, design_tvlqr
+
+__all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
+           "IDENTIFY_AT"]
+
+#: Default times (s) of the identifications and re-plans.
+IDENTIFY_AT = (0.5, 1.0)
+
+
+def smoothed_states(positions, dt: float, *, window: int = 9, order: int = 2) -> np.ndarray:
+    """States from sampled encoder positions by a centred Savitzky-Golay filter.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (m, N+1)
+        Cart position (m) and absolute angles (rad) at the sample times k dt; the
+        angles may be wrapped (they are unwrapped first).
+    dt : float
+        Sample period (s).
+    window : int
+        Samples in the filter's window, odd and > ``order``. The fit is centred, so
+        unlike a backward difference it has no lag; it needs the samples after each
+        point, which an offline identification has.
+    order : int
+        Degree of the local polynomial.
+
+    Returns
+    -------
+    ndarray, shape (m, 2(N+1))
+        [x, th_1..th_N, x', th_1'..th_N'] smoothed, angles unwrapped (rad), rates
+        in m/s and rad/s.
+
+    Raises
+    ------
+    ValueError
+        For a bad shape, non-finite samples, or a window that does not fit.
+    """
+    positions = np.array(positions, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] < 2:
+        raise ValueError(f"positions must have shape (m, N+1) with N >= 1, got {positions.shape}")
+    if not np.all(np.isfinite(positions)):
+        raise ValueError("positions must be finite")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+    window, order = int(window), int(order)
+    if window % 2 == 0 or window <= order or order < 1:
+        raise ValueError(f"window must be odd and larger than order >= 1, got {window} and {order}")
+    if positions.shape[0] < window:
+        raise ValueError(f"{positions.shape[0]} samples are fewer than the window of {window}")
+    positions[:, 1:] = np.unwrap(positions[:, 1:], axis=0)
+    smooth = savgol_filter(positions, window, order, axis=0, mode="interp")
+    rates = savgol_filter(positions, window, order, deriv=1, delta=dt, axis=0, mode="interp")
+    return np.hstack([smooth, rates])
+
+
+def actuator_forces(commands, delay_steps: int, lag: float, dt: float, *, initial: float = 0.0):
+    """Mean force on the cart over each period, for commands held over the periods.
+
+    The actuator applies command k at period k + ``delay_steps`` (zero before) through a
+    first-order lag f' = (c - f) / lag.
+
+    Parameters
+    ----------
+    commands : array_like, shape (m,)
+        Commanded forces (N), one per control period.
+    delay_steps : int
+        Delay in periods.
+    lag : float
+        Time constant (s); 0 for none.
+    dt : float
+        Period (s).
+    initial : float
+        Lagged force at the start (N).
+
+    Returns
+    -------
+    mean : ndarray, shape (m,)
+        Mean force over each period (N), what the sampled equations of motion need.
+    final : float
+        The lagged force at the end of the last period (N).
+    """
+    commands = np.asarray(commands, float).reshape(-1)
+    if int(delay_steps) != delay_steps or delay_steps < 0:
+        raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
+    if not (np.isfinite(lag) and lag >= 0):
+        raise ValueError(f"lag must be a non-negative time (s), got {lag}")
+    held = np.concatenate([np.zeros(min(commands.size, int(delay_steps))), commands])[:commands.size]
+    if lag == 0:
+        return held, (float(held[-1]) if held.size else float(initial))
+    a = np.exp(-dt / lag)
+    # Mean of c + (f0 - c) exp(-s / lag) over one period.
+    w = lag / dt * (1.0 - a)
+    mean = np.empty_like(held)
+    f = float(initial)
+    for k, c in enumerate(held):
+        mean[k] = c + (f - c) * w
+        f = c + (f - c) * a
+    return mean, f
+
+
+class DisturbanceKalmanEstimator:
+    """Kalman filter for the tracking error and a cart force disturbance, from encoders only.
+
+    The state is z = [e, d]: e = x - x_ref (shape (2(N+1),)) and d (N), a force
+    on the cart that the model does not have, a random walk. Along the reference
+
+        e_{k+1} = Ad[k] e_k + Bd[k] (du_k + d_k),   d_{k+1} = d_k + w_d,
+
+    with the measurement y_k = C e_k + v_k of the N+1 positions, as
+    :class:`controllers.estimator.PositionKalmanEstimator` (which it extends by d)
+    and with the same interface (:class:`controllers.estimator.Estimator`).
+
+    Parameters
+    ----------
+    design : controllers.tvlqr.TVLQRResult
+        Supplies Ad[k], Bd[k] along the reference and the balance linearisation.
+    position_std : float or array_like, shape (N+1,)
+        Encoder noise standard deviation (m, rad).
+    quantization : float or array_like, shape (N+1,)
+        Encoder resolution (m, rad); adds q^2/12 to the measurement variance.
+    accel_std : float or array_like, shape (N+1,)
+        Standard deviation (m/s^2, rad/s^2) of the unmodelled accelerations.
+    disturbance_std : float
+        Random-walk intensity of d (N / sqrt(s)): how fast the filter lets the
+        disturbance change.
+    """
+
+    def __init__(self, design: TVLQRResult, *, position_std=1e-3, quantization=0.0,
+                 accel_std=30.0, disturbance_std=100.0):
+        self.design = design
+        n = design.x_ref.shape[1]
+        nq = n // 2
+        self._n, self._nq = n, nq
+        pos_var = np.broadcast_to(np.asarray(position_std, float) ** 2, (nq,)) \
+            + np.broadcast_to(np.asarray(quantization, float) ** 2 / 12.0, (nq,))
+        if np.any(pos_var <= 0) or not np.all(np.isfinite(pos_var)):
+            raise ValueError("position_std and quantization must give a positive, finite "
+                             f"measurement variance, got {pos_var}")
+        accel = np.broadcast_to(np.asarray(accel_std, float), (nq,))
+        if np.any(accel < 0) or not np.all(np.isfinite(accel)):
+            raise ValueError(f"accel_std must be non-negative and finite, got {accel_std}")
+        if not (np.isfinite(disturbance_std) and disturbance_std >= 0):
+            raise ValueError(f"disturbance_std must be non-negative and finite, got {disturbance_std}")
+        dt = design.dt
+        G = np.vstack([0.5 * dt ** 2 * np.eye(nq), dt * np.eye(nq)])
+        W = np.zeros((n + 1, n + 1))
+        W[:n, :n] = G @ np.diag(accel ** 2) @ G.T
+        W[n, n] = disturbance_std ** 2 * dt
+        self._W = W
+        self._V = np.diag(pos_var)
+        self._C = np.hstack([np.eye(nq), np.zeros((nq, nq + 1))])
+        # The disturbance is unknown at the start: a few newtons.
+        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, 1e-2), [4.0]]))
+        self._F_cache = {}
+        self.reset()
+
+    def reset(self):
+        """Start from zero error and disturbance with the prior covariance."""
+        self._z = np.zeros(self._n + 1)
+        self._P = self._P0.copy()
+        self._last_k = None
+        self._applied = {}
+
+    def start(self, k: int, error, disturbance: float, covariance, applied: dict):
+        """Continue from another filter's prior at step k (before its correction there).
+
+        Parameters
+        ----------
+        k : int
+            This filter's step index of the next :meth:`update`.
+        error : ndarray, shape (2(N+1),)
+            Prior estimate of x - x_ref at step k for this filter's reference.
+        disturbance : float
+            Prior estimate of d (N).
+        covariance : ndarray, shape (2(N+1)+1, 2(N+1)+1)
+            Prior covariance of [e, d].
+        applied : dict of int to float
+            Force deviations (N) from this reference's feedforward that will act at
+            steps >= k (the commands in flight).
+        """
+        self._z = np.append(np.asarray(error, float), float(disturbance))
+        self._P = np.array(covariance, float)
+        self._last_k = int(k)
+        self._applied = {int(j): float(v) for j, v in applied.items()}
+
+    @property
+    def disturbance(self) -> float:
+        """The current estimate of the cart force disturbance d (N)."""
+        return float(self._z[-1])
+
+    def command(self, k, du):
+        """Record the force deviation du (N) that will act during step k (a later call wins)."""
+        self._applied[int(k)] = float(du)
+
+    def applied(self, k) -> float:
+        """The force deviation (N) recorded for step k (0 if none)."""
+        return self._applied.get(int(k), 0.0)
+
+    def _transition(self, k):
+        d = self.design
+        if k < d.steps:
+            Ad, Bd = d.Ad[k], d.Bd[k, :, 0]
+        else:
+            key = "balance"
+            if key in self._F_cache:
+                return self._F_cache[key]
+            Ad, Bd = d.balance.Ad, d.balance.Bd[:, 0]
+        n = self._n
+        F = np.zeros((n + 1, n + 1))
+        F[:n, :n], F[:n, n], F[n, n] = Ad, Bd, 1.0
+        out = (F, Bd)
+        if k >= d.steps:
+            self._F_cache["balance"] = out
+        return out
+
+    def prior(self, k):
+        """The prediction to step k without correcting (mean, covariance); state unchanged."""
+        z, P = self._z.copy(), self._P.copy()
+        if self._last_k is not None:
+            for j in range(self._last_k, k):
+                F, Bd = self._transition(j)
+                z = F @ z
+                z[:self._n] += Bd * self._applied.get(j, 0.0)
+                P = F @ P @ F.T + self._W
+        return z, P
+
+    def update(self, k, measured_error):
+        """Predict to step k and correct with the measured positions.
+
+        Parameters
+        ----------
+        k : int
+            Control step index.
+        measured_error : ndarray, shape (2(N+1),)
+            Measured state minus reference; only the N+1 positions are used.
+
+        Returns
+        -------
+        ndarray, shape (2(N+1),)
+            The estimate of the error at step k.
+        """
+        z, P = self.prior(k)
+        for j in [j for j in self._applied if j < k]:
+            del self._applied[j]
+        self._last_k = int(k)
+        C = self._C
+        innovation = np.asarray(measured_error, float)[:self._nq] - C @ z
+        innovation[1:] = wrap_angle(innovation[1:])
+        S = C @ P @ C.T + self._V
+        gain = np.linalg.solve(S, C @ P).T
+        z = z + gain @ innovation
+        I_KC = np.eye(self._n + 1) - gain @ C
+        self._P = I_KC @ P @ I_KC.T + gain @ self._V @ gain.T
+        self._z = z
+        return z[:self._n].copy()
+
+
+class _Plan:
+    """One tracked plan: its TVLQR tracker, the step it started at and its model."""
+
+    def __init__(self, tracker: TVLQRController, offset: int, trajectory, model, cart_coulomb):
+        self.tracker, self.offset, self.trajectory = tracker, offset, trajectory
+        self.model, self.cart_coulomb = model, cart_coulomb
+
+    def reference_state(self, k_local: int) -> np.ndarray:
+        d = self.tracker.design
+        return d.x_ref[k_local] if k_local < d.steps else d.balance.x_eq
+
+    def feedforward(self, k_local: int) -> float:
+        d = self.tracker.design
+        return float(d.u_ref[k_local]) if k_local < d.steps else 0.0
+
+
+class RigController:
+    """Encoder-only TVLQR that identifies the pendulum and re-plans, with a disturbance observer.
+
+    Parameters
+    ----------
+    trajectory : controllers.trajectory.Trajectory
+        The nominal optimal swing-up.
+    design : controllers.tvlqr.TVLQRResult
+        TVLQR along it (its dt is the control period).
+    delay_steps : int
+        Assumed actuation delay in control periods.
+    force_lag : float
+        Assumed time constant (s) of the motor's first-order lag.
+    position_std, quantization : array_like, shape (N+1,)
+        Assumed encoder noise and resolution (m, rad), for the filters.
+    identify_at : sequence of float
+        Times (s) of the identifications; each re-plan switches ``lead`` later,
+        before the next identification.
+    lead : float
+        Time (s) from an identification to its switch: what the computation may take.
+    estimator : bool
+        Feedback from the Kalman filter (True) or from the observation's rates,
+        i.e. the driver's differenced encoder readings (False).
+    disturbance_compensation : bool
+        Subtract the filter's estimate of the cart force disturbance (needs ``estimator``).
+    disturbance_std : float
+        Random-walk intensity of the disturbance (N / sqrt(s)).
+    accel_std : float
+        The filter's unmodelled accelerations (m/s^2, rad/s^2).
+    smoother : {"savgol", "difference"}
+        What identification sees: Savitzky-Golay states from the encoder record,
+        or the observation's differenced rates.
+    lag_model : bool
+        Whether identification, prediction and trackers know the motor lag.
+    friction_compensation : bool
+        Add the identified cart Coulomb friction F_c tanh(x' / v_s) after a re-plan,
+        with x' from the filter (or the observation without one).
+    friction_smoothing : float
+        v_s (m/s).
+    cart_limit : float, optional
+        |x| bound (m) of the re-planned cart path; default 0.8 of the track.
+    Q, R : optional
+        Weights of the re-planned TVLQRs (default those of ``design``).
+    identification : dict, optional
+        Keyword arguments of :func:`controllers.identification.identify_lumped`.
+
+    Attributes
+    ----------
+    events : list of str
+        What each scheduled re-plan did in this episode ("replanned" or why not).
+    replan_seconds : list of float
+        Wall time (s) of each identification, prediction, re-plan and design.
+    """
+
+    def __init__(self, trajectory: Trajectory, design: TVLQRResult, *, delay_steps: int = 0,
+                 force_lag: float = 0.0, position_std=1e-3, quantization=0.0,
+                 identify_at=IDENTIFY_AT, lead: float = LEAD, estimator: bool = True,
+                 disturbance_compensation: bool = True, disturbance_std: float = 100.0,
+                 accel_std: float = 30.0, smoother: str = "savgol", lag_model: bool = True,
+                 friction_compensation: bool = True, friction_smoothing: float = 0.05,
+                 cart_limit: float | None = None, Q=None, R=None,
+                 identification: dict | None = None):
+        if int(delay_steps) != delay_steps or delay_steps < 0:
+            raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
+        if not (np.isfinite(force_lag) and force_lag >= 0):
+            raise ValueError(f"force_lag must be a non-negative time (s), got {force_lag}")
+        if smoother not in ("savgol", "difference"):
+            raise ValueError(f"smoother must be 'savgol' or 'difference', got {smoother!r}")
+        if disturbance_compensation and not estimator:
+            raise ValueError("disturbance_compensation needs the estimator")
+        if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
+            raise ValueError(f"friction_smoothing must be a positive rate (m/s), got {friction_smoothing}")
+        self.trajectory = trajectory
+        self.params = trajectory.params
+        self.design = design
+        self.dt = dt = design.dt
+        self.delay_steps = int(delay_steps)
+        self.force_lag = float(force_lag)
+        self.lag_model = bool(lag_model)
+        self._model_lag = self.force_lag if self.lag_model else 0.0
+        # The trackers' delay compensation predicts across the lag as across a delay.
+        self.tracker_delay = self.delay_steps + (int(round(self.force_lag / dt)) if lag_model else 0)
+        nq = self.params.n_dof
+        self.position_std = np.broadcast_to(np.asarray(position_std, float), (nq,)).copy()
+        self.quantization = np.broadcast_to(np.asarray(quantization, float), (nq,)).copy()
+        self.use_estimator = bool(estimator)
+        self.disturbance_compensation = bool(disturbance_compensation)
+        self.disturbance_std = float(disturbance_std)
+        self.accel_std = float(accel_std)
+        self.smoother = smoother
+        self.friction_compensation = bool(friction_compensation)
+        self.friction_smoothing = float(friction_smoothing)
+        self.cart_limit = (0.8 * self.params.track_half_length if cart_limit is None
+                           else float(cart_limit))
+        if not 0 < self.cart_limit < self.params.track_half_length:
+            raise ValueError(f"cart_limit must lie inside the track (0, "
+                             f"{self.params.track_half_length}) m, got {self.cart_limit}")
+        self.Q = design.Q if Q is None else Q
+        self.R = design.R if R is None else R
+        self.identification = dict(identification or {})
+        self.lead = float(lead)
+        times = sorted(float(t) for t in identify_at)
+        k_lead = int(round(self.lead / dt))
+        self._schedule = [(int(round(t / dt)), int(round(t / dt)) + k_lead) for t in times]
+        previous = 0
+        for k_id, k_sw in self._schedule:
+            if not (previous <= k_id and k_id > 20 and k_sw < design.steps - 10):
+                raise ValueError(f"need 0.1 s < identify_at, each after the previous switch, and "
+                                 f"identify_at + lead < t_f - 10 dt; got identify_at={times}, "
+                                 f"lead={lead}, t_f={trajectory.tf}")
+            previous = k_sw
+        # Build the re-planning NLPs and the regressor now, not in mid-swing.
+        for _, k_sw in self._schedule:
+            replan_problem(self.params, trajectory.tf - k_sw * dt)
+        momentum_regressor(self.params.n_links, float(self.params.gravity))
+        self.reset()
+
+    # --- construction of trackers ----------------------------------------------------
+    def _tracker(self, trajectory, design) -> TVLQRController:
+        tracker = TVLQRController(trajectory, design=design, delay_steps=self.tracker_delay)
+        if self.use_estimator:
+            tracker.estimator = DisturbanceKalmanEstimator(
+                design, position_std=np.maximum(self.position_std, 1e-4),
+                quantization=self.quantization, accel_std=self.accel_std,
+                disturbance_std=self.disturbance_std)
+            tracker.reset()
+        return tracker
+
+    def reset(self):
+        """Start a new episode on the nominal plan."""
+        if not hasattr(self, "_nominal_tracker"):
+            self._nominal_tracker = self._tracker(self.trajectory, self.design)
+        self._nominal_tracker.reset()
+        self._plan = _Plan(self._nominal_tracker, 0, self.trajectory, None, 0.0)
+        self._pending = None
+        self._positions, self._states, self._references, self._commands = [], [], [], []
+        self._differenced = []  # the observation's states, rates as the driver gives them
+        self.events = []
+        self.replan_seconds = []
+        self._background_seconds = 0.0
+
+    # --- protocols -------------------------------------------------------------------
+    @property
+    def background_lead(self) -> float:
+        """Time (s) from an identification to its switch: what a re-plan may take on a rig."""
+        return self.lead
+
+    def background_seconds(self) -> float:
+        """Wall time (s) of the identification and re-plan inside the last ``act()`` (0 if none)."""
+        return self._background_seconds
+
+    def diagnostics(self) -> dict:
+        """What this episode's re-plans did (strict JSON).
+
+        Returns
+        -------
+        dict
+            ``events`` (list of str), ``replan_seconds`` (list of s),
+            ``switch_times`` (s), ``cart_coulomb`` (N, the last identified) and
+            ``disturbance`` (N, the filter's last estimate; None without one).
+        """
+        est = self._plan.tracker.estimator
+        return {"events": list(self.events), "replan_seconds": list(self.replan_seconds),
+                "switch_times": [k_sw * self.dt for _, k_sw in self._schedule],
+                "cart_coulomb": self._plan.cart_coulomb,
+                "disturbance": est.disturbance if est is not None else None}
+
+    # --- the loop --------------------------------------------------------------------
+    def _estimated_state(self, plan: _Plan, k_local: int, measured: np.ndarray) -> np.ndarray:
+        est = plan.tracker.estimator
+        if est is None:
+            return measured
+        x_ref = plan.reference_state(k_local)
+        return x_ref + est._z[:x_ref.size]
+
+    def act(self, t, observation) -> float:
+        """Cart force (N) to apply now.
+
+        Parameters
+        ----------
+        t : float
+            Time since reset (s).
+        observation : ndarray, shape (3N+2,)
+            The environment's observation; with the estimator its rate entries are
+            never read.
+        """
+        k = int(round(float(t) / self.dt))
+        self._background_seconds = 0.0
+        n = self.params.n_links
+        obs = np.array(observation, dtype=float)
+        if self.use_estimator:
+            obs[1 + 2 * n:] = 0.0  # the rates a rig's driver differences are not used
+        measured = state_from_observation(obs, n)
+        if self._pending is not None and k == self._pending[0]:
+            self._switch(k)
+        plan = self._plan
+        tracker = plan.tracker
+        kl = k - plan.offset
+        u_track = tracker.act(kl * self.dt, obs)
+        x_hat = self._estimated_state(plan, kl, measured)
+        comp = 0.0
+        if self.friction_compensation and plan.cart_coulomb > 0:
+            comp += plan.cart_coulomb * np.tanh(x_hat[n + 1] / self.friction_smoothing)
+        if self.disturbance_compensation:
+            comp -= tracker.estimator.disturbance
+        limit = tracker.force_limit
+        u = float(np.clip(u_track + comp, -limit, limit))
+        if tracker.estimator is not None:
+            k_apply = kl + tracker.delay_steps
+            tracker.estimator.command(k_apply, tracker.estimator.applied(k_apply) + (u - u_track))
+        self._positions.append(measured[:n + 1])
+        self._states.append(x_hat)
+        self._differenced.append(state_from_observation(observation, n))
+        self._references.append(plan.reference_state(kl))
+        self._commands.append(u)
+        for k_id, k_sw in self._schedule:
+            if k == k_id:
+                start = time.perf_counter()
+                self._replan(k, k_sw)
+                self._background_seconds = time.perf_counter() - start
+                self.replan_seconds.append(self._background_seconds)
+        return u
+
+    # --- identification, prediction, re-planning ------------------------------------
+    def _identify(self, k):
+        """The identified model and cart Coulomb friction from steps 0..k, or (None, why)."""
+        dt = self.dt
+        if self.smoother == "savgol":
+            states = smoothed_states(np.array(self._positions[:k + 1]), dt)
+        else:
+            states = np.array(self._differenced[:k + 1])
+        forces, _ = actuator_forces(self._commands[:k], self.delay_steps, self._model_lag, dt)
+        try:
+            result = identify_lumped(states, forces, dt, self.params,
+                                     instruments=np.array(self._references[:k + 1]),
+                                     **self.identification)
+            return params_from_lumped(result.theta, self.params), max(result.cart_coulomb, 0.0)
+        except ValueError as exc:
+            return None, f"identification rejected: {exc}"
+
+    def _predict(self, dynamics, k, k_to):
+        """The state at step k_to from the estimate at step k, under the current plan."""
+        dt, n = self.dt, self.params.n_links
+        plan = self._plan
+        x = np.array(self._states[k], float)
+        # The lagged force at the start of period k and the commands that reach the cart.
+        _, f = actuator_forces(self._commands[:k], self.delay_steps, self._model_lag, dt)
+        shadow = TVLQRController(plan.trajectory, design=plan.tracker.design,
+                                 delay_steps=self.tracker_delay)
+        shadow.take_over(self._commands, k + 1 - plan.offset)
+        commands = list(self._commands)
+        h = dt / 5
+        for j in range(k, k_to):
+            if j > k:
+                commands.append(shadow.act((j - plan.offset) * dt, observation_from_state(x, n)))
+            c = commands[j - self.delay_steps] if j >= self.delay_steps else 0.0
+            lag = self._model_lag
+
+            def force(s, f0=f, c=c):
+                return c if lag == 0 else c + (f0 - c) * np.exp(-s / lag)
+            for i in range(5):
+                s = i * h
+                k1 = dynamics.f(x, force(s))
+                k2 = dynamics.f(x + 0.5 * h * k1, force(s + 0.5 * h))
+                k3 = dynamics.f(x + 0.5 * h * k2, force(s + 0.5 * h))
+                k4 = dynamics.f(x + h * k3, force(s + h))
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            f = force(dt)
+        return x
+
+    def _replan(self, k, k_sw):
+        model, friction = self._identify(k)
+        if model is None:
+            self.events.append(friction)
+            return
+        dynamics = ChainDynamics(model)
+        x_switch = self._predict(dynamics, k, k_sw)
+        plan = self._plan
+        # Angles on the branch of the plan being tracked, which the guess continues.
+        x_ref = plan.reference_state(k_sw - plan.offset)
+        x_switch = x_ref + wrap_angle_error(x_switch - x_ref, self.params.n_dof)
+        horizon = self.trajectory.tf - k_sw * self.dt
+        t0 = (k_sw - plan.offset) * self.dt
+
+        def guess(t, trajectory=plan.trajectory):
+            tt = np.asarray(t, float) + t0
+            return trajectory.state(tt), trajectory.control(tt)
+        try:
+            new = replan(x_switch, horizon, model, guess, cart_limit=self.cart_limit)
+        except SolverDidNotConverge as exc:
+            self.events.append(f"re-plan did not converge: {exc}")
+            return
+        design = design_tvlqr(new, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
+        self._pending = (k_sw, _Plan(self._tracker(new, design), k_sw, new, model, friction))
+        self.events.append("replanned")
+
+    def _switch(self, k):
+        """Hand over from the current plan to the pending one at step k."""
+        _, new = self._pending
+        self._pending = None
+        old = self._plan
+        D = self.tracker_delay
+        in_flight = self._commands[len(self._commands) - D:] if D else []
+        new.tracker.take_over(in_flight, 0)
+        old_est, new_est = old.tracker.estimator, new.tracker.estimator
+        if new_est is not None:
+            z, P = old_est.prior(k - old.offset)
+            n = z.size - 1
+            x_prior = old.reference_state(k - old.offset) + z[:n]
+            error = wrap_angle_error(x_prior - new.reference_state(0), self.params.n_dof)
+            applied = {j: c - new.feedforward(j) for j, c in enumerate(in_flight)}
+            new_est.start(0, error, z[n], P, applied)
+        self._plan = new

@@ -32,6 +32,7 @@ switch them off one at a time.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -44,10 +45,11 @@ from .adaptive import LEAD
 from .identification import identify_lumped, momentum_regressor
 from .replan import replan, replan_problem
 from .trajectory import Trajectory
-from .tvlqr import TVLQRController, TVLQRResult, design_tvlqr
+from .lqr import balance_lqr, finite_horizon_dlqr
+from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr
 
 __all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
-           "IDENTIFY_AT"]
+           "with_balance", "IDENTIFY_AT"]
 
 #: Default times (s) of the identifications and re-plans.
 IDENTIFY_AT = (0.5, 1.0)
@@ -142,6 +144,32 @@ def actuator_forces(commands, delay_steps: int, lag: float, dt: float, *, initia
         mean[k] = c + (f - c) * w
         f = c + (f - c) * a
     return mean, f
+
+
+def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRResult:
+    """The TVLQR ``design`` handing over to another balance regulator.
+
+    The gains along the reference are recomputed from the new regulator's cost-to-go,
+    so the hand-over at t_f stays smooth; the tracking weights stay those of ``design``.
+
+    Parameters
+    ----------
+    design : controllers.tvlqr.TVLQRResult
+    dynamics : ChainDynamics
+        The model the balance regulator is designed for.
+    Q : ndarray, shape (2(N+1), 2(N+1))
+        Balance state weight density (1/s per unit^2).
+    R : float
+        Balance force weight density (1/(N^2 s)).
+
+    Returns
+    -------
+    controllers.tvlqr.TVLQRResult
+    """
+    balance = balance_lqr(dynamics, Q, R, design.dt)
+    K, S = finite_horizon_dlqr(design.Ad, design.Bd, design.Q * design.dt,
+                               np.array([[design.R * design.dt]]), balance.S)
+    return replace(design, K=K[:, 0, :], S=S, balance=balance)
 
 
 class DisturbanceKalmanEstimator:
@@ -376,11 +404,19 @@ class RigController:
                  identify_at=IDENTIFY_AT, lead: float = LEAD, estimator: bool = True,
                  disturbance_compensation: bool = True, disturbance_std: float = 100.0,
                  accel_std: float = 30.0, smoother: str = "savgol", lag_model: bool = True,
-                 friction_compensation: bool = True, friction_smoothing: float = 0.05,
+                 friction_compensation: bool = False, friction_smoothing: float = 0.05,
                  cart_limit: float | None = None, Q=None, R=None,
-                 identification: dict | None = None):
+                 balance_excursions: dict | None = None, identification: dict | None = None):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
+        self._settings = dict(
+            delay_steps=delay_steps, force_lag=force_lag, position_std=position_std,
+            quantization=quantization, identify_at=tuple(identify_at), lead=lead,
+            estimator=estimator, disturbance_compensation=disturbance_compensation,
+            disturbance_std=disturbance_std, accel_std=accel_std, smoother=smoother,
+            lag_model=lag_model, friction_compensation=friction_compensation,
+            friction_smoothing=friction_smoothing, cart_limit=cart_limit, Q=Q, R=R,
+            balance_excursions=balance_excursions, identification=identification)
         if not (np.isfinite(force_lag) and force_lag >= 0):
             raise ValueError(f"force_lag must be a non-negative time (s), got {force_lag}")
         if smoother not in ("savgol", "difference"):
@@ -417,6 +453,13 @@ class RigController:
         self.Q = design.Q if Q is None else Q
         self.R = design.R if R is None else R
         self.identification = dict(identification or {})
+        self.balance_weights = (None if balance_excursions is None else
+                                bryson_weights(**balance_excursions, n_links=self.params.n_links))
+        # The design as given stays in self.design (to build variants from); the
+        # nominal plan is tracked with the balance regulator of this controller.
+        self._nominal_design = (design if self.balance_weights is None else
+                                with_balance(design, ChainDynamics(self.params),
+                                             *self.balance_weights))
         self.lead = float(lead)
         times = sorted(float(t) for t in identify_at)
         k_lead = int(round(self.lead / dt))
@@ -434,6 +477,10 @@ class RigController:
         momentum_regressor(self.params.n_links, float(self.params.gravity))
         self.reset()
 
+    def settings(self) -> dict:
+        """The keyword arguments this controller was built with (to build a variant)."""
+        return dict(self._settings)
+
     # --- construction of trackers ----------------------------------------------------
     def _tracker(self, trajectory, design) -> TVLQRController:
         tracker = TVLQRController(trajectory, design=design, delay_steps=self.tracker_delay)
@@ -448,7 +495,7 @@ class RigController:
     def reset(self):
         """Start a new episode on the nominal plan."""
         if not hasattr(self, "_nominal_tracker"):
-            self._nominal_tracker = self._tracker(self.trajectory, self.design)
+            self._nominal_tracker = self._tracker(self.trajectory, self._nominal_design)
         self._nominal_tracker.reset()
         self._plan = _Plan(self._nominal_tracker, 0, self.trajectory, None, 0.0)
         self._pending = None
@@ -610,6 +657,8 @@ class RigController:
             self.events.append(f"re-plan did not converge: {exc}")
             return
         design = design_tvlqr(new, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
+        if self.balance_weights is not None:
+            design = with_balance(design, dynamics, *self.balance_weights)
         self._pending = (k_sw, _Plan(self._tracker(new, design), k_sw, new, model, friction))
         self.events.append("replanned")
 

@@ -1,0 +1,145 @@
+"""What each lever of ``tvlqr-rig`` is worth: the ablation table.
+
+On tuning trials (run seeds 1000 and 2000, disjoint from the benchmark's seed 0) of
+the ``lab`` and ``harsh`` families, it counts the successes of ``tvlqr-rig`` as
+shipped, of the same controller with one lever taken away at a time, and of the
+encoder-only and adaptive baselines, and reports the median residual angle error
+(the RMS over the success window of the largest link's distance from upright,
+median over trials).
+
+Run: ``python benchmarks/ablate_rig.py [--trials 100] [--jobs 2] [--json FILE]``
+(about 0.3 s per trial and core). ``--variant 'name:key=value,...'`` adds a variant
+with other :class:`controllers.rig.RigController` arguments (values are Python
+literals), for tuning; ``--only`` runs just the named variants.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dip_env.model import upright_error
+from dip_env.robustness import load_scenario, run_trial, wilson_interval
+
+SEEDS = (1000, 2000)
+SCENARIOS = ("lab", "harsh")
+
+#: Variants: name -> (catalog controller, RigController keyword arguments to override).
+VARIANTS = {
+    "tvlqr-rig": ("tvlqr-rig", {}),
+    "rates from differences (no filter)": ("tvlqr-rig", {"estimator": False,
+                                                        "disturbance_compensation": False}),
+    "no disturbance observer": ("tvlqr-rig", {"disturbance_compensation": False}),
+    "identification on differenced rates": ("tvlqr-rig", {"smoother": "difference"}),
+    "no lag in the model": ("tvlqr-rig", {"lag_model": False}),
+    "one re-plan (at 0.5 s)": ("tvlqr-rig", {"identify_at": (0.5,)}),
+    "with identified Coulomb compensation": ("tvlqr-rig", {"friction_compensation": True}),
+    "re-planned cart within 0.9 m": ("tvlqr-rig", {"cart_limit": 0.9}),
+    "tvlqr-adaptive": ("tvlqr-adaptive", None),
+    "tvlqr-kf": ("tvlqr-kf", None),
+}
+
+
+def _controller(name, overrides, scenario):
+    from dip_swingup.catalog import make_controller
+
+    controller = make_controller(name, scenario)
+    if overrides:
+        from controllers.rig import RigController
+
+        kwargs = {**controller.settings(), **overrides}
+        controller = RigController(controller.trajectory, controller.design, **kwargs)
+    return controller
+
+
+def _chunk(name, overrides, scenario, seed, trials):
+    controller = _controller(name, overrides, scenario)
+    window = int(round(scenario["success_window"] / scenario["control_period"]))
+    out = []
+    for i in trials:
+        record = []
+        result = run_trial(controller, scenario, seed, i, record=record)
+        states = np.array([x for _, x, _ in record])
+        links = (states.shape[1] - 2) // 2
+        err = upright_error(states[:, 1:1 + links]).max(axis=1)
+        residual = float(np.sqrt(np.mean(err[-window:] ** 2))) if len(err) >= window else float("inf")
+        out.append((bool(result.success), residual))
+    return out
+
+
+def evaluate(name, overrides, scenario, seed, trials, jobs):
+    """Successes and residuals (rad) of one variant on ``trials`` trials of one run seed."""
+    from joblib import Parallel, delayed
+
+    chunks = [c.tolist() for c in np.array_split(np.arange(trials), max(1, 2 * jobs)) if c.size]
+    parts = Parallel(n_jobs=jobs, backend="loky")(
+        delayed(_chunk)(name, overrides, scenario, seed, c) for c in chunks)
+    results = [r for part in parts for r in part]
+    return [s for s, _ in results], [r for _, r in results]
+
+
+def _parse_variant(text):
+    label, _, body = text.partition(":")
+    call = ast.parse(f"f({body})", mode="eval").body
+    if call.args:
+        raise ValueError(f"variant {text!r}: give key=value pairs only")
+    kwargs = {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}
+    return label.strip(), ("tvlqr-rig", kwargs)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=100, help="trials per seed and family")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    parser.add_argument("--variant", action="append", default=[],
+                        help="extra variant 'name:key=value,...' of RigController arguments")
+    parser.add_argument("--only", nargs="+", help="run only these variants")
+    parser.add_argument("--json", type=Path, help="write the table here")
+    args = parser.parse_args(argv)
+    if 0 in args.seeds:
+        parser.error("seed 0 is the benchmark's: tune on other seeds")
+    variants = dict(VARIANTS)
+    variants.update(_parse_variant(v) for v in args.variant)
+    names = args.only or list(variants)
+    unknown = [n for n in names if n not in variants]
+    if unknown:
+        parser.error(f"unknown variants {unknown}; known: {list(variants)}")
+    scenarios = {s: load_scenario(s) for s in args.scenarios}
+    table = {}
+    for name in names:
+        controller, overrides = variants[name]
+        row = {}
+        for sname, scenario in scenarios.items():
+            successes, residuals = [], []
+            start = time.perf_counter()
+            for seed in args.seeds:
+                s, r = evaluate(controller, overrides, scenario, seed, args.trials, args.jobs)
+                successes += s
+                residuals += r
+            k, n = sum(successes), len(successes)
+            low, high = wilson_interval(k, n)
+            row[sname] = {"successes": k, "trials": n, "ci_low": low, "ci_high": high,
+                          "residual_median": float(np.median(residuals)),
+                          "residual_median_successful": (
+                              float(np.median([r for r, s in zip(residuals, successes) if s]))
+                              if k else None)}
+            print(f"{name:40s} {sname:6s} {k:4d}/{n} = {100 * k / n:5.1f}% "
+                  f"[{100 * low:.1f}, {100 * high:.1f}]  residual median "
+                  f"{row[sname]['residual_median']:.4f} rad  ({time.perf_counter() - start:.0f} s)",
+                  flush=True)
+        table[name] = {"controller": controller, "overrides": overrides, "scenarios": row}
+    if args.json:
+        out = {"seeds": args.seeds, "trials_per_seed": args.trials, "variants": table}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2, default=list) + "\n")
+
+
+if __name__ == "__main__":
+    main()

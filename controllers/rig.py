@@ -41,7 +41,6 @@ from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle, wrap_an
 from dip_env.observation import observation_from_state, state_from_observation
 
 from ._bvp import SolverDidNotConverge
-from .adaptive import LEAD
 from .identification import identify_lumped, momentum_regressor
 from .replan import replan, replan_problem
 from .trajectory import Trajectory
@@ -49,10 +48,22 @@ from .lqr import balance_lqr, finite_horizon_dlqr
 from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr
 
 __all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
-           "with_balance", "IDENTIFY_AT"]
+           "with_balance", "IDENTIFY_AT", "LEAD"]
 
 #: Default times (s) of the identifications and re-plans.
 IDENTIFY_AT = (0.5, 1.0)
+
+#: Default time (s) from an identification to its switch. Identification, prediction,
+#: re-plan and design took 0.13-0.20 s on this 2-core machine at a load of 12 with one
+#: BLAS thread (0.25-0.33 s with several, which contend); 0.25 s leaves a margin. On 40
+#: tuning trials of ``lab`` (seed 1000) leads of 0.15, 0.2 and 0.25 s all succeed in 40.
+LEAD = 0.25
+
+#: RK4 steps per control period of the re-planned TVLQR's linearisation and of the
+#: prediction: enough at 5 ms (1.25 and 2.5 ms steps), and they keep the mid-swing
+#: computation inside its lead.
+_DESIGN_SUBSTEPS = 4
+_PREDICT_SUBSTEPS = 2
 
 
 def smoothed_states(positions, dt: float, *, window: int = 9, order: int = 2) -> np.ndarray:
@@ -173,16 +184,22 @@ def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRRes
 
 
 class DisturbanceKalmanEstimator:
-    """Kalman filter for the tracking error and a cart force disturbance, from encoders only.
+    """Kalman filter for the tracking error and the disturbances, from encoders only.
 
-    The state is z = [e, d]: e = x - x_ref (shape (2(N+1),)) and d (N), a force
-    on the cart that the model does not have, a random walk. Along the reference
+    The state is z = [e, d, a]: e = x - x_ref (shape (2(N+1),)); d (N), a force on
+    the cart that the model does not have (friction left uncompensated, model error
+    in the cart channel, pushes); and a (shape (N,), rad/s^2), angular accelerations
+    of the links that the model does not have (joint friction, model error). d and a
+    are random walks. Along the reference
 
-        e_{k+1} = Ad[k] e_k + Bd[k] (du_k + d_k),   d_{k+1} = d_k + w_d,
+        e_{k+1} = Ad[k] e_k + Bd[k] (du_k + d_k) + G a_k,
 
-    with the measurement y_k = C e_k + v_k of the N+1 positions, as
-    :class:`controllers.estimator.PositionKalmanEstimator` (which it extends by d)
-    and with the same interface (:class:`controllers.estimator.Estimator`).
+    with G the effect of an acceleration held over one period (dt^2/2 on the angle,
+    dt on its rate), and the measurement y_k = C e_k + v_k of the N+1 positions. It
+    extends :class:`controllers.estimator.PositionKalmanEstimator` by d and a, with
+    the same interface (:class:`controllers.estimator.Estimator`). With a, the
+    filter can trust the model more (a small ``accel_std``, so less encoder noise
+    in the rates) and still not be biased by a slowly wrong model.
 
     Parameters
     ----------
@@ -193,18 +210,20 @@ class DisturbanceKalmanEstimator:
     quantization : float or array_like, shape (N+1,)
         Encoder resolution (m, rad); adds q^2/12 to the measurement variance.
     accel_std : float or array_like, shape (N+1,)
-        Standard deviation (m/s^2, rad/s^2) of the unmodelled accelerations.
+        Standard deviation (m/s^2, rad/s^2) of the unmodelled accelerations that
+        are white over one period.
     disturbance_std : float
         Random-walk intensity of d (N / sqrt(s)): how fast the filter lets the
-        disturbance change.
+        cart disturbance change.
+    joint_disturbance_std : float
+        Random-walk intensity of a (rad/s^2 / sqrt(s)); 0 leaves a out.
     """
 
     def __init__(self, design: TVLQRResult, *, position_std=1e-3, quantization=0.0,
-                 accel_std=30.0, disturbance_std=100.0):
+                 accel_std=30.0, disturbance_std=100.0, joint_disturbance_std=0.0):
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2
-        self._n, self._nq = n, nq
         pos_var = np.broadcast_to(np.asarray(position_std, float) ** 2, (nq,)) \
             + np.broadcast_to(np.asarray(quantization, float) ** 2 / 12.0, (nq,))
         if np.any(pos_var <= 0) or not np.all(np.isfinite(pos_var)):
@@ -213,24 +232,32 @@ class DisturbanceKalmanEstimator:
         accel = np.broadcast_to(np.asarray(accel_std, float), (nq,))
         if np.any(accel < 0) or not np.all(np.isfinite(accel)):
             raise ValueError(f"accel_std must be non-negative and finite, got {accel_std}")
-        if not (np.isfinite(disturbance_std) and disturbance_std >= 0):
-            raise ValueError(f"disturbance_std must be non-negative and finite, got {disturbance_std}")
+        for name, value in (("disturbance_std", disturbance_std),
+                            ("joint_disturbance_std", joint_disturbance_std)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be non-negative and finite, got {value}")
+        n_joint = nq - 1 if joint_disturbance_std > 0 else 0
+        m = n + 1 + n_joint
+        self._n, self._nq, self._m = n, nq, m
         dt = design.dt
         G = np.vstack([0.5 * dt ** 2 * np.eye(nq), dt * np.eye(nq)])
-        W = np.zeros((n + 1, n + 1))
+        self._G_joint = G[:, 1:1 + n_joint]
+        W = np.zeros((m, m))
         W[:n, :n] = G @ np.diag(accel ** 2) @ G.T
         W[n, n] = disturbance_std ** 2 * dt
+        W[n + 1:, n + 1:] = np.eye(n_joint) * joint_disturbance_std ** 2 * dt
         self._W = W
         self._V = np.diag(pos_var)
-        self._C = np.hstack([np.eye(nq), np.zeros((nq, nq + 1))])
-        # The disturbance is unknown at the start: a few newtons.
-        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, 1e-2), [4.0]]))
+        self._C = np.hstack([np.eye(nq), np.zeros((nq, m - nq))])
+        # The disturbances are unknown at the start: a few newtons, a few rad/s^2.
+        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, 1e-2), [4.0],
+                                           np.full(n_joint, 4.0)]))
         self._F_cache = {}
         self.reset()
 
     def reset(self):
         """Start from zero error and disturbance with the prior covariance."""
-        self._z = np.zeros(self._n + 1)
+        self._z = np.zeros(self._m)
         self._P = self._P0.copy()
         self._last_k = None
         self._applied = {}
@@ -244,23 +271,28 @@ class DisturbanceKalmanEstimator:
             This filter's step index of the next :meth:`update`.
         error : ndarray, shape (2(N+1),)
             Prior estimate of x - x_ref at step k for this filter's reference.
-        disturbance : float
-            Prior estimate of d (N).
-        covariance : ndarray, shape (2(N+1)+1, 2(N+1)+1)
-            Prior covariance of [e, d].
+        disturbance : ndarray, shape (m - 2(N+1),)
+            Prior estimate of the disturbances [d, a] (N, rad/s^2).
+        covariance : ndarray, shape (m, m)
+            Prior covariance of [e, d, a].
         applied : dict of int to float
             Force deviations (N) from this reference's feedforward that will act at
             steps >= k (the commands in flight).
         """
-        self._z = np.append(np.asarray(error, float), float(disturbance))
+        self._z = np.concatenate([np.asarray(error, float), np.atleast_1d(disturbance)])
         self._P = np.array(covariance, float)
         self._last_k = int(k)
         self._applied = {int(j): float(v) for j, v in applied.items()}
 
     @property
+    def estimate(self) -> np.ndarray:
+        """The current estimate of the tracking error e, shape (2(N+1),)."""
+        return self._z[:self._n].copy()
+
+    @property
     def disturbance(self) -> float:
         """The current estimate of the cart force disturbance d (N)."""
-        return float(self._z[-1])
+        return float(self._z[self._n])
 
     def command(self, k, du):
         """Record the force deviation du (N) that will act during step k (a later call wins)."""
@@ -280,8 +312,9 @@ class DisturbanceKalmanEstimator:
                 return self._F_cache[key]
             Ad, Bd = d.balance.Ad, d.balance.Bd[:, 0]
         n = self._n
-        F = np.zeros((n + 1, n + 1))
-        F[:n, :n], F[:n, n], F[n, n] = Ad, Bd, 1.0
+        F = np.eye(self._m)
+        F[:n, :n], F[:n, n] = Ad, Bd
+        F[:n, n + 1:] = self._G_joint
         out = (F, Bd)
         if k >= d.steps:
             self._F_cache["balance"] = out
@@ -323,7 +356,7 @@ class DisturbanceKalmanEstimator:
         S = C @ P @ C.T + self._V
         gain = np.linalg.solve(S, C @ P).T
         z = z + gain @ innovation
-        I_KC = np.eye(self._n + 1) - gain @ C
+        I_KC = np.eye(self._m) - gain @ C
         self._P = I_KC @ P @ I_KC.T + gain @ self._V @ gain.T
         self._z = z
         return z[:self._n].copy()
@@ -371,7 +404,10 @@ class RigController:
     disturbance_compensation : bool
         Subtract the filter's estimate of the cart force disturbance (needs ``estimator``).
     disturbance_std : float
-        Random-walk intensity of the disturbance (N / sqrt(s)).
+        Random-walk intensity of the cart disturbance (N / sqrt(s)).
+    joint_disturbance_std : float
+        Random-walk intensity of the links' unmodelled accelerations (rad/s^2 /
+        sqrt(s)); 0 leaves them out of the filter.
     accel_std : float
         The filter's unmodelled accelerations (m/s^2, rad/s^2).
     smoother : {"savgol", "difference"}
@@ -403,7 +439,7 @@ class RigController:
                  force_lag: float = 0.0, position_std=1e-3, quantization=0.0,
                  identify_at=IDENTIFY_AT, lead: float = LEAD, estimator: bool = True,
                  disturbance_compensation: bool = True, disturbance_std: float = 100.0,
-                 accel_std: float = 30.0, smoother: str = "savgol", lag_model: bool = True,
+                 joint_disturbance_std: float = 0.0, accel_std: float = 30.0, smoother: str = "savgol", lag_model: bool = True,
                  friction_compensation: bool = False, friction_smoothing: float = 0.05,
                  cart_limit: float | None = None, Q=None, R=None,
                  balance_excursions: dict | None = None, identification: dict | None = None):
@@ -413,7 +449,8 @@ class RigController:
             delay_steps=delay_steps, force_lag=force_lag, position_std=position_std,
             quantization=quantization, identify_at=tuple(identify_at), lead=lead,
             estimator=estimator, disturbance_compensation=disturbance_compensation,
-            disturbance_std=disturbance_std, accel_std=accel_std, smoother=smoother,
+            disturbance_std=disturbance_std, joint_disturbance_std=joint_disturbance_std,
+            accel_std=accel_std, smoother=smoother,
             lag_model=lag_model, friction_compensation=friction_compensation,
             friction_smoothing=friction_smoothing, cart_limit=cart_limit, Q=Q, R=R,
             balance_excursions=balance_excursions, identification=identification)
@@ -441,6 +478,7 @@ class RigController:
         self.use_estimator = bool(estimator)
         self.disturbance_compensation = bool(disturbance_compensation)
         self.disturbance_std = float(disturbance_std)
+        self.joint_disturbance_std = float(joint_disturbance_std)
         self.accel_std = float(accel_std)
         self.smoother = smoother
         self.friction_compensation = bool(friction_compensation)
@@ -488,7 +526,8 @@ class RigController:
             tracker.estimator = DisturbanceKalmanEstimator(
                 design, position_std=np.maximum(self.position_std, 1e-4),
                 quantization=self.quantization, accel_std=self.accel_std,
-                disturbance_std=self.disturbance_std)
+                disturbance_std=self.disturbance_std,
+                joint_disturbance_std=self.joint_disturbance_std)
             tracker.reset()
         return tracker
 
@@ -537,7 +576,7 @@ class RigController:
         if est is None:
             return measured
         x_ref = plan.reference_state(k_local)
-        return x_ref + est._z[:x_ref.size]
+        return x_ref + est.estimate
 
     def act(self, t, observation) -> float:
         """Cart force (N) to apply now.
@@ -615,7 +654,7 @@ class RigController:
                                  delay_steps=self.tracker_delay)
         shadow.take_over(self._commands, k + 1 - plan.offset)
         commands = list(self._commands)
-        h = dt / 5
+        h = dt / _PREDICT_SUBSTEPS
         for j in range(k, k_to):
             if j > k:
                 commands.append(shadow.act((j - plan.offset) * dt, observation_from_state(x, n)))
@@ -624,7 +663,7 @@ class RigController:
 
             def force(s, f0=f, c=c):
                 return c if lag == 0 else c + (f0 - c) * np.exp(-s / lag)
-            for i in range(5):
+            for i in range(_PREDICT_SUBSTEPS):
                 s = i * h
                 k1 = dynamics.f(x, force(s))
                 k2 = dynamics.f(x + 0.5 * h * k1, force(s + 0.5 * h))
@@ -656,7 +695,8 @@ class RigController:
         except SolverDidNotConverge as exc:
             self.events.append(f"re-plan did not converge: {exc}")
             return
-        design = design_tvlqr(new, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
+        design = design_tvlqr(new, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics,
+                              substeps=_DESIGN_SUBSTEPS)
         if self.balance_weights is not None:
             design = with_balance(design, dynamics, *self.balance_weights)
         self._pending = (k_sw, _Plan(self._tracker(new, design), k_sw, new, model, friction))
@@ -673,9 +713,9 @@ class RigController:
         old_est, new_est = old.tracker.estimator, new.tracker.estimator
         if new_est is not None:
             z, P = old_est.prior(k - old.offset)
-            n = z.size - 1
+            n = self.params.n_state
             x_prior = old.reference_state(k - old.offset) + z[:n]
             error = wrap_angle_error(x_prior - new.reference_state(0), self.params.n_dof)
             applied = {j: c - new.feedforward(j) for j, c in enumerate(in_flight)}
-            new_est.start(0, error, z[n], P, applied)
+            new_est.start(0, error, z[n:], P, applied)
         self._plan = new

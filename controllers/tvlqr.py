@@ -124,20 +124,20 @@ def _mv(A, v):
     return np.einsum("kij,kj->ki", A, v)
 
 
-def _sampled_linearisation(dynamics, trajectory, dt, steps):
+def _sampled_linearisation(dynamics, trajectory, dt, steps, substeps=_SUBSTEPS):
     """Exact ZOH linearisation along the reference; RK4 on the variational equations."""
     n = dynamics.n_state
-    h = dt / _SUBSTEPS
+    h = dt / substeps
     # Jacobians at every RK4 stage time: substep starts, midpoints and the end.
-    stage_t = np.arange(steps * 2 * _SUBSTEPS + 1) * (h / 2)
+    stage_t = np.arange(steps * 2 * substeps + 1) * (h / 2)
     stage_x = trajectory.state(stage_t)
     stage_u = trajectory.control(stage_t)
     A_all, B_all = dynamics.linearisations(stage_x, stage_u)
     # Every interval starts from Phi = I, Gamma = 0, so all intervals integrate at once.
     phi = np.broadcast_to(np.eye(n), (steps, n, n)).copy()
     gam = np.zeros((steps, n))
-    base = np.arange(steps) * 2 * _SUBSTEPS
-    for s in range(_SUBSTEPS):
+    base = np.arange(steps) * 2 * substeps
+    for s in range(substeps):
         i = base + 2 * s
         A0, Am, A1 = A_all[i], A_all[i + 1], A_all[i + 2]
         B0, Bm, B1 = B_all[i], B_all[i + 1], B_all[i + 2]
@@ -148,14 +148,14 @@ def _sampled_linearisation(dynamics, trajectory, dt, steps):
         phi = phi + h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
         gam = gam + h / 6 * (k1g + 2 * k2g + 2 * k3g + k4g)
     Ad, Bd = phi, gam[:, :, None]
-    seg = stage_u[base[:, None] + np.arange(2 * _SUBSTEPS + 1)[None, :]]
+    seg = stage_u[base[:, None] + np.arange(2 * substeps + 1)[None, :]]
     # Composite Simpson over each interval: the mean of the reference force.
-    u_avg = (seg[:, 0] + seg[:, -1] + 4 * seg[:, 1:-1:2].sum(1) + 2 * seg[:, 2:-1:2].sum(1)) / (6 * _SUBSTEPS)
+    u_avg = (seg[:, 0] + seg[:, -1] + 4 * seg[:, 1:-1:2].sum(1) + 2 * seg[:, 2:-1:2].sum(1)) / (6 * substeps)
     return Ad, Bd, u_avg
 
 
-def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics | None = None
-                 ) -> TVLQRResult:
+def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics | None = None,
+                 substeps: int = _SUBSTEPS) -> TVLQRResult:
     """Design the time-varying LQR along a swing-up trajectory.
 
     Parameters
@@ -170,6 +170,10 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
         Force weight density; default :func:`default_weights`.
     dynamics : ChainDynamics, optional
         The controller's (nominal) model; default built from ``trajectory.params``.
+    substeps : int
+        RK4 steps per control period for the sampled linearisation (default 10).
+        Fewer make the design faster (a controller that designs in mid-swing may
+        take 4) at a small loss of accuracy.
 
     Returns
     -------
@@ -187,12 +191,14 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
         raise ValueError(f"R must be positive, got {R}")
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
     steps = int(round(trajectory.tf / dt))
     if abs(steps * dt - trajectory.tf) > 1e-9:
         raise ValueError(f"t_f = {trajectory.tf} s is not a whole number of control periods dt = {dt} s")
 
     balance = balance_lqr(dynamics, Q, R, dt)
-    Ad, Bd, u_avg = _sampled_linearisation(dynamics, trajectory, dt, steps)
+    Ad, Bd, u_avg = _sampled_linearisation(dynamics, trajectory, dt, steps, int(substeps))
     K, S = finite_horizon_dlqr(Ad, Bd, Q * dt, np.array([[R * dt]]), balance.S)
     t = np.arange(steps + 1) * dt
     return TVLQRResult(t=t, x_ref=trajectory.state(t), u_ref=u_avg, K=K[:, 0, :], S=S, Ad=Ad,

@@ -20,10 +20,11 @@ and what it plans with:
    first-order lag (:func:`actuator_forces`); the trackers treat the lag as
    ``round(lag / dt)`` more periods of delay, which their delay compensation
    predicts across.
-4. **Re-planning more than once.** At each time of ``identify_at`` the model is
-   identified on everything measured so far, the state ``lead`` ahead predicted,
-   and the remainder re-planned (cart within ``cart_limit``) and tracked by a new
-   TVLQR. A later re-plan corrects what a push or the first model left.
+4. **Re-planning.** At each time of ``identify_at`` (by default once, at 0.5 s)
+   the model is identified on everything measured so far, the state ``lead``
+   ahead predicted, and the remainder re-planned (cart within ``cart_limit``) and
+   tracked by a new TVLQR. More than one re-plan is possible; on the tuning
+   trials a second one cost successes.
 
 Every lever is a constructor argument, so ``benchmarks/ablate_rig.py`` can
 switch them off one at a time.
@@ -50,8 +51,11 @@ from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr
 __all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
            "with_balance", "IDENTIFY_AT", "LEAD"]
 
-#: Default times (s) of the identifications and re-plans.
-IDENTIFY_AT = (0.5, 1.0)
+#: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the 0.25 s lead
+#: a second at 1.0 s (switching at 1.25 s, in the fastest part of the swing) lost trials on
+#: 25 + 25 tuning trials (run seeds 1000, 2000) of ``lab`` (48 against 50 of 50) and of
+#: ``harsh`` (9 against 22 of 50); see ``benchmarks/ablate_rig.py``.
+IDENTIFY_AT = (0.5,)
 
 #: Default time (s) from an identification to its switch. Identification, prediction,
 #: re-plan and design took 0.13-0.20 s on this 2-core machine at a load of 12 with one

@@ -59,9 +59,9 @@ CONTROLLERS = (
     ControllerInfo("tvlqr-adaptive", "tvlqr for 0.5 s, then identification of the pendulum from "
                    "that swing and a re-planned optimal remainder, tracked by a new TVLQR",
                    ("encoders", "rates")),
-    ControllerInfo("tvlqr-rig", "for a rig: encoders only; a Kalman filter with a cart "
-                   "disturbance observer, identification from smoothed encoder records, the motor "
-                   "lag in the model, two re-plans", ("encoders",)),
+    ControllerInfo("tvlqr-rig", "tvlqr-adaptive for a rig: encoders only; a Kalman filter with a "
+                   "cart disturbance observer, identification from smoothed encoder records, the "
+                   "motor lag in the model", ("encoders",)),
     ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
     ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "
                    "baseline)", ("encoders", "rates")),

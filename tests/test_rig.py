@@ -1,0 +1,168 @@
+"""The rig controller: its smoother, actuator model, disturbance filter, and closed loop."""
+
+import json
+
+import numpy as np
+import pytest
+
+from controllers.rig import (DisturbanceKalmanEstimator, RigController, actuator_forces,
+                             smoothed_states, with_balance)
+from controllers.tvlqr import design_tvlqr
+from dip_env.model import ChainDynamics, upright_error
+from dip_env.protocols import DeclaresBackgroundWork, ReportsDiagnostics
+from dip_env.robustness import load_scenario, run_trial
+from dip_swingup.catalog import CONTROLLERS, make_controller
+
+
+def test_savitzky_golay_states_are_exact_for_a_quadratic_and_unwrap_the_angles():
+    dt = 0.005
+    t = np.arange(60) * dt
+    x = 0.1 + 0.4 * t - 2.0 * t ** 2
+    th = 3.0 + 5.0 * t + 3.0 * t ** 2  # crosses pi: the wrapped samples jump by 2 pi
+    wrapped = (th + np.pi) % (2 * np.pi) - np.pi
+    states = smoothed_states(np.column_stack([x, wrapped, -th]), dt)
+    assert np.allclose(states[:, 0], x, atol=1e-12)
+    assert np.allclose(states[:, 1] - states[0, 1] + th[0], th, atol=1e-9)
+    assert np.allclose(states[:, 3], 0.4 - 4.0 * t, atol=1e-9)
+    assert np.allclose(states[:, 4], 5.0 + 6.0 * t, atol=1e-8)
+    assert np.allclose(states[:, 5], -(5.0 + 6.0 * t), atol=1e-8)
+
+
+def test_savitzky_golay_states_average_quantisation_better_than_a_backward_difference():
+    dt, q = 0.005, 0.0031
+    t = np.arange(200) * dt
+    th = 0.8 * np.sin(4 * t)
+    measured = np.round(th / q) * q
+    states = smoothed_states(np.column_stack([np.zeros_like(t), measured]), dt)
+    true_rate = 3.2 * np.cos(4 * t)
+    smooth_err = np.sqrt(np.mean((states[5:-5, 3] - true_rate[5:-5]) ** 2))
+    diff_err = np.sqrt(np.mean((np.diff(measured)[4:-5] / dt - true_rate[5:-5]) ** 2))
+    assert smooth_err < 0.25 * diff_err
+
+
+@pytest.mark.parametrize("kwargs, match", [({"window": 8}, "odd"), ({"order": 0}, "order"),
+                                           ({"window": 3, "order": 3}, "odd")])
+def test_smoothed_states_refuse_bad_windows(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        smoothed_states(np.zeros((30, 3)), 0.005, **kwargs)
+    with pytest.raises(ValueError, match="fewer"):
+        smoothed_states(np.zeros((5, 3)), 0.005)
+
+
+def test_actuator_forces_delay_and_lag_agree_with_the_exponential_response():
+    dt, lag = 0.005, 0.008
+    commands = np.array([10.0, 10.0, 10.0, -5.0, -5.0, 0.0])
+    held, final = actuator_forces(commands, 2, 0.0, dt)
+    assert held.tolist() == [0.0, 0.0, 10.0, 10.0, 10.0, -5.0] and final == -5.0
+    mean, final = actuator_forces(commands, 0, lag, dt)
+    # A first-order lag from zero under a held step: f = c (1 - exp(-s / lag)).
+    s = np.linspace(0.0, dt, 20001)
+    first = np.trapezoid(10.0 * (1 - np.exp(-s / lag)), s) / dt
+    assert mean[0] == pytest.approx(first, rel=1e-8)
+    f = 0.0
+    for c in commands:
+        f = c + (f - c) * np.exp(-dt / lag)
+    assert final == pytest.approx(f, rel=1e-12)
+    with pytest.raises(ValueError, match="delay_steps"):
+        actuator_forces(commands, -1, lag, dt)
+    with pytest.raises(ValueError, match="lag"):
+        actuator_forces(commands, 0, -0.1, dt)
+
+
+@pytest.fixture(scope="module")
+def design(optimal):
+    return design_tvlqr(optimal, dt=0.005)
+
+
+def test_with_balance_of_the_same_weights_reproduces_the_design(design, optimal):
+    same = with_balance(design, ChainDynamics(optimal.params), design.Q, design.R)
+    assert np.allclose(same.K, design.K, rtol=1e-9, atol=1e-9)
+    assert np.allclose(same.balance.K, design.balance.K, rtol=1e-9)
+
+
+def test_design_substeps_default_is_the_old_design_and_fewer_are_close(design, optimal):
+    explicit = design_tvlqr(optimal, dt=0.005, substeps=10)
+    assert np.array_equal(explicit.K, design.K) and np.array_equal(explicit.Ad, design.Ad)
+    coarse = design_tvlqr(optimal, dt=0.005, substeps=4)
+    assert np.max(np.abs(coarse.Ad - design.Ad)) < 1e-6
+    with pytest.raises(ValueError, match="substeps"):
+        design_tvlqr(optimal, dt=0.005, substeps=0)
+
+
+def test_the_filter_finds_a_constant_cart_force_from_positions(design):
+    """On the sampled upright linearisation with a hidden 3 N force, from noisy positions."""
+    rng = np.random.default_rng(3)
+    b = design.balance
+    est = DisturbanceKalmanEstimator(design, position_std=1e-3, quantization=0.0015,
+                                     accel_std=30.0, disturbance_std=100.0)
+    k0 = design.steps  # after t_f: the filter runs on the upright linearisation
+    e = np.array([0.0, 0.02, -0.01, 0.0, 0.0, 0.0])
+    found = []
+    for k in range(k0, k0 + 400):
+        y = e + np.concatenate([rng.normal(0, 1e-3, 3), np.zeros(3)])
+        e_hat = est.update(k, y)
+        du = -float(b.K @ e_hat) - est.disturbance
+        est.command(k, du)
+        e = b.Ad @ e + b.Bd[:, 0] * (du + 3.0)
+        found.append(est.disturbance)
+    # The fast observer passes encoder noise on to d; its mean over the last second is 3 N.
+    assert np.mean(found[200:]) == pytest.approx(3.0, abs=0.5)
+    assert np.abs(e[1:3]).max() < 5e-3  # the compensated loop holds the links upright
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"smoother": "kalman"}, "smoother"),
+    ({"estimator": False}, "disturbance_compensation"),
+    ({"cart_limit": 1.2}, "cart_limit"),
+    ({"identify_at": (0.5, 0.6)}, "previous switch"),
+    ({"force_lag": -0.01}, "force_lag"),
+])
+def test_rig_controller_refuses_bad_settings(optimal, design, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RigController(optimal, design, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def lab():
+    return load_scenario("lab")
+
+
+def test_catalog_entry(lab):
+    info = {c.name: c for c in CONTROLLERS}["tvlqr-rig"]
+    assert info.reads == ("encoders",)
+    controller = make_controller("tvlqr-rig", lab)
+    assert isinstance(controller, RigController)
+    assert isinstance(controller, DeclaresBackgroundWork) and isinstance(controller, ReportsDiagnostics)
+    # Designed for the family's middle: 5 ms delay and a 5 ms lag, one period each.
+    assert controller.delay_steps == 1 and controller.tracker_delay == 2
+
+
+def test_the_rate_entries_of_the_observation_are_never_read(lab):
+    a, b = make_controller("tvlqr-rig", lab), make_controller("tvlqr-rig", lab)
+    a.reset(), b.reset()
+    rng = np.random.default_rng(0)
+    trajectory = a.trajectory
+    for k in range(60):
+        x = trajectory.state(k * a.dt) + rng.normal(0, 1e-3, 6)
+        obs = np.concatenate([[x[0]], np.sin(x[1:3]), np.cos(x[1:3]), x[3:]])
+        garbage = obs.copy()
+        garbage[5:] = rng.normal(0, 50, 3)
+        assert a.act(k * a.dt, obs) == b.act(k * a.dt, garbage)
+
+
+def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
+    """Trial 19 of run seed 1000: tvlqr-adaptive, reading differenced rates, runs off the track."""
+    adaptive = run_trial(make_controller("tvlqr-adaptive", lab), lab, 1000, 19)
+    assert not adaptive.success and adaptive.terminated
+    rig = make_controller("tvlqr-rig", lab)
+    record = []
+    result = run_trial(rig, lab, 1000, 19, record=record)
+    assert result.success
+    d = rig.diagnostics()
+    assert d["events"] == ["replanned"]
+    assert len(d["replan_seconds"]) == 1 and d["replan_seconds"][0] > 0
+    json.dumps(d, allow_nan=False)
+    # After the swing-up the balance holds well inside the success tolerance.
+    states = np.array([x for _, x, _ in record])
+    tail = upright_error(states[-400:, 1:3]).max(axis=1)
+    assert np.sqrt(np.mean(tail ** 2)) < 0.03

@@ -126,20 +126,23 @@ def main(argv=None):
                 residuals += r
             k, n = sum(successes), len(successes)
             low, high = wilson_interval(k, n)
+            median = float(np.median(residuals))
+            # A trial that leaves the track has no success window: its residual counts as
+            # infinite in the median, and a median that is infinite is written as null.
             row[sname] = {"successes": k, "trials": n, "ci_low": low, "ci_high": high,
-                          "residual_median": float(np.median(residuals)),
+                          "residual_median": median if np.isfinite(median) else None,
                           "residual_median_successful": (
                               float(np.median([r for r, s in zip(residuals, successes) if s]))
                               if k else None)}
             print(f"{name:40s} {sname:6s} {k:4d}/{n} = {100 * k / n:5.1f}% "
                   f"[{100 * low:.1f}, {100 * high:.1f}]  residual median "
-                  f"{row[sname]['residual_median']:.4f} rad  ({time.perf_counter() - start:.0f} s)",
+                  f"{median:.4f} rad  ({time.perf_counter() - start:.0f} s)",
                   flush=True)
         table[name] = {"controller": controller, "overrides": overrides, "scenarios": row}
     if args.json:
         out = {"seeds": args.seeds, "trials_per_seed": args.trials, "variants": table}
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2, default=list) + "\n")
+        args.json.write_text(json.dumps(out, indent=2, allow_nan=False, default=list) + "\n")
 
 
 if __name__ == "__main__":

@@ -147,7 +147,8 @@ def actuator_forces(commands, delay_steps: int, lag: float, dt: float, *, initia
         raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
     if not (np.isfinite(lag) and lag >= 0):
         raise ValueError(f"lag must be a non-negative time (s), got {lag}")
-    held = np.concatenate([np.zeros(min(commands.size, int(delay_steps))), commands])[:commands.size]
+    m = commands.size
+    held = np.concatenate([np.zeros(min(m, int(delay_steps))), commands])[:m]
     if lag == 0:
         return held, (float(held[-1]) if held.size else float(initial))
     a = np.exp(-dt / lag)
@@ -421,13 +422,19 @@ class RigController:
         Whether identification, prediction and trackers know the motor lag.
     friction_compensation : bool
         Add the identified cart Coulomb friction F_c tanh(x' / v_s) after a re-plan,
-        with x' from the filter (or the observation without one).
+        with x' from the filter (or the observation without one). Off by default:
+        with the disturbance observer it over-compensates (the identified F_c runs
+        above the true one) and drives a limit cycle; on the tuning trials it took
+        ``harsh`` from 14 to 0 of 30 and the ``lab`` residual from 0.005 to 0.018 rad.
     friction_smoothing : float
         v_s (m/s).
     cart_limit : float, optional
         |x| bound (m) of the re-planned cart path; default 0.8 of the track.
     Q, R : optional
         Weights of the re-planned TVLQRs (default those of ``design``).
+    balance_excursions : dict, optional
+        Bryson excursions (:func:`controllers.tvlqr.bryson_weights` keywords) of
+        another balance regulator after t_f; default that of ``design``.
     identification : dict, optional
         Keyword arguments of :func:`controllers.identification.identify_lumped`.
 
@@ -443,7 +450,8 @@ class RigController:
                  force_lag: float = 0.0, position_std=1e-3, quantization=0.0,
                  identify_at=IDENTIFY_AT, lead: float = LEAD, estimator: bool = True,
                  disturbance_compensation: bool = True, disturbance_std: float = 100.0,
-                 joint_disturbance_std: float = 0.0, accel_std: float = 30.0, smoother: str = "savgol", lag_model: bool = True,
+                 joint_disturbance_std: float = 0.0, accel_std: float = 30.0,
+                 smoother: str = "savgol", lag_model: bool = True,
                  friction_compensation: bool = False, friction_smoothing: float = 0.05,
                  cart_limit: float | None = None, Q=None, R=None,
                  balance_excursions: dict | None = None, identification: dict | None = None):
@@ -465,7 +473,8 @@ class RigController:
         if disturbance_compensation and not estimator:
             raise ValueError("disturbance_compensation needs the estimator")
         if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
-            raise ValueError(f"friction_smoothing must be a positive rate (m/s), got {friction_smoothing}")
+            raise ValueError(f"friction_smoothing must be a positive rate (m/s), "
+                             f"got {friction_smoothing}")
         self.trajectory = trajectory
         self.params = trajectory.params
         self.design = design
@@ -475,7 +484,8 @@ class RigController:
         self.lag_model = bool(lag_model)
         self._model_lag = self.force_lag if self.lag_model else 0.0
         # The trackers' delay compensation predicts across the lag as across a delay.
-        self.tracker_delay = self.delay_steps + (int(round(self.force_lag / dt)) if lag_model else 0)
+        lag_steps = int(round(self.force_lag / dt)) if lag_model else 0
+        self.tracker_delay = self.delay_steps + lag_steps
         nq = self.params.n_dof
         self.position_std = np.broadcast_to(np.asarray(position_std, float), (nq,)).copy()
         self.quantization = np.broadcast_to(np.asarray(quantization, float), (nq,)).copy()

@@ -176,10 +176,10 @@ def make_controller(name: str, scenario: dict) -> Controller:
         from controllers.rig import RigController
 
         n = params.n_links
+        pos, quant = scenario["position_noise"], scenario["quantization"]
         return RigController(trajectory, design, delay_steps=delay_steps,
-                             force_lag=scenario["force_lag"],
-                             position_std=[scenario["position_noise"][0]] + [scenario["position_noise"][1]] * n,
-                             quantization=[scenario["quantization"][0]] + [scenario["quantization"][1]] * n)
+                             force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
+                             quantization=[quant[0]] + [quant[1]] * n)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from controllers.estimator import PositionKalmanEstimator

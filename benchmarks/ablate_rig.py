@@ -35,6 +35,8 @@ VARIANTS = {
     "rates from differences (no filter)": ("tvlqr-rig", {"estimator": False,
                                                         "disturbance_compensation": False}),
     "no disturbance observer": ("tvlqr-rig", {"disturbance_compensation": False}),
+    "slower observer (30 N/sqrt(s))": ("tvlqr-rig", {"disturbance_std": 30.0}),
+    "faster observer (300 N/sqrt(s))": ("tvlqr-rig", {"disturbance_std": 300.0}),
     "identification on differenced rates": ("tvlqr-rig", {"smoother": "difference"}),
     "no lag in the model": ("tvlqr-rig", {"lag_model": False}),
     "a second re-plan at 1.0 s": ("tvlqr-rig", {"identify_at": (0.5, 1.0)}),

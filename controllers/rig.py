@@ -409,10 +409,15 @@ class RigController:
     disturbance_compensation : bool
         Subtract the filter's estimate of the cart force disturbance (needs ``estimator``).
     disturbance_std : float
-        Random-walk intensity of the cart disturbance (N / sqrt(s)).
+        Random-walk intensity of the cart disturbance (N / sqrt(s)). On the tuning
+        trials 30 leaves a friction limit cycle (``lab`` residual 0.012 rad, ``harsh``
+        5 of 30) and 300 passes encoder noise on to the force (``lab`` 25 of 30);
+        100 gives 30 of 30 and 0.005 rad, and 14 of 30 on ``harsh``.
     joint_disturbance_std : float
         Random-walk intensity of the links' unmodelled accelerations (rad/s^2 /
-        sqrt(s)); 0 leaves them out of the filter.
+        sqrt(s)); 0 (the default) leaves them out of the filter. With them the filter
+        could trust the model more (a smaller ``accel_std``), but on 24 tuning trials
+        of ``harsh`` (20, 10), (50, 10) and (50, 5) gave 6, 7 and 3 successes.
     accel_std : float
         The filter's unmodelled accelerations (m/s^2, rad/s^2).
     smoother : {"savgol", "difference"}

@@ -59,6 +59,9 @@ CONTROLLERS = (
     ControllerInfo("tvlqr-adaptive", "tvlqr for 0.5 s, then identification of the pendulum from "
                    "that swing and a re-planned optimal remainder, tracked by a new TVLQR",
                    ("encoders", "rates")),
+    ControllerInfo("tvlqr-rig", "tvlqr-adaptive for a rig: encoders only; a Kalman filter with a "
+                   "cart disturbance observer, identification from smoothed encoder records, the "
+                   "motor lag in the model", ("encoders",)),
     ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
     ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "
                    "baseline)", ("encoders", "rates")),
@@ -193,6 +196,14 @@ def make_controller(name: str, scenario: dict) -> Controller:
         from controllers.adaptive import ReplanningTVLQRController
 
         return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
+    if name == "tvlqr-rig":
+        from controllers.rig import RigController
+
+        n = params.n_links
+        pos, quant = scenario["position_noise"], scenario["quantization"]
+        return RigController(trajectory, design, delay_steps=delay_steps,
+                             force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
+                             quantization=[quant[0]] + [quant[1]] * n)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from controllers.estimator import PositionKalmanEstimator

@@ -26,7 +26,8 @@ a grid:
    solve on :func:`refine_intervals` intervals seeded from it must not descend
    (``direct_cost``; a descent is refined by the indirect solver and taken).
 
-``--improve FILE`` runs steps 2 and 3 only, from the extremals of FILE.
+``--improve FILE`` runs steps 2 and 3 only, from the extremals of FILE;
+``--resample FILE`` only stores FILE's extremals with ``SAMPLES`` samples.
 
 File format: a NumPy ``.npz`` with ``tf`` (E,), ``winding`` (E, N) int,
 ``cost`` (E,), ``direct_cost`` (E,) (the check of step 3), ``max_residual``
@@ -69,8 +70,9 @@ FORMAT_VERSION = 1
 SHIPPED_PATH = Path(__file__).resolve().parent / "extremals" / "dip.npz"
 #: Swing-up times (s) of the shipped library.
 DEFAULT_GRID = tuple(np.round(np.arange(1.5, 6.0 + 1e-9, 0.1), 10))
-#: Samples stored per extremal.
-SAMPLES = 121
+#: Samples stored per extremal: 40 per second at the longest t_f of the grid (with 20 per
+#: second the indirect solver does not converge from a 6 s extremal's samples).
+SAMPLES = 241
 #: Direct intervals of the multi-start search and of the refinement and minimum check.
 SEARCH_INTERVALS, REFINE_INTERVALS = 80, 200
 #: Sine perturbations of the search: amplitudes (rad) and multiples of pi / t_f.
@@ -275,14 +277,15 @@ def refine_intervals(tf: float) -> int:
     return max(REFINE_INTERVALS, int(round(80 * tf)))
 
 
-def _refine(guess, tf, winding, tol):
-    """The direct method from ``guess`` (rescaled to ``tf``), then the indirect TPBVP;
-    None if either fails."""
+def _refine(guess, tf, winding, tol, n_intervals=None):
+    """The direct method from ``guess`` (rescaled to ``tf``; on ``n_intervals``, default
+    :func:`refine_intervals`), then the indirect TPBVP; None if either fails."""
     from .direct import solve_direct
     from .indirect import solve_indirect
 
+    n_intervals = refine_intervals(tf) if n_intervals is None else int(n_intervals)
     try:
-        direct = solve_direct(tf, guess.params, guess=guess, n_intervals=refine_intervals(tf),
+        direct = solve_direct(tf, guess.params, guess=guess, n_intervals=n_intervals,
                               winding=winding)
         return solve_indirect(direct, tol=tol, winding=winding)
     except SolverDidNotConverge:
@@ -391,6 +394,45 @@ def _build_winding(args):
     return _continue_and_check(params, winding, grid, tol, log, best)
 
 
+def resampled(lib: ExtremalLibrary, samples: int = SAMPLES, *, tol: float = 1e-6,
+              command: str = "") -> ExtremalLibrary:
+    """The same extremals stored with ``samples`` samples each.
+
+    Every entry is re-solved at its own t_f (indirect from the stored samples, or
+    the direct method on :func:`refine_intervals` intervals then the indirect
+    one) and must come back with the stored effort (relative 1e-7).
+
+    Raises
+    ------
+    SolverDidNotConverge
+        If an entry cannot be re-solved to its stored effort.
+    """
+    rows = {k: [] for k in ("x", "costate", "u")}
+    for i in range(lib.tf.size):
+        tf, w = float(lib.tf[i]), tuple(int(v) for v in lib.winding[i])
+        stored = lib.trajectory(i)
+        tr = None
+        for attempt in (lambda: _indirect(stored, tf, w, tol), lambda: _refine(stored, tf, w, tol),
+                        lambda: _refine(stored, tf, w, tol, 2 * refine_intervals(tf))):
+            cand = attempt()
+            if cand is not None and abs(cand.cost - lib.cost[i]) <= 1e-7 * lib.cost[i]:
+                tr = cand
+                break
+        if tr is None:
+            raise SolverDidNotConverge("library resampling", tf, float("nan"), 0,
+                                       f"entry {i} (winding {format_winding(w)}) did not come "
+                                       f"back to J = {lib.cost[i]:.9g}")
+        t = np.linspace(0.0, tf, int(samples))
+        rows["x"].append(tr.state(t))
+        rows["costate"].append(tr.costate_at(t))
+        rows["u"].append(tr.control(t))
+    arrays = dict(tf=lib.tf, winding=lib.winding, cost=lib.cost, direct_cost=lib.direct_cost,
+                  max_residual=lib.max_residual, **{k: np.array(v) for k, v in rows.items()})
+    meta = dict(lib.metadata, samples=int(samples),
+                resampled={"from_samples": int(lib.x.shape[1]), "command": command})
+    return ExtremalLibrary(arrays, meta)
+
+
 def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windings=None, *,
                   tol: float = 1e-6, jobs: int = 1, log: bool = True, command: str = "",
                   start: ExtremalLibrary | None = None) -> ExtremalLibrary:
@@ -465,6 +507,8 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--improve", metavar="NPZ",
                         help="skip the search: continue and check from this library's extremals")
+    parser.add_argument("--resample", metavar="NPZ",
+                        help="only store this library's extremals with SAMPLES samples each")
     args = parser.parse_args(argv)
     n_steps = int(round((args.tf_max - args.tf_min) / args.step))
     grid = np.round(args.tf_min + args.step * np.arange(n_steps + 1), 10)
@@ -473,6 +517,12 @@ def main(argv=None) -> int:
         windings = [tuple(int(v) for v in w.split(",")) for w in args.windings.split(";")]
     command = "python -m controllers.library " + " ".join(argv if argv is not None
                                                           else sys.argv[1:])
+    if args.resample:
+        lib = resampled(ExtremalLibrary.load(args.resample),
+                        command="python -m controllers.library " + " ".join(
+                            argv if argv is not None else sys.argv[1:]))
+        print(f"{lib.save(args.out)}: {lib.tf.size} extremals, {lib.x.shape[1]} samples each")
+        return 0
     start = ExtremalLibrary.load(args.improve) if args.improve else None
     lib = build_library(grid=grid, windings=windings, jobs=args.jobs, command=command,
                         start=start)

@@ -56,6 +56,7 @@ extremal the paper reports; the library holds a cheaper one for that end state).
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
@@ -313,6 +314,15 @@ def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,
         mesh = last_error.mesh_size if last_error is not None else 0
         raise SolverDidNotConverge("swing-up pipeline", tf, resid, mesh,
                                    "no start converged: " + "; ".join(f"{k}: {v}" for k, v in outcomes.items()))
+    library_outcome = outcomes.get("library")
+    if isinstance(library_outcome, dict) and library_outcome.get("bound") is not None:
+        bound = library_outcome["bound"]
+        library_outcome["above_bound"] = bool(best.cost > bound * (1 + BOUND_SLACK))
+        if library_outcome["above_bound"]:
+            warnings.warn(f"t_f = {tf:g} s, winding {format_winding(winding)}: no start reached "
+                          f"an extremal as cheap as the stored shorter swing-up (J = {bound:.6g}, "
+                          f"feasible here after a wait); returning J = {best.cost:.6g}",
+                          RuntimeWarning, stacklevel=3)
     return _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kwargs)
 
 

@@ -84,16 +84,18 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
     params : PendulumParams, optional
         The pendulum (default: the paper's DIP).
     winding : "paper", "best" or sequence of odd int
-        The end state's winding (:mod:`controllers.winding`): ``"paper"``, every
-        link at pi (the paper's boundary condition); ``"best"``, the cheapest; or
-        one pinned, e.g. ``(1, -1)``. The inversion-based reference (the paper's
-        baseline) ends at the paper's winding unless one is pinned.
+        The end state (:mod:`controllers.winding`). ``"paper"``: what the paper's
+        method finds, every link ending at pi, solved from the cold starts
+        (the inversion-based guess and the shape guesses) without the shipped
+        library of extremals. ``"best"``: the cheapest swing-up over the
+        windings, library included. A pinned winding, e.g. ``(1, -1)`` or
+        ``(1, 1)``: the cheapest of that winding, library included. The
+        inversion-based reference (the paper's baseline) ends at every link at
+        pi unless a winding is pinned.
 
     Solved once per process for each kind, t_f, pendulum and winding.
     """
     params = params if params is not None else PendulumParams()
-    if winding == "paper":
-        winding = (1,) * params.n_links
     winding = winding if isinstance(winding, str) else tuple(winding)
     return _solved_reference(kind, float(tf), params, winding)
 
@@ -103,10 +105,13 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
     if kind == "inversion":
         from controllers.inversion import solve_inversion
 
-        return solve_inversion(tf, params, winding=None if winding == "best" else winding)
+        return solve_inversion(tf, params,
+                               winding=None if winding in ("best", "paper") else winding)
     if kind == "optimal":
         from controllers.swingup import solve
 
+        if winding == "paper":
+            return solve(tf, params, winding=(1,) * params.n_links, library=False)
         return solve(tf, params, winding=winding)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
 

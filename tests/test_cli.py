@@ -132,12 +132,16 @@ def test_drawing_a_figure_leaves_the_callers_backend_alone(tmp_path, optimal):
 
 
 def test_track_pins_the_reference_winding(tmp_path, capsys):
-    out = tmp_path / "track.json"
+    paper, pinned = tmp_path / "paper.json", tmp_path / "pinned.json"
+    assert main(["track", "--controller", "feedforward", "--json", str(paper)]) == 0
     assert main(["track", "--controller", "feedforward", "--winding", "1,1",
-                 "--json", str(out)]) == 0
-    summary = _strict_load(out)
-    assert summary["winding"] == [1, 1]
-    assert summary["J_reference"] == pytest.approx(74.1595, abs=1e-4)
+                 "--json", str(pinned)]) == 0
+    paper, pinned = _strict_load(paper), _strict_load(pinned)
+    # The default is what the paper's method finds; the pinned (pi, pi) is the cheapest
+    # extremal of that end state, which the shipped library holds.
+    assert paper["winding"] == "paper" and pinned["winding"] == [1, 1]
+    assert paper["J_reference"] == pytest.approx(74.1595, abs=1e-4)
+    assert pinned["J_reference"] < paper["J_reference"] - 10
     capsys.readouterr()
     assert main(["track", "--winding", "2,1"]) == 2
     assert "odd integers" in _one_line_error(capsys, "track")

@@ -435,6 +435,7 @@ def _run_eval_rl(args) -> int:
 def _add_solve_parser(sub):
     p = sub.add_parser("solve", help="minimum-effort swing-up for one time t_f (indirect method)")
     p.add_argument("--tf", type=float, default=2.2, help="swing-up time in s (default 2.2)")
+    p.add_argument("--pendulum", metavar="NAME|FILE", help=_PENDULUM_HELP)
     p.add_argument("--out", metavar="NPZ", help="save the optimal trajectory (NPZ + JSON metadata)")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the paper's Figs. 3-9 as PNG files")
@@ -452,14 +453,16 @@ def _add_solve_parser(sub):
 def _run_solve(args) -> int:
     from controllers._bvp import SolverDidNotConverge
     from controllers.swingup import DEFAULT_STARTS, report
+    from dip_env.model import resolve_pendulum
 
     try:
+        params = resolve_pendulum(args.pendulum)
         text = ",".join(DEFAULT_STARTS) if args.starts is None else args.starts
         starts = [s.strip() for s in text.split(",") if s.strip()]
-        summary, optimum, inversion, _ = report(args.tf, winding=args.winding, starts=starts)
+        summary, optimum, inversion, _ = report(args.tf, params, winding=args.winding,
+                                                starts=starts)
     except (SolverDidNotConverge, ValueError, TypeError) as exc:
-        print(f"dip-swingup solve: {exc}", file=sys.stderr)
-        return 2
+        return _fail("solve", exc)
     winding = ",".join(str(v) for v in summary["winding"])
     print(f"t_f = {summary['tf']:g} s, winding {winding}, optimal extremal from the "
           f"'{summary['start']}' start ({summary['solve_seconds']:.2f} s, "
@@ -505,6 +508,7 @@ def _add_sweep_parser(sub):
     p.add_argument("--tf-min", type=float, default=1.5, help="shortest t_f in s (default 1.5)")
     p.add_argument("--tf-max", type=float, default=6.0, help="longest t_f in s (default 6.0)")
     p.add_argument("--num", type=int, default=46, help="number of times (default 46)")
+    p.add_argument("--pendulum", metavar="NAME|FILE", help=_PENDULUM_HELP)
     p.add_argument("--winding", default="best",
                    help="as for solve: 'best' (default: every |w_i| = 1, each drawn) or one")
     p.add_argument("--json", metavar="FILE", help="write the curve as JSON")
@@ -517,14 +521,16 @@ def _run_sweep(args) -> int:
 
     from controllers._bvp import SolverDidNotConverge
     from controllers.swingup import sweep
+    from dip_env.model import resolve_pendulum
 
     if args.num < 1:
-        print(f"dip-swingup sweep: --num must be positive, got {args.num}", file=sys.stderr)
-        return 2
+        return _fail("sweep", f"--num must be positive, got {args.num}")
     if not 0 < args.tf_min <= args.tf_max:
-        print(f"dip-swingup sweep: need 0 < --tf-min <= --tf-max, got {args.tf_min}, "
-              f"{args.tf_max}", file=sys.stderr)
-        return 2
+        return _fail("sweep", f"need 0 < --tf-min <= --tf-max, got {args.tf_min}, {args.tf_max}")
+    try:
+        params = resolve_pendulum(args.pendulum)
+    except ValueError as exc:
+        return _fail("sweep", exc)
     tfs = np.linspace(args.tf_min, args.tf_max, args.num)
     rows = []
 
@@ -547,10 +553,9 @@ def _run_sweep(args) -> int:
                   f"{k}: {'failed' if v is None else f'{v:.4f}'}" for k, v in per.items()))
 
     try:
-        sweep(tfs, winding=args.winding, progress=progress)
+        sweep(tfs, params, winding=args.winding, progress=progress)
     except ValueError as exc:
-        print(f"dip-swingup sweep: {exc}", file=sys.stderr)
-        return 2
+        return _fail("sweep", exc)
     failed = [r["tf"] for r in rows if r["J_optimal"] is None]
     if args.plots:
         from pathlib import Path

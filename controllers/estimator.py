@@ -18,7 +18,7 @@ from dip_env.model import wrap_angle
 
 from ._batched import matvec_rows
 
-__all__ = ["Estimator", "PositionKalmanEstimator"]
+__all__ = ["Estimator", "PositionKalmanEstimator", "encoder_noise"]
 
 
 @runtime_checkable
@@ -42,6 +42,41 @@ class Estimator(Protocol):
     def update(self, k: int, measured_error: np.ndarray) -> np.ndarray: ...
 
     def command(self, k: int, du: float) -> None: ...
+
+
+def encoder_noise(position_std, quantization, accel_std, n_positions: int):
+    """The encoder variances and process accelerations of a position-only filter, checked.
+
+    Parameters
+    ----------
+    position_std, quantization, accel_std : float or array_like, shape (N+1,)
+        Encoder noise std and resolution (m, rad), and the std of the unmodelled
+        accelerations (m/s^2, rad/s^2).
+    n_positions : int
+        N + 1.
+
+    Returns
+    -------
+    pos_var : ndarray, shape (N+1,)
+        Measurement variances: noise plus q^2/12 of quantisation.
+    accel : ndarray, shape (N+1,)
+
+    Raises
+    ------
+    ValueError
+        For a measurement variance that is not positive and finite, or a negative or
+        non-finite ``accel_std``.
+    """
+    nq = int(n_positions)
+    pos_var = np.broadcast_to(np.asarray(position_std, float) ** 2, (nq,)) \
+        + np.broadcast_to(np.asarray(quantization, float) ** 2 / 12.0, (nq,))
+    if np.any(pos_var <= 0) or not np.all(np.isfinite(pos_var)):
+        raise ValueError("position_std and quantization must give a positive, finite "
+                         f"measurement variance, got {pos_var}")
+    accel = np.broadcast_to(np.asarray(accel_std, float), (nq,))
+    if np.any(accel < 0) or not np.all(np.isfinite(accel)):
+        raise ValueError(f"accel_std must be non-negative and finite, got {accel_std}")
+    return pos_var, accel
 
 
 class PositionKalmanEstimator:
@@ -71,14 +106,7 @@ class PositionKalmanEstimator:
         n = design.x_ref.shape[1]
         nq = n // 2
         self._n, self._nq = n, nq
-        pos_var = np.broadcast_to(np.asarray(position_std, float) ** 2, (nq,)) \
-            + np.broadcast_to(np.asarray(quantization, float) ** 2 / 12.0, (nq,))
-        if np.any(pos_var <= 0) or not np.all(np.isfinite(pos_var)):
-            raise ValueError("position_std and quantization must give a positive, finite "
-                             f"measurement variance, got {pos_var}")
-        accel = np.broadcast_to(np.asarray(accel_std, float), (nq,))
-        if np.any(accel < 0) or not np.all(np.isfinite(accel)):
-            raise ValueError(f"accel_std must be non-negative and finite, got {accel_std}")
+        pos_var, accel = encoder_noise(position_std, quantization, accel_std, nq)
         dt = design.dt
         # Piecewise-constant white acceleration over one period.
         G = np.vstack([0.5 * dt ** 2 * np.eye(nq), dt * np.eye(nq)])

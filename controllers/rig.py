@@ -42,6 +42,7 @@ from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle, wrap_an
 from dip_env.observation import observation_from_state, state_from_observation
 
 from ._bvp import SolverDidNotConverge
+from .estimator import encoder_noise
 from .identification import identify_lumped, momentum_regressor
 from .replan import replan, replan_problem
 from .trajectory import Trajectory
@@ -229,14 +230,7 @@ class DisturbanceKalmanEstimator:
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2
-        pos_var = np.broadcast_to(np.asarray(position_std, float) ** 2, (nq,)) \
-            + np.broadcast_to(np.asarray(quantization, float) ** 2 / 12.0, (nq,))
-        if np.any(pos_var <= 0) or not np.all(np.isfinite(pos_var)):
-            raise ValueError("position_std and quantization must give a positive, finite "
-                             f"measurement variance, got {pos_var}")
-        accel = np.broadcast_to(np.asarray(accel_std, float), (nq,))
-        if np.any(accel < 0) or not np.all(np.isfinite(accel)):
-            raise ValueError(f"accel_std must be non-negative and finite, got {accel_std}")
+        pos_var, accel = encoder_noise(position_std, quantization, accel_std, nq)
         for name, value in (("disturbance_std", disturbance_std),
                             ("joint_disturbance_std", joint_disturbance_std)):
             if not (np.isfinite(value) and value >= 0):

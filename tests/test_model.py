@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from dip_env.model import ChainDynamics, PendulumParams
+from dip_env.model.pendulums import load_pendulum
 from dip_env.model.mjcf import (asset_path, build_mjcf, main, mujoco_from_state,
                                 relative_to_absolute, state_from_mujoco)
 
@@ -30,10 +31,13 @@ def _random_states(rng, n_links, count):
     return np.concatenate([pos, vel], axis=1)
 
 
-@pytest.fixture(params=[2, 3], ids=["N2", "N3"])
+@pytest.fixture(params=[2, 3, "tip"], ids=["N2", "N3", "tip"])
 def chain(request):
+    # N = 3 twice: a generic chain, and the shipped triple (Jahn et al.'s links, whose
+    # joint distances differ from twice the centre-of-mass distances).
     n = request.param
-    params = PendulumParams() if n == 2 else PendulumParams.chain(n)
+    params = (load_pendulum("tip") if n == "tip" else
+              PendulumParams() if n == 2 else PendulumParams.chain(n))
     # A non-zero cart damping checks that it reaches the slider too.
     params = dataclasses.replace(params, cart_damping=0.07)
     model = mujoco.MjModel.from_xml_string(build_mjcf(params))

@@ -17,6 +17,9 @@ name, description      labels
 pendulum               the pendulum: a shipped name (``dip``, the default, or ``tip``),
                        a YAML/JSON parameter file, or a mapping of its fields
 tf                     swing-up time of the reference (s)
+winding                the end state of the reference: th_i(t_f) = pi w_i, one odd
+                       integer per link (null, the default: every link at +pi, the
+                       paper's end state); see ``controllers.winding``
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)
 control_period         controller sample period (s)
@@ -89,6 +92,7 @@ SCENARIO_DEFAULTS = {
     "pendulum": DEFAULT_PENDULUM,
     "rate_measurement": "sensor",
     "tf": 2.2,
+    "winding": None,
     "hold_seconds": 3.0,
     "success_window": 2.0,
     "control_period": 0.005,
@@ -159,6 +163,17 @@ def _pair(name, value):
     return [_magnitude(f"{name}[{i}]", v) for i, v in enumerate(value)]
 
 
+def _winding(value, n_links: int):
+    """None, or one odd integer per link (the reference's end state th_i(t_f) = pi w_i)."""
+    if value is None:
+        return None
+    if not (isinstance(value, (list, tuple)) and len(value) == n_links
+            and all(isinstance(v, int) and not isinstance(v, bool) and v % 2 for v in value)):
+        raise ValueError(f"scenario key 'winding' must be null or {n_links} odd integers (one "
+                         f"per link of the scenario's pendulum), got {value!r}")
+    return [int(v) for v in value]
+
+
 def _upper(value):
     return value[1] if _is_range(value) else value
 
@@ -205,6 +220,7 @@ def validate_scenario(data: dict) -> dict:
     sc["param_scales"] = {k: _magnitude(f"param_scales.{k}", v, positive=True)
                           for k, v in sc["param_scales"].items()}
     params = scenario_params(sc)
+    sc["winding"] = _winding(sc["winding"], params.n_links)
     # A mapping of the fields travels with the scenario to workers on other machines, where
     # a file named by a relative path would not exist.
     label = sc["pendulum"].get("name") if isinstance(sc["pendulum"], dict) else \

@@ -69,38 +69,62 @@ CONTROLLERS = (
 CONTROLLER_NAMES = tuple(info.name for info in CONTROLLERS)
 
 
-def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None):
+def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None,
+                         winding=None):
     """The swing-up reference of one kind ("optimal" or "inversion") for a swing-up time (s).
 
-    Solved once per process for each kind, t_f and pendulum (default: the paper's DIP).
+    Solved once per process for each kind, t_f, pendulum (default: the paper's DIP) and
+    winding of the end state (default: every link at +pi, the paper's).
     """
-    return _solved_reference(kind, float(tf), params if params is not None else PendulumParams())
+    params = params if params is not None else PendulumParams()
+    winding = (1,) * params.n_links if winding is None else tuple(int(v) for v in winding)
+    return _solved_reference(kind, float(tf), params, winding)
 
 
 @lru_cache(maxsize=16)
-def _solved_reference(kind: str, tf: float, params: PendulumParams):
+def _solved_reference(kind: str, tf: float, params: PendulumParams, winding: tuple):
     if kind == "inversion":
         from controllers.inversion import solve_inversion
 
-        return solve_inversion(tf, params)
+        return solve_inversion(tf, params, winding=winding)
     if kind == "optimal":
         from controllers.swingup import solve
 
-        # The reference every README figure was measured on: the paper's end state (pi, pi)
-        # from the cold starts. The best winding and the library extremals are cheaper;
-        # which one tracking should use is for the robustness comparison to decide.
-        return solve(tf, params, winding=(1, 1), library=False)
+        # The DIP's reference is the one every README figure was measured on: the cold
+        # starts' extremal (the library's can be cheaper). Another pendulum refines the
+        # extremals of its own library when one ships (controllers/extremals/), because
+        # for the triple the cold starts miss the cheap extremals of some windings.
+        library = _extremal_library(params) if params != PendulumParams() else False
+        return solve(tf, params, winding=winding, library=library)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
+
+
+@lru_cache(maxsize=4)
+def _extremal_library(params: PendulumParams):
+    """The extremal library shipped for a pendulum (``controllers/extremals/*.npz``), or False."""
+    from controllers.library import SHIPPED_PATH, ExtremalLibrary
+
+    for path in sorted(SHIPPED_PATH.parent.glob("*.npz")):
+        lib = ExtremalLibrary.load(path)
+        if lib.applies_to(params):
+            return lib
+    return False
 
 
 @lru_cache(maxsize=16)
 def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams,
-                  initial_weights: bool = False):
+                  initial_weights: bool = False, winding=None):
     from controllers.tvlqr import INITIAL_EXCURSIONS, bryson_weights, design_tvlqr
 
     Q, R = (bryson_weights(**INITIAL_EXCURSIONS, n_links=params.n_links) if initial_weights
             else (None, None))
-    return design_tvlqr(reference_trajectory(kind, tf, params), dt=dt, Q=Q, R=R)
+    return design_tvlqr(reference_trajectory(kind, tf, params, winding), dt=dt, Q=Q, R=R)
+
+
+def _winding(scenario: dict):
+    """The scenario's reference winding as a tuple, or None (the paper's)."""
+    w = scenario.get("winding")
+    return None if w is None else tuple(w)
 
 
 def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | None:
@@ -118,7 +142,8 @@ def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | Non
     if name == "rl":
         return None
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
-    return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario))
+    return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario),
+                                _winding(scenario))
 
 
 def make_controller(name: str, scenario: dict) -> Controller:
@@ -164,8 +189,9 @@ def make_controller(name: str, scenario: dict) -> Controller:
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     tf = float(scenario["tf"])
-    trajectory = reference_trajectory(kind, tf, params)
-    design = _tvlqr_design(kind, tf, float(dt), params, name == "tvlqr-initial")
+    winding = _winding(scenario)
+    trajectory = reference_trajectory(kind, tf, params, winding)
+    design = _tvlqr_design(kind, tf, float(dt), params, name == "tvlqr-initial", winding)
     if name == "feedforward":
         return TVLQRController(trajectory, design=design, feedback=False)
     if name == "tvlqr-adaptive":

@@ -1,17 +1,22 @@
 """How the TVLQR weights were chosen: Bryson's rule with the excursions found by random search.
 
-Q = diag(1 / e^2) with e = [e_x, e_th, e_th, e_xd, e_thd, e_thd] and R = 1 / u^2,
-the five acceptable excursions drawn log-uniformly from wide ranges; each
-candidate is scored by its success count on the ``hard`` scenario over *tuning*
-trials (run seed 1000, disjoint from the benchmark's seed 0), stopping early when
-it is clearly worse than a coin flip. A count over 32 trials is noisy (a binomial
+Q = diag(1 / e^2) with e = [e_x, e_th, ..., e_th, e_xd, e_thd, ..., e_thd] (one e_th and
+one e_thd for every link) and R = 1 / u^2, the five acceptable excursions drawn
+log-uniformly from wide ranges; each candidate is scored by its success count on a
+scenario (default ``hard``) over *tuning* trials (run seed 1000, disjoint from the
+benchmark's seed 0), stopping early when it is clearly worse than a coin flip. A count over 32 trials is noisy (a binomial
 standard deviation of about 2), so the best ``--finalists`` are scored again on
 ``--final-trials`` trials, and the best of those becomes
 :data:`controllers.tvlqr.DEFAULT_EXCURSIONS`. Deterministic for a given ``--seed``.
 
 Run: ``python benchmarks/tune_tvlqr_weights.py [--candidates 70] [--trials 32]
 [--finalists 6] [--final-trials 120] [--seed 2] [--json benchmarks/results/tvlqr_weights.json]``
-(about 30 min on 2 cores).
+(about 30 min on 2 cores). These defaults chose the DIP's weights.
+
+``--scenario``, ``--pendulum``, ``--tf`` and ``--winding`` tune for another scenario,
+pendulum, swing-up time or end state of the reference (default: the scenario's);
+``--evaluate`` scores only the current default weights of the pendulum
+(:func:`controllers.tvlqr.default_excursions`) on ``--final-trials`` trials.
 """
 
 from __future__ import annotations
@@ -23,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from dip_swingup.catalog import reference_trajectory
-from controllers.tvlqr import TVLQRController, bryson_weights
-from dip_env.robustness import load_scenario, run_trial
+from controllers.tvlqr import TVLQRController, bryson_weights, default_excursions
+from dip_env.robustness import load_scenario, run_trial, scenario_params, with_pendulum
 
 RANGES = {"e_x": (0.05, 0.6), "e_th": (0.01, 0.3), "e_xd": (0.2, 3.0), "e_thd": (0.3, 20.0),
           "u": (0.2, 10.0)}
@@ -32,7 +37,7 @@ TUNING_SEED = 1000
 
 
 def score(trajectory, scenario, excursions, trials, early_stop=True):
-    Q, R = bryson_weights(**excursions)
+    Q, R = bryson_weights(**excursions, n_links=trajectory.params.n_links)
     controller = TVLQRController(trajectory, dt=scenario["control_period"], Q=Q, R=R,
                                  delay_steps=int(round(scenario["delay"] / scenario["control_period"])))
     successes = 0
@@ -51,10 +56,39 @@ def main(argv=None):
     parser.add_argument("--final-trials", type=int, default=120)
     parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--scenario", default="hard", help="scenario name or file (default hard)")
+    parser.add_argument("--pendulum", default=None, help="pendulum name or file (default: the "
+                                                           "scenario's)")
+    parser.add_argument("--tf", type=float, default=None,
+                        help="swing-up time of the reference (s; default: the scenario's)")
+    parser.add_argument("--winding", default=None,
+                        help="end state of the reference, e.g. 1,-1,-1 (default: the "
+                             "scenario's)")
+    parser.add_argument("--evaluate", action="store_true",
+                        help="only score the pendulum's default weights on --final-trials")
     args = parser.parse_args(argv)
 
-    scenario = load_scenario("hard")
-    trajectory = reference_trajectory("optimal", scenario["tf"])
+    scenario = with_pendulum(load_scenario(args.scenario), args.pendulum)
+    if args.tf is not None:
+        scenario = {**scenario, "tf": args.tf}
+    if args.winding is not None:
+        scenario = {**scenario, "winding": [int(v) for v in args.winding.split(",")]}
+    winding = scenario.get("winding")
+    trajectory = reference_trajectory("optimal", scenario["tf"], scenario_params(scenario),
+                                      None if winding is None else tuple(winding))
+    setting = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
+               "tf": scenario["tf"], "winding": winding, "tuning_seed": TUNING_SEED,
+               "J_reference": trajectory.cost}
+    if args.evaluate:
+        excursions = default_excursions(trajectory.params.n_links)
+        s = score(trajectory, scenario, excursions, args.final_trials, early_stop=False)
+        print(f"default weights: {s}/{args.final_trials}  {excursions}  {setting}")
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps({**setting, "successes": s,
+                                                   "trials": args.final_trials,
+                                                   **excursions}, indent=2) + "\n")
+        return
     rng = np.random.default_rng(args.seed)
     results = []
     for c in range(args.candidates):
@@ -74,9 +108,14 @@ def main(argv=None):
     print("best:", finals[0])
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"scenario": "hard", "tuning_seed": TUNING_SEED,
-                                               "search_seed": args.seed, "finalists": finals,
-                                               "search": results}, indent=2) + "\n")
+        dip_defaults = (args.scenario == "hard" and args.pendulum is None and args.tf is None
+                        and args.winding is None)
+        # The DIP's file keeps its original keys; other settings say what they tuned.
+        head = ({"scenario": "hard", "tuning_seed": TUNING_SEED} if dip_defaults
+                else setting)
+        Path(args.json).write_text(json.dumps({**head, "search_seed": args.seed,
+                                               "finalists": finals, "search": results},
+                                              indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,8 @@ from dip_env.protocols import ReferenceTrajectory
 from .estimator import Estimator
 from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
-__all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights", "DEFAULT_EXCURSIONS", "INITIAL_EXCURSIONS"]
+__all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights",
+           "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "INITIAL_EXCURSIONS"]
 
 _SUBSTEPS = 10
 
@@ -72,9 +73,19 @@ INITIAL_EXCURSIONS = {"e_x": 0.05, "e_th": 0.05, "e_xd": 0.5, "e_thd": 1.0, "u":
 DEFAULT_EXCURSIONS = {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307, "e_thd": 18.1308, "u": 2.2144}
 
 
+#: Default excursions by number of links, where they were tuned for that N; any other N
+#: takes :data:`DEFAULT_EXCURSIONS`.
+EXCURSIONS_BY_LINKS = {2: DEFAULT_EXCURSIONS}
+
+
+def default_excursions(n_links: int = 2) -> dict:
+    """The excursions of :func:`default_weights` for N links (a fresh dict)."""
+    return dict(EXCURSIONS_BY_LINKS.get(int(n_links), DEFAULT_EXCURSIONS))
+
+
 def default_weights(n_links: int = 2):
-    """The default TVLQR weights: :func:`bryson_weights` of :data:`DEFAULT_EXCURSIONS`."""
-    return bryson_weights(**DEFAULT_EXCURSIONS, n_links=n_links)
+    """The default TVLQR weights: :func:`bryson_weights` of :func:`default_excursions`."""
+    return bryson_weights(**default_excursions(n_links), n_links=n_links)
 
 
 @dataclass(frozen=True)

@@ -18,5 +18,13 @@ joint_damping: [0.015, 0.015, 0.015]   # d_i on the relative rate (N m s/rad)
 link_lengths: [0.323, 0.418, 0.448]    # drawn lengths (m); the last is 2 a_3 (no effect on dynamics)
 cart_damping: 0.0                      # viscous cart friction (N s/m)
 gravity: 9.81                          # g (m/s^2)
-force_limit: 150.0                     # N (see the README: the swing-ups' peak force with headroom)
+# Force limit: what the swing-ups need, with headroom (as the DIP's 80 N over its 51 N
+# inversion-based peak). The minimum-effort swing-ups that stay on the track need at most
+# 53 N from t_f = 2.0 s up (benchmarks/results/tip_swingups.json: 39 N for the
+# cheapest, winding (1, 1, 1), at 2.0 s; 53 N for (1, -1, -1)); tracking them under
+# tip-realistic's model error, friction and noise, the successful closed loops peaked at
+# 68 N. 100 N is 1.9 times the first and 1.5 times the second. The inversion-based
+# trajectories of the triple (Graichen's four free parameters) need 113-275 N at
+# 2.1-2.5 s and are not what the limit is sized for.
+force_limit: 100.0                     # N
 track_half_length: 1.0                 # the cart stays in [-1, 1] m

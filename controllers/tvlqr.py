@@ -33,7 +33,8 @@ from .estimator import Estimator
 from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights",
-           "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "INITIAL_EXCURSIONS"]
+           "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "TIP_EXCURSIONS",
+           "INITIAL_EXCURSIONS"]
 
 _SUBSTEPS = 10
 
@@ -73,9 +74,19 @@ INITIAL_EXCURSIONS = {"e_x": 0.05, "e_th": 0.05, "e_xd": 0.5, "e_thd": 1.0, "u":
 DEFAULT_EXCURSIONS = {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307, "e_thd": 18.1308, "u": 2.2144}
 
 
+#: Excursions for the triple pendulum (N = 3): the DIP's, with angles held to 0.05 rad and
+#: angular rates to 5 rad/s. The DIP's looser ones let the triple's balance wander into a
+#: joint-friction limit cycle near the 0.1 rad success bound and its swing drift under
+#: model error. Chosen on tuning trials of ``tip-realistic`` (run seed 1000, disjoint
+#: from the benchmark's seed 0) with ``tvlqr-adaptive`` tracking the (1, 1, -1) swing-up
+#: of 2.5 s: 19 of the first 20 trials (the DIP's excursions: 14 of 20, at a 150 N force
+#: limit), 70 of 80 in all; e_thd = 2 rad/s and e_th = 0.03 rad did no better (19 and 18
+#: of 20). README, "The triple pendulum".
+TIP_EXCURSIONS = {**DEFAULT_EXCURSIONS, "e_th": 0.05, "e_thd": 5.0}
+
 #: Default excursions by number of links, where they were tuned for that N; any other N
 #: takes :data:`DEFAULT_EXCURSIONS`.
-EXCURSIONS_BY_LINKS = {2: DEFAULT_EXCURSIONS}
+EXCURSIONS_BY_LINKS = {2: DEFAULT_EXCURSIONS, 3: TIP_EXCURSIONS}
 
 
 def default_excursions(n_links: int = 2) -> dict:

@@ -1,8 +1,8 @@
 """The triple pendulum (N = 3, the shipped ``tip``): the necessary conditions along one
 solved swing-up, and TVLQR swinging it up in MuJoCo.
 
-The swing-up is the tracking reference of the ``tip-realistic`` scenario (its t_f and
-winding), as the catalog solves it: a refinement by the indirect solver of the stored
+The swing-up is the tracking reference of the ``tip-nominal`` and ``tip-realistic``
+scenarios (their t_f and winding), as the catalog solves it: a refinement by the indirect solver of the stored
 extremal of the triple's library (``controllers/extremals/tip.npz``, written by
 ``benchmarks/tip_swingups.py``), about a second, where the cold starts take half a
 minute for N = 3 and miss the cheap extremals of some windings.
@@ -24,11 +24,10 @@ TIP = load_pendulum("tip")
 
 @pytest.fixture(scope="module")
 def tip_scenario():
-    """Nominal (no imperfections) for the triple, with tip-realistic's t_f and winding."""
-    realistic = load_scenario("tip-realistic")
-    return validate_scenario({**load_scenario("nominal"), "name": "tip-nominal-test",
-                              "pendulum": "tip", "tf": realistic["tf"],
-                              "winding": realistic["winding"]})
+    """``tip-nominal``: no imperfections, tip-realistic's t_f and winding."""
+    nominal, realistic = load_scenario("tip-nominal"), load_scenario("tip-realistic")
+    assert (nominal["tf"], nominal["winding"]) == (realistic["tf"], realistic["winding"])
+    return nominal
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,15 @@
+# The triple pendulum (dip_env/pendulums/tip.yaml) without imperfections: the controller's
+# own model, no friction, noise, delay or model error; the start state has the
+# environment's default noise (uniform, 0.01). The swing-up time and the winding of the
+# reference are tip-realistic's (see there why).
+name: tip-nominal
+description: >-
+  The triple pendulum with the controller's own model: no friction, measurement noise,
+  delay or model error; tip-realistic's swing-up time (2.5 s) and end state (1, 1, -1).
+pendulum: tip
+tf: 2.5
+winding: [1, 1, -1]
+hold_seconds: 3.0
+success_window: 2.0
+control_period: 0.005
+start_noise: 0.01

@@ -47,7 +47,7 @@ def test_a_swing_up_that_cannot_be_solved_is_one_line_in_robustness(monkeypatch,
     from controllers._bvp import SolverDidNotConverge
     from dip_swingup import catalog
 
-    def unsolvable(kind, tf, params=None):
+    def unsolvable(kind, tf, params=None, winding=None):
         raise SolverDidNotConverge("indirect", tf, float("nan"), 0, "every start failed")
 
     monkeypatch.setattr(catalog, "reference_trajectory", unsolvable)

@@ -15,8 +15,12 @@ Run: ``python benchmarks/tune_tvlqr_weights.py [--candidates 70] [--trials 32]
 
 ``--scenario``, ``--pendulum``, ``--tf`` and ``--winding`` tune for another scenario,
 pendulum, swing-up time or end state of the reference (default: the scenario's);
-``--evaluate`` scores only the current default weights of the pendulum
-(:func:`controllers.tvlqr.default_excursions`) on ``--final-trials`` trials.
+``--controller tvlqr-adaptive`` scores the adaptive controller (its nominal and its
+re-planned TVLQR both with the candidate weights); ``--around F`` draws every
+excursion within a factor F of the pendulum's default
+(:func:`controllers.tvlqr.default_excursions`) instead of the wide ranges;
+``--jobs`` runs the trials in parallel; ``--evaluate`` scores only the defaults on
+``--final-trials`` trials.
 """
 
 from __future__ import annotations
@@ -28,18 +32,32 @@ from pathlib import Path
 import numpy as np
 
 from dip_swingup.catalog import reference_trajectory
-from controllers.tvlqr import TVLQRController, bryson_weights, default_excursions
-from dip_env.robustness import load_scenario, run_trial, scenario_params, with_pendulum
+from controllers.tvlqr import TVLQRController, bryson_weights, default_excursions, design_tvlqr
+from dip_env.robustness import (load_scenario, run_trial, run_trials, scenario_params,
+                                with_pendulum)
 
 RANGES = {"e_x": (0.05, 0.6), "e_th": (0.01, 0.3), "e_xd": (0.2, 3.0), "e_thd": (0.3, 20.0),
           "u": (0.2, 10.0)}
 TUNING_SEED = 1000
 
 
-def score(trajectory, scenario, excursions, trials, early_stop=True):
+def score(trajectory, scenario, excursions, trials, early_stop=True, controller="tvlqr",
+          jobs=1):
     Q, R = bryson_weights(**excursions, n_links=trajectory.params.n_links)
-    controller = TVLQRController(trajectory, dt=scenario["control_period"], Q=Q, R=R,
-                                 delay_steps=int(round(scenario["delay"] / scenario["control_period"])))
+    delay_steps = int(round(scenario["delay"] / scenario["control_period"]))
+    if controller == "tvlqr-adaptive":
+        from controllers.adaptive import ReplanningTVLQRController
+
+        # Its nominal TVLQR and the one it designs after the re-plan share these weights.
+        design = design_tvlqr(trajectory, dt=scenario["control_period"], Q=Q, R=R)
+        controller = ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
+    else:
+        controller = TVLQRController(trajectory, dt=scenario["control_period"], Q=Q, R=R,
+                                     delay_steps=delay_steps)
+    if jobs != 1:
+        # In parallel every trial runs: no early stop.
+        return sum(r.success for r in run_trials(controller, scenario, trials=trials,
+                                                 seed=TUNING_SEED, n_jobs=jobs))
     successes = 0
     for i in range(trials):
         successes += run_trial(controller, scenario, TUNING_SEED, i).success
@@ -64,6 +82,13 @@ def main(argv=None):
     parser.add_argument("--winding", default=None,
                         help="end state of the reference, e.g. 1,-1,-1 (default: the "
                              "scenario's)")
+    parser.add_argument("--controller", default="tvlqr", choices=("tvlqr", "tvlqr-adaptive"),
+                        help="the controller scored (default tvlqr)")
+    parser.add_argument("--around", type=float, default=None, metavar="F",
+                        help="draw each excursion log-uniformly within a factor F of the "
+                             "pendulum's default instead of the wide ranges")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="parallel trials (no early stop when > 1)")
     parser.add_argument("--evaluate", action="store_true",
                         help="only score the pendulum's default weights on --final-trials")
     args = parser.parse_args(argv)
@@ -79,9 +104,14 @@ def main(argv=None):
     setting = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
                "tf": scenario["tf"], "winding": winding, "tuning_seed": TUNING_SEED,
                "J_reference": trajectory.cost}
+    setting["controller"] = args.controller
+    defaults = default_excursions(trajectory.params.n_links)
+    ranges = (RANGES if args.around is None else
+              {k: (defaults[k] / args.around, defaults[k] * args.around) for k in RANGES})
     if args.evaluate:
-        excursions = default_excursions(trajectory.params.n_links)
-        s = score(trajectory, scenario, excursions, args.final_trials, early_stop=False)
+        excursions = defaults
+        s = score(trajectory, scenario, excursions, args.final_trials, early_stop=False,
+                  controller=args.controller, jobs=args.jobs)
         print(f"default weights: {s}/{args.final_trials}  {excursions}  {setting}")
         if args.json:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -93,15 +123,17 @@ def main(argv=None):
     results = []
     for c in range(args.candidates):
         excursions = {k: float(np.round(np.exp(rng.uniform(np.log(lo), np.log(hi))), 4))
-                      for k, (lo, hi) in RANGES.items()}
-        s = score(trajectory, scenario, excursions, args.trials)
+                      for k, (lo, hi) in ranges.items()}
+        s = score(trajectory, scenario, excursions, args.trials, controller=args.controller,
+                  jobs=args.jobs)
         results.append({"successes": s, "trials": args.trials, **excursions})
         print(f"{c:3d}: {s:2d}/{args.trials}  {excursions}", flush=True)
     results.sort(key=lambda r: -r["successes"])
     finals = []
     for r in results[:args.finalists]:
         excursions = {k: r[k] for k in RANGES}
-        s = score(trajectory, scenario, excursions, args.final_trials, early_stop=False)
+        s = score(trajectory, scenario, excursions, args.final_trials, early_stop=False,
+                  controller=args.controller, jobs=args.jobs)
         finals.append({"successes": s, "trials": args.final_trials, **excursions})
         print(f"final: {s:3d}/{args.final_trials}  {excursions}", flush=True)
     finals.sort(key=lambda r: -r["successes"])
@@ -109,10 +141,11 @@ def main(argv=None):
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         dip_defaults = (args.scenario == "hard" and args.pendulum is None and args.tf is None
-                        and args.winding is None)
+                        and args.winding is None and args.controller == "tvlqr"
+                        and args.around is None)
         # The DIP's file keeps its original keys; other settings say what they tuned.
         head = ({"scenario": "hard", "tuning_seed": TUNING_SEED} if dip_defaults
-                else setting)
+                else {**setting, "ranges": ranges})
         Path(args.json).write_text(json.dumps({**head, "search_seed": args.seed,
                                                "finalists": finals, "search": results},
                                               indent=2) + "\n")

@@ -80,8 +80,11 @@ DEFAULT_EXCURSIONS = {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307, "e_thd": 18
 #: model error. Chosen on tuning trials of ``tip-realistic`` (run seed 1000, disjoint
 #: from the benchmark's seed 0) with ``tvlqr-adaptive`` tracking the (1, 1, -1) swing-up
 #: of 2.5 s: 19 of the first 20 trials (the DIP's excursions: 14 of 20, at a 150 N force
-#: limit), 70 of 80 in all; e_thd = 2 rad/s and e_th = 0.03 rad did no better (19 and 18
-#: of 20). README, "The triple pendulum".
+#: limit), 89 of the first 100; e_thd = 2 rad/s and e_th = 0.03 rad did no better (19 and
+#: 18 of 20), nor did a seeded search of 16 candidates within a factor 2 of these
+#: (``benchmarks/tune_tvlqr_weights.py --scenario tip-realistic --controller
+#: tvlqr-adaptive --around 2``: its finalists 91, 90 and 86 of 100;
+#: ``benchmarks/results/tip_tvlqr_weights.json``). README, "The triple pendulum".
 TIP_EXCURSIONS = {**DEFAULT_EXCURSIONS, "e_th": 0.05, "e_thd": 5.0}
 
 #: Default excursions by number of links, where they were tuned for that N; any other N

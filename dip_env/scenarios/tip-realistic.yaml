@@ -40,9 +40,11 @@ hold_seconds: 3.0
 success_window: 2.0
 
 # The controller's choices, not the rig's: the swing-up time and the end state of the
-# reference, link 3 coming up on the other side (th = -pi). On tuning trials (run seed
-# 1000; the DIP's TVLQR weights, a 150 N force limit) tvlqr-adaptive succeeded in 3/10
-# with (1, 1, 1) and with (1, -1, -1) at 2.5 s, in 2/10 and 4/10 at 3.0 s, and in 7/10,
-# then 14/20, with (1, 1, -1) at 2.5 s; the optimum of (1, -1, 1) leaves the track.
+# reference, link 3 coming up on the other side (th = -pi). On 40 tuning trials (run seed
+# 1000; benchmarks/results/tip_tracking*.json, python benchmarks/tip_tracking.py)
+# tvlqr-adaptive succeeded with (1, 1, 1) in 17, 17 and 12 at 2.2, 2.5 and 3.0 s, with
+# (1, -1, -1) in 21, 10 and 9, and with (1, 1, -1) in 36 at 2.5 s and 33 at 3.0 s (tvlqr:
+# 13 and 23); the optimum of (1, -1, 1) leaves the track. The cheapest extremal is not
+# the most robust one.
 tf: 2.5
 winding: [1, 1, -1]

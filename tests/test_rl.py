@@ -127,17 +127,17 @@ def test_a_policy_trained_on_another_pendulum_records_it_and_runs_only_on_it(tip
     saved = json.loads((out / "rl_config.json").read_text())
     assert config["env"]["pendulum"] == saved["env"]["pendulum"] == {"name": "tip3",
                                                                      **tip.to_dict()}
-    assert saved["force_limit"] == tip.force_limit == 150.0
+    assert saved["force_limit"] == tip.force_limit != 80.0
     assert len(json.loads((out / "obs_normalization.json").read_text())["mean"]) == 3 * 3 + 2
     # A failed benchmark check only prints: its row shows it ran on the triple pendulum.
     rows = (out / "benchmark_evals.csv").read_text().splitlines()
     assert len(rows) == 2 and rows[1].startswith("300,")
     controller = rl.load_policy_controller(out)
     assert controller.pendulum == tip and controller.pendulum_name == "tip3"
-    assert controller.force_limit == 150.0
+    assert controller.force_limit == tip.force_limit
     summary = rl.evaluate(out, episodes=1, scenario=with_pendulum(load_scenario("nominal"), "tip"))
     assert summary["pendulum"] == "tip" and summary["trials"] == 1
-    assert 0.0 < summary["max_force_mean"] <= 150.0
+    assert 0.0 < summary["max_force_mean"] <= tip.force_limit
     with pytest.raises(ValueError, match=r"trained on pendulum 'tip3' \(3 links\); scenario "
                                          r"'nominal' has pendulum 'dip' \(2 links\)"):
         rl.evaluate(out, episodes=1, scenario="nominal")
@@ -187,7 +187,7 @@ def test_the_training_env_is_of_the_chosen_pendulum():
     env = rl.make_training_env({"pendulum": "tip"}, seed=0)
     obs, _ = env.reset(seed=0)
     assert env.unwrapped.params == tip and obs.shape == (3 * 3 + 2,)
-    # The action +1 is the pendulum's own force limit (150 N), not the DIP's 80 N.
+    # The action +1 is the pendulum's own force limit, not the DIP's 80 N.
     *_, info = env.step(np.array([1.0], np.float32))
     assert info["applied_force"] == pytest.approx(tip.force_limit)
 

@@ -66,10 +66,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--winding", default="paper",
+                        help="the reference (default paper: the one the committed results were "
+                             "measured on; 'best' for today's default)")
     args = parser.parse_args(argv)
     from joblib import Parallel, delayed
 
-    hard = load_scenario("hard")
+    hard = validate_scenario({**load_scenario("hard"), "winding": args.winding})
     wide = validate_scenario({**hard, "name": "hard, +-20%", "param_spread": 0.2})
     friction = validate_scenario({**hard, "name": "hard, 3 N", "cart_friction": 3.0})
     jobs = [(sc, "tvlqr", None) for sc in (hard, wide, friction)]

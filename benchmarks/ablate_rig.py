@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from dip_env.model import upright_error
-from dip_env.robustness import load_scenario, run_trial, wilson_interval
+from dip_env.robustness import load_scenario, run_trial, validate_scenario, wilson_interval
 
 SEEDS = (1000, 2000)
 SCENARIOS = ("lab", "harsh")
@@ -105,6 +105,8 @@ def main(argv=None):
                         help="extra variant 'name:key=value,...' of RigController arguments")
     parser.add_argument("--only", nargs="+", help="run only these variants")
     parser.add_argument("--json", type=Path, help="write the table here")
+    parser.add_argument("--winding", default="paper",
+                        help="the reference (default paper: the one the tuning was done on; 'best' for today's default)")
     args = parser.parse_args(argv)
     if 0 in args.seeds:
         parser.error("seed 0 is the benchmark's: tune on other seeds")
@@ -114,7 +116,8 @@ def main(argv=None):
     unknown = [n for n in names if n not in variants]
     if unknown:
         parser.error(f"unknown variants {unknown}; known: {list(variants)}")
-    scenarios = {s: load_scenario(s) for s in args.scenarios}
+    scenarios = {s: validate_scenario({**load_scenario(s), "winding": args.winding})
+                 for s in args.scenarios}
     table = {}
     for name in names:
         controller, overrides = variants[name]

@@ -21,15 +21,18 @@ import numpy as np
 from controllers.adaptive import LEAD
 from dip_swingup.catalog import make_controller
 from controllers.swingup import solve
-from dip_env.robustness import load_scenario, run_trial
+from dip_env.robustness import load_scenario, run_trial, validate_scenario
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=30)
+    parser.add_argument("--winding", default="paper",
+                        help="the reference (default paper: the one the committed results were "
+                             "measured on; 'best' for today's default)")
     args = parser.parse_args(argv)
 
-    scenario = load_scenario("hard")
+    scenario = validate_scenario({**load_scenario("hard"), "winding": args.winding})
     controller = make_controller("tvlqr-adaptive", scenario)
     run_trial(controller, scenario, 99, 0)  # warm-up: NLP build, imports
 

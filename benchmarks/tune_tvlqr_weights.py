@@ -9,9 +9,10 @@ standard deviation of about 2), so the best ``--finalists`` are scored again on
 ``--final-trials`` trials, and the best of those becomes
 :data:`controllers.tvlqr.DEFAULT_EXCURSIONS`. Deterministic for a given ``--seed``.
 
-Run: ``python benchmarks/tune_tvlqr_weights.py [--candidates 70] [--trials 32]
+Run: ``python benchmarks/tune_tvlqr_weights.py --winding paper [--candidates 70] [--trials 32]
 [--finalists 6] [--final-trials 120] [--seed 2] [--json benchmarks/results/tvlqr_weights.json]``
-(about 30 min on 2 cores). These defaults chose the DIP's weights.
+(about 30 min on 2 cores). These settings chose the DIP's weights, on the paper's reference
+(the default reference was that one then).
 
 ``--scenario``, ``--pendulum``, ``--tf`` and ``--winding`` tune for another scenario,
 pendulum, swing-up time or end state of the reference (default: the scenario's);
@@ -80,8 +81,8 @@ def main(argv=None):
     parser.add_argument("--tf", type=float, default=None,
                         help="swing-up time of the reference (s; default: the scenario's)")
     parser.add_argument("--winding", default=None,
-                        help="end state of the reference, e.g. 1,-1,-1 (default: the "
-                             "scenario's)")
+                        help="end state of the reference: paper, best or e.g. 1,-1,-1 "
+                             "(default: the scenario's)")
     parser.add_argument("--controller", default="tvlqr", choices=("tvlqr", "tvlqr-adaptive"),
                         help="the controller scored (default tvlqr)")
     parser.add_argument("--around", type=float, default=None, metavar="F",
@@ -97,10 +98,11 @@ def main(argv=None):
     if args.tf is not None:
         scenario = {**scenario, "tf": args.tf}
     if args.winding is not None:
-        scenario = {**scenario, "winding": [int(v) for v in args.winding.split(",")]}
-    winding = scenario.get("winding")
+        scenario = {**scenario, "winding": (args.winding if args.winding in ("paper", "best")
+                                            else [int(v) for v in args.winding.split(",")])}
+    winding = scenario["winding"]
     trajectory = reference_trajectory("optimal", scenario["tf"], scenario_params(scenario),
-                                      None if winding is None else tuple(winding))
+                                      winding)
     setting = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
                "tf": scenario["tf"], "winding": winding, "tuning_seed": TUNING_SEED,
                "J_reference": trajectory.cost}

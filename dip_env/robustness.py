@@ -95,7 +95,7 @@ SCENARIO_DEFAULTS = {
     "description": "",
     "pendulum": DEFAULT_PENDULUM,
     "rate_measurement": "sensor",
-    "winding": "paper",
+    "winding": "best",
     "tf": 2.2,
     "hold_seconds": 3.0,
     "success_window": 2.0,

@@ -18,9 +18,9 @@ __all__ = ["main"]
 
 
 # --- info -----------------------------------------------------------------------------
-_REFERENCE_WINDING_HELP = ("the reference's upright end state: paper (every link at pi), best "
-                           "(the cheapest) or a pinned winding such as 1,-1 (default: the "
-                           "scenario's; paper unless it says)")
+_REFERENCE_WINDING_HELP = ("the reference's upright end state: best (the cheapest), paper (every "
+                           "link at pi, as the paper's method finds it) or a pinned winding such "
+                           "as 1,-1 (default: the scenario's; best unless it says)")
 
 
 def _with_options(scenario: dict, args) -> dict:

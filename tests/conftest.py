@@ -2,14 +2,15 @@
 
 import pytest
 
+from dip_env.robustness import load_scenario, validate_scenario
 from dip_swingup.catalog import reference_trajectory
-from dip_env.robustness import load_scenario
 
 
 @pytest.fixture(scope="session")
 def nominal():
-    """The ``nominal`` scenario (validated dictionary)."""
-    return load_scenario("nominal")
+    """The ``nominal`` scenario (validated dictionary) tracking the paper's reference, the
+    ``optimal`` fixture, on which the controller tests were written."""
+    return validate_scenario({**load_scenario("nominal"), "winding": "paper"})
 
 
 @pytest.fixture(scope="session")

@@ -132,16 +132,17 @@ def test_drawing_a_figure_leaves_the_callers_backend_alone(tmp_path, optimal):
 
 
 def test_track_pins_the_reference_winding(tmp_path, capsys):
-    paper, pinned = tmp_path / "paper.json", tmp_path / "pinned.json"
-    assert main(["track", "--controller", "feedforward", "--json", str(paper)]) == 0
-    assert main(["track", "--controller", "feedforward", "--winding", "1,1",
-                 "--json", str(pinned)]) == 0
-    paper, pinned = _strict_load(paper), _strict_load(pinned)
-    # The default is what the paper's method finds; the pinned (pi, pi) is the cheapest
-    # extremal of that end state, which the shipped library holds.
-    assert paper["winding"] == "paper" and pinned["winding"] == [1, 1]
-    assert paper["J_reference"] == pytest.approx(74.1595, abs=1e-4)
-    assert pinned["J_reference"] < paper["J_reference"] - 10
+    runs = {}
+    for winding in (None, "paper", "1,1"):
+        out = tmp_path / f"{winding}.json"
+        extra = [] if winding is None else ["--winding", winding]
+        assert main(["track", "--controller", "feedforward", *extra, "--json", str(out)]) == 0
+        runs[winding] = _strict_load(out)
+    # The default is the cheapest winding; "paper" what the paper's method finds; a pinned
+    # (pi, pi) the cheapest extremal of that end state, which the shipped library holds.
+    assert runs[None]["winding"] == "best" and runs["1,1"]["winding"] == [1, 1]
+    assert runs["paper"]["J_reference"] == pytest.approx(74.1595, abs=1e-4)
+    assert runs[None]["J_reference"] < runs["1,1"]["J_reference"] < runs["paper"]["J_reference"] - 10
     capsys.readouterr()
     assert main(["track", "--winding", "2,1"]) == 2
     assert "odd integers" in _one_line_error(capsys, "track")

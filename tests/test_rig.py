@@ -10,7 +10,7 @@ from controllers.rig import (DisturbanceKalmanEstimator, RigController, actuator
 from controllers.tvlqr import design_tvlqr
 from dip_env.model import ChainDynamics, upright_error
 from dip_env.protocols import DeclaresBackgroundWork, ReportsDiagnostics
-from dip_env.robustness import load_scenario, run_trial
+from dip_env.robustness import load_scenario, validate_scenario, run_trial
 from dip_swingup.catalog import CONTROLLERS, make_controller
 
 
@@ -124,7 +124,8 @@ def test_rig_controller_refuses_bad_settings(optimal, design, kwargs, match):
 
 @pytest.fixture(scope="module")
 def lab():
-    return load_scenario("lab")
+    # The paper's reference, on which the trials below were picked.
+    return validate_scenario({**load_scenario("lab"), "winding": "paper"})
 
 
 def test_catalog_entry(lab):

@@ -109,4 +109,4 @@ def test_a_scenario_winding_needs_one_odd_integer_per_link(winding):
 def test_a_scenario_winding_reaches_the_reference():
     sc = validate_scenario({"name": "x", "pendulum": "tip", "winding": [1, -1, -1]})
     assert sc["winding"] == [1, -1, -1]
-    assert validate_scenario({"name": "x", "pendulum": "tip"})["winding"] == "paper"
+    assert validate_scenario({"name": "x", "pendulum": "tip"})["winding"] == "best"

@@ -5,6 +5,7 @@ import pytest
 
 from controllers.estimator import PositionKalmanEstimator
 from controllers.tvlqr import TVLQRController, design_tvlqr
+from dip_env.model import upright_error
 from dip_env.observation import observation_from_state, state_from_observation
 from dip_env.robustness import load_scenario, run_trial, validate_scenario
 from dip_swingup.catalog import make_controller
@@ -33,7 +34,7 @@ def test_swing_up_and_hold_on_nominal_env(nominal):
     t = np.array([r[0] for r in record])
     x = np.array([r[1] for r in record])
     after = t > nominal["tf"]
-    assert np.abs(x[after, 1:3] - np.pi).max() < 0.1
+    assert upright_error(x[after, 1:3]).max() < 0.1
     assert result.final_angle_error < 1e-3
 
 
@@ -127,3 +128,12 @@ def test_catalog_controllers_keep_the_contracts(name):
     assert isinstance(controller_reference(name, sc), ReferenceTrajectory)
     if name == "tvlqr-kf":
         assert isinstance(controller.estimator, Estimator)
+
+
+def test_the_default_best_winding_reference_is_tracked_too():
+    shipped = load_scenario("nominal")
+    assert shipped["winding"] == "best"
+    controller = make_controller("tvlqr", shipped)
+    assert controller.trajectory.extra["winding"] == [1, -1]
+    result = run_trial(controller, shipped, seed=0, trial=0)
+    assert result.success and result.final_angle_error < 1e-3

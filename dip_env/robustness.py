@@ -17,10 +17,10 @@ name, description      labels
 pendulum               the pendulum: a shipped name (``dip``, the default, or ``tip``),
                        a YAML/JSON parameter file, or a mapping of its fields
 tf                     swing-up time of the reference (s)
-winding                the reference's upright end state: "paper" (every link at
-                       pi, as the paper's method finds it from its cold starts),
-                       "best" (the cheapest swing-up over the windings) or one
-                       pinned, [w_1, ..., w_N] with odd w_i (th_i(t_f) = pi w_i),
+winding                the reference's upright end state: "best" (the default: the
+                       cheapest swing-up over the windings), "paper" (every link at
+                       pi, as the paper's method finds it from its cold starts) or
+                       one pinned, [w_1, ..., w_N] with odd w_i (th_i(t_f) = pi w_i),
                        the cheapest of that winding
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)

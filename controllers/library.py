@@ -66,7 +66,7 @@ __all__ = ["ExtremalLibrary", "LibraryFileError", "shipped_library", "build_libr
 
 FORMAT_NAME = "dip-swingup-extremal-library"
 FORMAT_VERSION = 1
-#: The library shipped with the package (for the default ``PendulumParams()``).
+#: The DIP's shipped library; the libraries of other pendulums sit beside it.
 SHIPPED_PATH = Path(__file__).resolve().parent / "extremals" / "dip.npz"
 #: Swing-up times (s) of the shipped library.
 DEFAULT_GRID = tuple(np.round(np.arange(1.5, 6.0 + 1e-9, 0.1), 10))
@@ -218,12 +218,21 @@ class ExtremalLibrary:
 
 
 @lru_cache(maxsize=1)
-def shipped_library() -> ExtremalLibrary | None:
-    """The library shipped with the package, or None if the file is not installed."""
-    try:
-        return ExtremalLibrary.load(SHIPPED_PATH)
-    except FileNotFoundError:
-        return None
+def _shipped_libraries() -> tuple:
+    return tuple(ExtremalLibrary.load(path) for path in sorted(SHIPPED_PATH.parent.glob("*.npz")))
+
+
+def shipped_library(params: PendulumParams | None = None) -> ExtremalLibrary | None:
+    """The library shipped for a pendulum (``controllers/extremals/*.npz``), or None.
+
+    Parameters
+    ----------
+    params : PendulumParams, optional
+        The pendulum (default: the paper's DIP). A library applies only to the exact
+        model it was built for (:meth:`ExtremalLibrary.applies_to`).
+    """
+    params = PendulumParams() if params is None else params
+    return next((lib for lib in _shipped_libraries() if lib.applies_to(params)), None)
 
 
 # --- building ---------------------------------------------------------------------------

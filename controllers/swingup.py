@@ -165,7 +165,7 @@ def _guess_for(tf, params, start, seed, winding, solve_kwargs):
 def _library_for(params, use_library):
     if not use_library:
         return None
-    lib = shipped_library() if use_library is True else use_library
+    lib = shipped_library(params) if use_library is True else use_library
     return lib if lib is not None and lib.applies_to(params) else None
 
 

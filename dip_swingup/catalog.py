@@ -112,24 +112,8 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
 
         if winding == "paper":
             return solve(tf, params, winding=(1,) * params.n_links, library=False)
-        # Another pendulum refines the extremals of its own library when one ships
-        # (controllers/extremals/): for the triple the cold starts miss the cheap extremals
-        # of some windings.
-        library = True if params == PendulumParams() else _extremal_library(params)
-        return solve(tf, params, winding=winding, library=library)
+        return solve(tf, params, winding=winding)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
-
-
-@lru_cache(maxsize=4)
-def _extremal_library(params: PendulumParams):
-    """The extremal library shipped for a pendulum (``controllers/extremals/*.npz``), or False."""
-    from controllers.library import SHIPPED_PATH, ExtremalLibrary
-
-    for path in sorted(SHIPPED_PATH.parent.glob("*.npz")):
-        lib = ExtremalLibrary.load(path)
-        if lib.applies_to(params):
-            return lib
-    return False
 
 
 @lru_cache(maxsize=16)

@@ -25,12 +25,14 @@ runs. Prints the median of ``--repeats`` runs, the load average, and ratios.
 
 With ``--fresh``, instead: the default ``solve(tf)`` in a fresh process for
 every t_f of ``--tf-min``..``--tf-max`` (step ``--tf-step``), printing its
-``solve_seconds`` (which includes building the problem: loading or compiling
-the CasADi functions, loading the library), the import time before it, and J
-per winding.
+``solve_seconds`` (wall time, which includes building the problem: loading or
+compiling the CasADi functions, loading the library), the CPU time of the
+solve (the wall time a quiet machine would show: other jobs on the machine
+stretch the wall time, not this), the import time before it, and J per winding.
 
     .venv/bin/python benchmarks/bench_solver.py [--repeats 7]
     .venv/bin/python benchmarks/bench_solver.py --fresh [--tf-min 1.5 --tf-max 6 --tf-step 0.25]
+    .venv/bin/python benchmarks/bench_solver.py --fresh --tf-min 1.525 --tf-max 5.975 --tf-step 0.05
 """
 
 from __future__ import annotations
@@ -76,8 +78,11 @@ t0 = time.perf_counter()
 from controllers.swingup import solve
 from controllers._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
 imported = time.perf_counter() - t0
+cpu0 = time.process_time()
 r = solve(float(sys.argv[1]))
+cpu = time.process_time() - cpu0
 print(json.dumps({"import_seconds": imported, "solve_seconds": r.settings["solve_seconds"],
+                  "cpu_seconds": cpu,
                   "J": r.cost, "winding": r.extra["winding"], "windings": r.extra["windings"],
                   "jit": {k: [JIT_SOURCE[k], v] for k, v in JIT_BUILD_SECONDS.items()}}))
 """
@@ -85,21 +90,24 @@ print(json.dumps({"import_seconds": imported, "solve_seconds": r.settings["solve
 
 def fresh(tfs):
     """The default solve in a fresh process per t_f; prints one line each and the worst."""
-    worst = 0.0
+    worst = worst_cpu = 0.0
     for tf in tfs:
         out = subprocess.run([sys.executable, "-c", _FRESH, repr(float(tf))], check=True,
                              capture_output=True, text=True)
         row = json.loads(out.stdout.strip().splitlines()[-1])
         worst = max(worst, row["solve_seconds"])
+        worst_cpu = max(worst_cpu, row["cpu_seconds"])
         per = ", ".join(f"{k}: {v['J']:.4f}" if "J" in v else f"{k}: failed"
                         for k, v in row["windings"].items())
         jit = ", ".join(f"{k} {s} {t:.3f} s" for k, (s, t) in row["jit"].items())
-        print(f"t_f = {tf:5.2f} s: solve_seconds {row['solve_seconds']:.3f} (import "
+        print(f"t_f = {tf:6.3f} s: solve_seconds {row['solve_seconds']:.3f} (CPU "
+              f"{row['cpu_seconds']:.3f} s; import "
               f"{row['import_seconds']:.2f} s before it), J* = {row['J']:.4f} winding "
               f"{row['winding']} [{per}] [{jit}]", flush=True)
     load = os.getloadavg()
     print(f"largest solve_seconds {worst:.3f} s (target <= 1 s: "
-          f"{'met' if worst <= 1.0 else 'NOT met'}); load average {load[0]:.2f} {load[1]:.2f} "
+          f"{'met' if worst <= 1.0 else 'NOT met'}), largest CPU time {worst_cpu:.3f} s; "
+          f"load average {load[0]:.2f} {load[1]:.2f} "
           f"{load[2]:.2f} on {os.cpu_count()} CPUs")
 
 

@@ -293,7 +293,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
                    tol: float = 1e-6, max_nodes: int = 10000, n_nodes: int = 101,
                    exact_jacobian: bool = True, start: str | None = None,
                    winding=None, solver: str = "collocation", n_intervals: int | None = None,
-                   stages: int = COLLOCATION_STAGES) -> Trajectory:
+                   stages: int = COLLOCATION_STAGES, max_iter: int = 30) -> Trajectory:
     """Solve the Pontryagin TPBVP from a guess trajectory.
 
     Two solvers of the same TPBVP (the same necessary conditions, the same
@@ -342,6 +342,8 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         coarse for a long swing-up diverges before any refinement).
     stages : int
         Collocation solver: Gauss points per interval.
+    max_iter : int
+        Collocation solver: Newton iterations per mesh before it gives up.
 
     Returns
     -------
@@ -404,7 +406,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         max_intervals = max(1, (max_nodes - 1) // (stages + 1))
         k0 = min(int(n_intervals), max_intervals)
         res = col.solve(np.linspace(0.0, tf, k0 + 1), z_guess, tol=tol,
-                        max_intervals=max_intervals)
+                        max_intervals=max_intervals, max_iter=max_iter)
         seconds = time.perf_counter() - t0
         if not res.converged:
             raise SolverDidNotConverge("indirect", tf, res.max_residual,

@@ -37,9 +37,17 @@ starting guess needs no more), plus ``metadata``: JSON with the format name and
 version, the model (``PendulumParams.to_dict()``), the build settings and the
 command that rebuilt it.
 
-Rebuild (the search takes about 40 minutes on 2 cores)::
+Rebuild (the search on the 0.1 s grid takes about 40 minutes on 2 cores; the DIP's
+shipped file then had the 0.05 s points in between added, in about 4 minutes)::
 
     python -m controllers.library --out controllers/extremals/dip.npz --jobs 2
+    python -m controllers.library --densify controllers/extremals/dip.npz --step 0.05 \
+        --out controllers/extremals/dip.npz
+
+``--densify FILE`` adds the times of the grid FILE does not hold, each solved from
+FILE's own extremals (:func:`densified`): the shipped grid is dense enough that
+:func:`controllers.swingup.solve` stretches a stored extremal by at most 0.025 s,
+which its indirect solver takes in one go.
 """
 
 from __future__ import annotations
@@ -61,7 +69,7 @@ from ._bvp import SolverDidNotConverge
 from .trajectory import Trajectory
 from .winding import canonical_windings, check_winding, format_winding
 
-__all__ = ["ExtremalLibrary", "LibraryFileError", "shipped_library", "build_library",
+__all__ = ["ExtremalLibrary", "LibraryFileError", "shipped_library", "build_library", "densified",
            "search_guesses", "SHIPPED_PATH", "DEFAULT_GRID", "SAMPLES"]
 
 FORMAT_NAME = "dip-swingup-extremal-library"
@@ -371,22 +379,102 @@ def _continue_and_check(params, winding, grid, tol, log, best):
         if tf not in best:
             _say(log, winding, f"tf={tf:.2f}: no extremal")
             continue
-        tr = best[tf]
-        K = refine_intervals(tf)
-        check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
-        if check.cost < tr.cost * (1 - DESCENT_TOLERANCE):
-            _say(log, winding, f"tf={tf:.2f}: direct descends from {tr.cost:.4f} to "
-                               f"{check.cost:.4f}")
-            better = _indirect(check, tf, winding, tol)
-            if better is not None and better.cost < tr.cost:
-                better.extra["found_by"] = tr.extra.get("found_by", "") + ", direct descent"
-                tr = better
-                check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
-        s = np.linspace(0.0, tf, SAMPLES)
-        rows.append(dict(tf=tf, winding=list(winding), cost=tr.cost, direct_cost=check.cost,
-                         max_residual=tr.max_residual, x=tr.state(s), costate=tr.costate_at(s),
-                         u=tr.control(s), found_by=tr.extra.get("found_by", "")))
+        rows.append(_checked_row(params, winding, tf, best[tf], tol, log))
     return rows
+
+
+def _checked_row(params, winding, tf, tr, tol, log, samples=SAMPLES):
+    """Step 3 for one extremal, and its library row: a direct solve on
+    :func:`refine_intervals` intervals seeded from it; a descent is refined by the
+    indirect solver and taken."""
+    from .direct import solve_direct
+
+    K = refine_intervals(tf)
+    check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
+    if check.cost < tr.cost * (1 - DESCENT_TOLERANCE):
+        _say(log, winding, f"tf={tf:.2f}: direct descends from {tr.cost:.4f} to "
+                           f"{check.cost:.4f}")
+        better = _indirect(check, tf, winding, tol)
+        if better is not None and better.cost < tr.cost:
+            better.extra["found_by"] = tr.extra.get("found_by", "") + ", direct descent"
+            tr = better
+            check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
+    s = np.linspace(0.0, tf, samples)
+    return dict(tf=tf, winding=list(winding), cost=tr.cost, direct_cost=check.cost,
+                max_residual=tr.max_residual, x=tr.state(s), costate=tr.costate_at(s),
+                u=tr.control(s), found_by=tr.extra.get("found_by", ""))
+
+
+def _library_rows(lib):
+    found_by = lib.metadata.get("found_by", [""] * lib.tf.size)
+    return [dict(tf=float(lib.tf[i]), winding=[int(v) for v in lib.winding[i]],
+                 cost=float(lib.cost[i]), direct_cost=float(lib.direct_cost[i]),
+                 max_residual=float(lib.max_residual[i]), x=lib.x[i], costate=lib.costate[i],
+                 u=lib.u[i], found_by=found_by[i]) for i in range(lib.tf.size)]
+
+
+def _with_rows(lib, rows, meta):
+    rows = sorted(rows, key=lambda r: (lib.windings.index(tuple(r["winding"])), r["tf"]))
+    arrays = {k: np.array([r[k] for r in rows]) for k in
+              ("tf", "winding", "cost", "direct_cost", "max_residual")}
+    arrays.update({k: np.array([np.asarray(r[k], np.float32) for r in rows])
+                   for k in ("x", "costate", "u")})
+    return ExtremalLibrary(arrays, dict(meta, found_by=[r["found_by"] for r in rows]))
+
+
+def densified(lib: ExtremalLibrary, times, *, tol: float = 1e-6, log: bool = True,
+              command: str = "") -> ExtremalLibrary:
+    """``lib`` with extremals added at ``times`` (s) for every stored winding.
+
+    Each new extremal is what :func:`controllers.swingup.solve` finds from the
+    library itself (its ``"library"`` start: both stored neighbours refined, the
+    direct method and the neighbour below started late as fallbacks), checked by
+    step 3. Then, per winding up the merged grid, an entry that costs more than
+    the one before it is re-solved from the library start (its fallback starts
+    the shorter one late), so J*(t_f) does not rise along the grid.
+
+    Raises
+    ------
+    SolverDidNotConverge
+        If a new time cannot be solved from the library.
+    """
+    from .swingup import solve
+
+    t0 = time.perf_counter()
+    params = lib.params
+    rows = _library_rows(lib)
+    for w in lib.windings:
+        stored = set(np.round(lib.tf[lib.indices(w)], 9))
+        for tf in sorted(float(t) for t in times if round(float(t), 9) not in stored):
+            tr = solve(tf, params, winding=w, starts=("library",), library=lib, tol=tol)
+            tr.extra["found_by"] = "densified from the library start"
+            # The library start stops at the first neighbour that converges; offline
+            # both run, since the two may lie on different local minima.
+            for i in lib.neighbours(tf, w):
+                other = _indirect(lib.trajectory(i), tf, w, tol)
+                if other is not None and other.cost < tr.cost * (1 - 1e-9):
+                    other.extra["found_by"] = f"densified from the entry at {lib.tf[i]:g}"
+                    tr = other
+            rows.append(_checked_row(params, w, tf, tr, tol, log))
+            _say(log, w, f"tf={tf:.3f}: J = {rows[-1]['cost']:.5f}")
+    meta = dict(lib.metadata, grid=sorted({r["tf"] for r in rows}))
+    merged = _with_rows(lib, rows, meta)
+    rows = _library_rows(merged)
+    for w in merged.windings:
+        idx = merged.indices(w)
+        for prev, i in zip(idx[:-1], idx[1:]):
+            if rows[i]["cost"] <= rows[prev]["cost"] * (1 + 1e-9):
+                continue
+            tf = float(merged.tf[i])
+            tr = solve(tf, params, winding=w, starts=("library",), library=merged, tol=tol)
+            if tr.cost < rows[i]["cost"]:
+                tr.extra["found_by"] = f"re-solved below the entry at {merged.tf[prev]:g}"
+                rows[i] = _checked_row(params, w, tf, tr, tol, log)
+                _say(log, w, f"tf={tf:.3f}: rising entry re-solved, J = {rows[i]['cost']:.5f}")
+    previous = {k: v for k, v in lib.metadata.items() if k not in ("params", "found_by")}
+    meta = dict(lib.metadata, grid=sorted({r["tf"] for r in rows}), command=command,
+                build_seconds=time.perf_counter() - t0, previous=previous)
+    return _with_rows(merged, rows, meta)
 
 
 def _build_winding(args):
@@ -518,6 +606,9 @@ def main(argv=None) -> int:
                         help="skip the search: continue and check from this library's extremals")
     parser.add_argument("--resample", metavar="NPZ",
                         help="only store this library's extremals with SAMPLES samples each")
+    parser.add_argument("--densify", metavar="NPZ",
+                        help="add extremals to this library at the times of --tf-min, --tf-max "
+                             "and --step it does not hold")
     args = parser.parse_args(argv)
     n_steps = int(round((args.tf_max - args.tf_min) / args.step))
     grid = np.round(args.tf_min + args.step * np.arange(n_steps + 1), 10)
@@ -531,6 +622,11 @@ def main(argv=None) -> int:
                         command="python -m controllers.library " + " ".join(
                             argv if argv is not None else sys.argv[1:]))
         print(f"{lib.save(args.out)}: {lib.tf.size} extremals, {lib.x.shape[1]} samples each")
+        return 0
+    if args.densify:
+        lib = densified(ExtremalLibrary.load(args.densify), grid, command=command)
+        print(f"{lib.save(args.out)}: {lib.tf.size} extremals, "
+              f"{lib.metadata['build_seconds']:.0f} s")
         return 0
     start = ExtremalLibrary.load(args.improve) if args.improve else None
     lib = build_library(grid=grid, windings=windings, jobs=args.jobs, command=command,

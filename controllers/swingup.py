@@ -90,6 +90,14 @@ BOUND_SLACK = 1e-7
 KNOWN_STARTS = DEFAULT_STARTS + ("continuation",)
 #: The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
 DELAY_FROM_TF = 2.5
+#: Initial intervals per second of t_f of the indirect solve from a stored extremal: the
+#: converged meshes of the DIP's library have 32-35 per second.
+LIBRARY_INTERVALS_PER_SECOND = 34
+#: Newton iterations per mesh of the indirect solve from a stored extremal: from a guess
+#: this close it converges in a few or not at all, and a failure should cost little.
+LIBRARY_NEWTON_ITERATIONS = 20
+#: Direct intervals of the library start's fallback (then :func:`refine_intervals`).
+DIRECT_FALLBACK_INTERVALS = 200
 
 
 def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
@@ -170,37 +178,44 @@ def _library_for(params, use_library):
 
 
 def _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes):
-    """The "library" start: the stored extremals of ``winding`` nearest ``tf``, rescaled in
-    time and refined by the indirect solver; if none converges to at most the cheapest
-    stored extremal of a shorter time (feasible here after a wait), that one started
-    late and its nearest neighbour go through the direct method first.
+    """The "library" start: the stored extremals of ``winding`` nearest ``tf`` (the nearer
+    first, the other if that fails), rescaled in time and refined by the indirect
+    solver. If none converges to at most the cheapest stored extremal of a shorter
+    time (feasible here after a wait), the nearest one rescaled and that one started
+    late go through the direct method first.
 
     Returns the best extremal found or None; ``outcomes`` gets the diagnostics.
     """
     bound, bound_index = lib.bound(tf, winding)
     found, notes = [], []
-    for i in lib.neighbours(tf, winding):
+    neighbours = lib.neighbours(tf, winding)
+    for i in neighbours:
         try:
             found.append(solve_indirect(lib.trajectory(i), tf=tf, tol=tol, max_nodes=max_nodes,
-                                        start="library", winding=winding))
+                                        n_intervals=library_intervals(tf),
+                                        max_iter=LIBRARY_NEWTON_ITERATIONS, start="library",
+                                        winding=winding))
             notes.append(f"from t_f = {lib.tf[i]:g}: J = {found[-1].cost:.6g}")
             if found[-1].cost <= bound * (1 + BOUND_SLACK):
                 break
         except SolverDidNotConverge as exc:
             notes.append(f"from t_f = {lib.tf[i]:g}: failed ({exc.solver_message})")
     if not found or min(tr.cost for tr in found) > bound * (1 + BOUND_SLACK):
-        seeds = [] if bound_index is None else [delayed(lib.trajectory(bound_index), tf)]
-        seeds += [lib.trajectory(i) for i in lib.neighbours(tf, winding)[:1]]
+        seeds = [lib.trajectory(i) for i in neighbours[:1]]
+        if bound_index is not None and lib.tf[bound_index] < tf - 1e-12:
+            seeds.append(delayed(lib.trajectory(bound_index), tf))
         for guess in seeds:
             label = (f"t_f = {guess.extra['delayed_from']:g} started late" if "delayed_from"
                      in guess.extra else f"t_f = {guess.tf:g} rescaled")
-            # A finer direct mesh when the indirect solver fails from the first: a long
-            # swing-up's slow creep near the upright needs it.
-            for n_intervals in (refine_intervals(tf), 2 * refine_intervals(tf)):
+            # The direct method converges from where the indirect solver does not; its
+            # 200-interval solution is close enough for the indirect solver at every t_f
+            # of the library, and a finer mesh is the last resort.
+            for n_intervals in sorted({DIRECT_FALLBACK_INTERVALS, refine_intervals(tf)}):
                 try:
                     direct = solve_direct(tf, lib.params, guess=guess, n_intervals=n_intervals,
                                           start="library", winding=winding)
                     found.append(solve_indirect(direct, tol=tol, max_nodes=max_nodes,
+                                                n_intervals=library_intervals(tf),
                                                 start="library", winding=winding))
                     notes.append(f"direct ({n_intervals} intervals) from {label}: "
                                  f"J = {found[-1].cost:.6g}")
@@ -217,6 +232,16 @@ def _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes):
     best = min(found, key=lambda tr: tr.cost)
     outcomes["library"]["J_indirect"] = best.cost
     return best
+
+
+def library_intervals(tf: float) -> int:
+    """Initial uniform intervals of the indirect solve from a stored extremal: about as
+    many as its converged mesh has (``LIBRARY_INTERVALS_PER_SECOND`` per second of t_f).
+
+    A coarser start (the default one per 0.11 s) costs 2-3 times the Newton
+    iterations from a guess this close, and mesh refinements on top.
+    """
+    return max(20, int(np.ceil(LIBRARY_INTERVALS_PER_SECOND * tf)))
 
 
 def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,

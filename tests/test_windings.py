@@ -136,3 +136,17 @@ def test_sweep_reports_every_winding():
         per = r.extra["windings"]
         assert set(per) == {"1,1", "1,-1"}
         assert r.cost == min(v["J"] for v in per.values())
+
+
+
+@pytest.mark.parametrize("tf", [4.775, 5.775])
+def test_long_off_grid_time_is_served_by_the_library_start(library, tf):
+    # Where stretching a stored extremal used to fail and the direct fallback took 7-11 s:
+    # every winding comes from the library start, between its stored neighbours' efforts.
+    result = solve(tf)
+    for key, summary in result.extra["windings"].items():
+        assert summary["start"] == "library", key
+        w = tuple(int(v) for v in key.split(","))
+        below, above = sorted(library.neighbours(tf, w), key=lambda i: library.tf[i])
+        assert library.cost[above] * (1 - 1e-9) <= summary["J"] <= library.cost[below] * (1 + 1e-9)
+    assert result.max_residual <= 1e-6

@@ -33,7 +33,6 @@ switch them off one at a time.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -46,8 +45,7 @@ from .estimator import encoder_noise
 from .identification import identify_lumped, momentum_regressor
 from .replan import replan, replan_problem
 from .trajectory import Trajectory
-from .lqr import balance_lqr, finite_horizon_dlqr
-from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr
+from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr, with_balance
 
 __all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
            "with_balance", "IDENTIFY_AT", "LEAD"]
@@ -161,32 +159,6 @@ def actuator_forces(commands, delay_steps: int, lag: float, dt: float, *, initia
         mean[k] = c + (f - c) * w
         f = c + (f - c) * a
     return mean, f
-
-
-def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRResult:
-    """The TVLQR ``design`` handing over to another balance regulator.
-
-    The gains along the reference are recomputed from the new regulator's cost-to-go,
-    so the hand-over at t_f stays smooth; the tracking weights stay those of ``design``.
-
-    Parameters
-    ----------
-    design : controllers.tvlqr.TVLQRResult
-    dynamics : ChainDynamics
-        The model the balance regulator is designed for.
-    Q : ndarray, shape (2(N+1), 2(N+1))
-        Balance state weight density (1/s per unit^2).
-    R : float
-        Balance force weight density (1/(N^2 s)).
-
-    Returns
-    -------
-    controllers.tvlqr.TVLQRResult
-    """
-    balance = balance_lqr(dynamics, Q, R, design.dt)
-    K, S = finite_horizon_dlqr(design.Ad, design.Bd, design.Q * design.dt,
-                               np.array([[design.R * design.dt]]), balance.S)
-    return replace(design, K=K[:, 0, :], S=S, balance=balance)
 
 
 class DisturbanceKalmanEstimator:

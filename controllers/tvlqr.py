@@ -21,7 +21,7 @@ interval, which is what a held force should be.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -35,7 +35,7 @@ from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights",
            "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "TIP_EXCURSIONS",
-           "INITIAL_EXCURSIONS"]
+           "INITIAL_EXCURSIONS", "with_balance"]
 
 _SUBSTEPS = 10
 
@@ -229,6 +229,32 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     t = np.arange(steps + 1) * dt
     return TVLQRResult(t=t, x_ref=trajectory.state(t), u_ref=u_avg, K=K[:, 0, :], S=S, Ad=Ad,
                        Bd=Bd, Q=Q, R=R, dt=float(dt), balance=balance)
+
+
+def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRResult:
+    """The TVLQR ``design`` handing over to another balance regulator.
+
+    The gains along the reference are recomputed from the new regulator's cost-to-go,
+    so the hand-over at t_f stays smooth; the tracking weights stay those of ``design``.
+
+    Parameters
+    ----------
+    design : controllers.tvlqr.TVLQRResult
+    dynamics : ChainDynamics
+        The model the balance regulator is designed for.
+    Q : ndarray, shape (2(N+1), 2(N+1))
+        Balance state weight density (1/s per unit^2).
+    R : float
+        Balance force weight density (1/(N^2 s)).
+
+    Returns
+    -------
+    controllers.tvlqr.TVLQRResult
+    """
+    balance = balance_lqr(dynamics, Q, R, design.dt)
+    K, S = finite_horizon_dlqr(design.Ad, design.Bd, design.Q * design.dt,
+                               np.array([[design.R * design.dt]]), balance.S)
+    return replace(design, K=K[:, 0, :], S=S, balance=balance)
 
 
 class TVLQRController:

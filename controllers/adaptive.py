@@ -39,7 +39,7 @@ from dip_env.observation import observation_from_state, state_from_observation
 from ._bvp import SolverDidNotConverge
 from .identification import momentum_regressor, identify_lumped
 from .replan import replan, replan_problem, shifted_guess
-from .tvlqr import TVLQRController, design_tvlqr
+from .tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance
 
 __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
 
@@ -74,6 +74,18 @@ class ReplanningTVLQRController:
         Add the identified cart Coulomb friction after the switch (default True).
     friction_smoothing : float
         v_s (m/s) of the compensation F_c tanh(x' / v_s).
+    cart_limit : float, optional
+        |x| bound (m) of the re-planned cart path; default 90% of the track
+        (:func:`controllers.replan.replan`).
+    replan_interval : float, optional
+        Length (s) of the re-planning mesh's collocation intervals; default that
+        of :func:`controllers.replan.replan_problem` (10 ms). A coarser mesh
+        solves faster, to fit the re-plan into ``lead``.
+    balance_excursions : dict, optional
+        Bryson excursions (:func:`controllers.tvlqr.bryson_weights` keywords) of the
+        balance regulator after t_f, for the nominal and the re-planned TVLQR (whose
+        gains then lead into it, :func:`controllers.tvlqr.with_balance`); default
+        that of ``design`` (its Q and R).
 
     Attributes
     ----------
@@ -90,9 +102,20 @@ class ReplanningTVLQRController:
 
     def __init__(self, trajectory, design, *, delay_steps: int = 0, identify_at: float = IDENTIFY_AT,
                  lead: float = LEAD, Q=None, R=None, identification: dict | None = None,
-                 friction_compensation: bool = True, friction_smoothing: float = 0.05):
+                 friction_compensation: bool = True, friction_smoothing: float = 0.05,
+                 cart_limit: float | None = None, replan_interval: float | None = None,
+                 balance_excursions: dict | None = None):
         if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
             raise ValueError(f"friction_smoothing must be a positive rate (m/s), got {friction_smoothing}")
+        self.cart_limit = None if cart_limit is None else float(cart_limit)
+        if self.cart_limit is not None and not 0 < self.cart_limit < trajectory.params.track_half_length:
+            raise ValueError(f"cart_limit must lie inside the track (0, "
+                             f"{trajectory.params.track_half_length}) m, got {cart_limit}")
+        self.balance_weights = (None if balance_excursions is None else
+                                bryson_weights(**balance_excursions,
+                                               n_links=trajectory.params.n_links))
+        if self.balance_weights is not None:
+            design = with_balance(design, ChainDynamics(trajectory.params), *self.balance_weights)
         self.nominal = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
         self.trajectory = trajectory
         self.params = trajectory.params
@@ -110,8 +133,15 @@ class ReplanningTVLQRController:
         self.identification = dict(identification or {})
         self.friction_compensation = bool(friction_compensation)
         self.friction_smoothing = float(friction_smoothing)
+        horizon = trajectory.tf - k_switch * self.dt
+        if replan_interval is not None and not (np.isfinite(replan_interval) and
+                                                0 < replan_interval <= horizon / 20):
+            raise ValueError(f"replan_interval must be a positive time (s) of at most 1/20 of "
+                             f"the re-planned horizon {horizon:.3f} s, got {replan_interval}")
+        self.replan_intervals = (None if replan_interval is None else
+                                 max(20, int(round(horizon / float(replan_interval)))))
         # Build the re-planning NLP and the regressor now, not in mid-swing.
-        replan_problem(self.params, trajectory.tf - k_switch * self.dt)
+        replan_problem(self.params, horizon, self.replan_intervals)
         momentum_regressor(self.params.n_links, float(self.params.gravity))
         self.reset()
 
@@ -203,11 +233,14 @@ class ReplanningTVLQRController:
         x_switch = self._predict(dynamics, x, k_id, k_sw)
         horizon = self.trajectory.tf - k_sw * self.dt
         try:
-            plan = replan(x_switch, horizon, model, shifted_guess(self.trajectory, k_sw * self.dt))
+            plan = replan(x_switch, horizon, model, shifted_guess(self.trajectory, k_sw * self.dt),
+                          cart_limit=self.cart_limit, n_intervals=self.replan_intervals)
         except SolverDidNotConverge as exc:
             self.last_event = f"re-plan did not converge: {exc}"
             return
         design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
+        if self.balance_weights is not None:
+            design = with_balance(design, dynamics, *self.balance_weights)
         self._pending = TVLQRController(plan, design=design, delay_steps=self.delay_steps)
         self.plan = plan
         self.last_event = "replanned"

@@ -1,0 +1,108 @@
+"""The triple's tracking levers (issue 11), one at a time, on tuning trials.
+
+Builds one catalog controller (``tvlqr-adaptive`` by default) for a scenario, with its
+TVLQR excursions and constructor arguments changed by ``--excursions`` and ``--settings``
+(JSON), and runs it on *tuning* trials (``--seed``, never the benchmark's seed 0). Used
+with ``tip-realistic`` (seed 1000) and with the tuning family ``benchmarks/tip-family.yaml``
+(seed 2000), which draws tip-realistic's imperfection levels from ranges per trial, so
+that nothing is tuned to one point. Prints one ``RESULT`` line; ``--json`` appends it to
+a file. The README's "The triple pendulum" > "Tracking" lists what each lever did.
+
+Run::
+
+    python benchmarks/tip_levers.py --scenario benchmarks/tip-family.yaml --seed 2000 \\
+        --trials 100 --settings '{"replan_interval": 0.02}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from controllers.tvlqr import bryson_weights, default_excursions, design_tvlqr
+from dip_env.robustness import (load_scenario, nominal_scenario, run_trials, scenario_params,
+                                summarise)
+from dip_swingup.catalog import _winding, make_controller, reference_trajectory
+
+
+def build(name: str, scenario: dict, excursions: dict | None, settings: dict):
+    """The catalog's controller ``name`` with other excursions and constructor arguments."""
+    if not excursions and not settings:
+        return make_controller(name, scenario)
+    nominal = nominal_scenario(scenario)
+    params = scenario_params(nominal)
+    n = params.n_links
+    trajectory = reference_trajectory("optimal", float(nominal["tf"]), params, _winding(nominal))
+    dt = nominal["control_period"]
+    Q, R = (bryson_weights(**{**default_excursions(n), **excursions}, n_links=n) if excursions
+            else (None, None))
+    design = design_tvlqr(trajectory, dt=dt, Q=Q, R=R)
+    delay_steps = int(round(nominal["delay"] / dt))
+    settings = dict(settings)
+    if name == "tvlqr-adaptive":
+        from controllers.adaptive import ReplanningTVLQRController
+
+        if "balance_excursions" in settings:  # only the changed ones need be given
+            settings["balance_excursions"] = {**default_excursions(n), **(excursions or {}),
+                                              **settings["balance_excursions"]}
+        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps, **settings)
+    if name == "tvlqr-rig":
+        from controllers.rig import RigController
+
+        pos, quant = nominal["position_noise"], nominal["quantization"]
+        return RigController(trajectory, design, delay_steps=delay_steps,
+                             force_lag=nominal["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
+                             quantization=[quant[0]] + [quant[1]] * n, **settings)
+    if name == "tvlqr-kf":
+        from controllers.estimator import PositionKalmanEstimator
+        from controllers.tvlqr import TVLQRController
+
+        controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
+        pos, quant = nominal["position_noise"], nominal["quantization"]
+        controller.estimator = PositionKalmanEstimator(
+            design, position_std=[max(s, 1e-4) for s in [pos[0]] + [pos[1]] * n],
+            quantization=[quant[0]] + [quant[1]] * n, **settings)
+        controller.reset()
+        return controller
+    raise ValueError(f"no settings for {name!r}; use tvlqr-adaptive, tvlqr-rig or tvlqr-kf")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="tip-realistic")
+    parser.add_argument("--controller", default="tvlqr-adaptive")
+    parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--excursions", default="{}", help="JSON: TVLQR excursions to change")
+    parser.add_argument("--settings", default="{}", help="JSON: constructor arguments")
+    parser.add_argument("--json", default=None, help="append the result to this JSON file")
+    args = parser.parse_args(argv)
+    if args.seed == 0:
+        parser.error("seed 0 is the benchmark's evaluation seed; tune on another")
+    scenario = load_scenario(args.scenario)
+    excursions, settings = json.loads(args.excursions), json.loads(args.settings)
+    controller = build(args.controller, scenario, excursions, settings)
+    start = time.perf_counter()
+    results = run_trials(controller, scenario, trials=args.trials, seed=args.seed)
+    stats = summarise(results)
+    row = {"scenario": args.scenario, "controller": args.controller, "seed": args.seed,
+           "excursions": excursions, "settings": settings, **stats,
+           "terminated": sum(r.terminated for r in results),
+           "failed_trials": [i for i, r in enumerate(results) if not r.success],
+           "seconds": time.perf_counter() - start}
+    print(f"RESULT {args.controller} {args.scenario} seed {args.seed} excursions {excursions} "
+          f"settings {settings}: {stats['successes']}/{stats['trials']}, residual "
+          f"{stats['residual_rms_median']}, {row['terminated']} terminated", flush=True)
+    if args.json:
+        path = Path(args.json)
+        rows = json.loads(path.read_text())["rows"] if path.exists() else []
+        path.write_text(json.dumps({"command": "python benchmarks/tip_levers.py ...",
+                                    "rows": rows + [row]}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -41,7 +41,7 @@ from .identification import momentum_regressor, identify_lumped
 from .replan import replan, replan_problem, shifted_guess
 from .tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance
 
-__all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
+__all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD", "REPLAN_INTERVAL_BY_LINKS"]
 
 #: Default time of the identification and the time allowed for the computation (s). The
 #: identification time was chosen on tuning trials (run seed 1000) of ``hard`` and of ``hard``
@@ -49,6 +49,16 @@ __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD"]
 #: 90-98/100 on the latter at 0.3, 0.4, 0.6 and 0.7 s.
 IDENTIFY_AT = 0.5
 LEAD = 0.15
+
+#: Default collocation interval (s) of the re-plan by number of links; any other N takes
+#: :func:`controllers.replan.replan_problem`'s 10 ms. For the triple, 20 ms: on tuning
+#: trials of ``tip-realistic`` (run seed 1000, 100 trials) 10, 20 and 30 ms all succeed in
+#: 89, failing on the same trials, and on 100 of the tuning family
+#: ``benchmarks/tip-family.yaml`` (seed 2000) 10 ms succeeds in 60, 20 ms in 63; the
+#: coarser mesh takes a third less time (at a load of 8-9 on this 2-core machine, median
+#: 2.5 s at 10 ms, 1.7 s at 20 ms, 1.4 s at 30 ms over 8 trials), though not yet inside
+#: ``LEAD`` (README, "The triple pendulum" > "Tracking").
+REPLAN_INTERVAL_BY_LINKS = {3: 0.02}
 
 
 class ReplanningTVLQRController:
@@ -78,9 +88,10 @@ class ReplanningTVLQRController:
         |x| bound (m) of the re-planned cart path; default 90% of the track
         (:func:`controllers.replan.replan`).
     replan_interval : float, optional
-        Length (s) of the re-planning mesh's collocation intervals; default that
-        of :func:`controllers.replan.replan_problem` (10 ms). A coarser mesh
-        solves faster, to fit the re-plan into ``lead``.
+        Length (s) of the re-planning mesh's collocation intervals; default
+        :data:`REPLAN_INTERVAL_BY_LINKS` for the pendulum's N, else that of
+        :func:`controllers.replan.replan_problem` (10 ms). A coarser mesh solves
+        faster, to fit the re-plan into ``lead``.
     balance_excursions : dict, optional
         Bryson excursions (:func:`controllers.tvlqr.bryson_weights` keywords) of the
         balance regulator after t_f, for the nominal and the re-planned TVLQR (whose
@@ -134,6 +145,8 @@ class ReplanningTVLQRController:
         self.friction_compensation = bool(friction_compensation)
         self.friction_smoothing = float(friction_smoothing)
         horizon = trajectory.tf - k_switch * self.dt
+        if replan_interval is None:
+            replan_interval = REPLAN_INTERVAL_BY_LINKS.get(trajectory.params.n_links)
         if replan_interval is not None and not (np.isfinite(replan_interval) and
                                                 0 < replan_interval <= horizon / 20):
             raise ValueError(f"replan_interval must be a positive time (s) of at most 1/20 of "

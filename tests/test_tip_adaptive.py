@@ -6,6 +6,7 @@ import pytest
 
 from controllers.adaptive import ReplanningTVLQRController
 from controllers.lqr import balance_lqr
+from controllers.replan import replan_problem
 from controllers.tvlqr import bryson_weights, default_excursions, with_balance
 from dip_env.model import ChainDynamics
 from dip_env.robustness import load_scenario, run_trial
@@ -53,19 +54,26 @@ def test_replan_keeps_the_cart_bound_and_mesh_it_is_given_at_n3(tip_adaptive):
     scenario, base = tip_adaptive
     controller = ReplanningTVLQRController(base.trajectory, base.nominal.design,
                                            delay_steps=base.delay_steps, cart_limit=0.6,
-                                           replan_interval=0.02)
+                                           replan_interval=0.03)
     result = run_trial(controller, scenario, seed=1000, trial=0)
     assert controller.last_event == "replanned", controller.last_event
     plan = controller.plan
     horizon = base.trajectory.tf - controller.k_switch * controller.dt
     assert plan.settings["cart_limit"] == 0.6
-    assert plan.settings["n_intervals"] == int(round(horizon / 0.02))
+    assert plan.settings["n_intervals"] == int(round(horizon / 0.03))
     assert np.abs(plan.x[:, 0]).max() <= 0.6 + 1e-6
     assert result.success
-    # The defaults: 90% of the track and 10 ms intervals.
+    # The defaults: 90% of the track, and for N = 3 20 ms intervals (REPLAN_INTERVAL_BY_LINKS).
     run_trial(base, scenario, seed=1000, trial=0)
     assert base.plan.settings["cart_limit"] == pytest.approx(0.9 * base.params.track_half_length)
-    assert base.plan.settings["n_intervals"] == int(round(horizon / 0.01))
+    assert base.plan.settings["n_intervals"] == int(round(horizon / 0.02))
+
+
+def test_the_dip_keeps_the_10_ms_replan_mesh(nominal):
+    controller = make_controller("tvlqr-adaptive", nominal)
+    assert controller.params.n_links == 2 and controller.replan_intervals is None
+    horizon = controller.trajectory.tf - controller.k_switch * controller.dt
+    assert replan_problem(controller.params, horizon).n_intervals == int(round(horizon / 0.01))
 
 
 def test_adaptive_settings_for_the_triple_are_checked(tip_adaptive):

@@ -91,7 +91,7 @@ KNOWN_STARTS = DEFAULT_STARTS + ("continuation",)
 #: The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
 DELAY_FROM_TF = 2.5
 #: Initial intervals per second of t_f of the indirect solve from a stored extremal: the
-#: converged meshes of the DIP's library have 32-35 per second.
+#: converged meshes of the DIP's library have 32-42 per second.
 LIBRARY_INTERVALS_PER_SECOND = 34
 #: Newton iterations per mesh of the indirect solve from a stored extremal: from a guess
 #: this close it converges in a few or not at all, and a failure should cost little.

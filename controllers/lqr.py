@@ -28,7 +28,8 @@ from scipy.linalg import expm
 
 from dip_env.model import ChainDynamics, wrap_angle_error
 
-__all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR"]
+__all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR",
+           "actuated_balance_lqr", "ActuatedBalanceLQR"]
 
 
 def discretize(A, B, dt):
@@ -159,3 +160,169 @@ def balance_lqr(dynamics: ChainDynamics, Q, R, dt) -> BalanceLQR:
     K, S, poles = control.dlqr(Ad, Bd, np.asarray(Q, float) * dt, np.atleast_2d(R) * dt)
     return BalanceLQR(K=np.asarray(K).ravel(), S=np.asarray(S), x_eq=x_eq, Ad=Ad, Bd=Bd,
                       dt=float(dt), closed_loop_poles=np.asarray(poles))
+
+
+@dataclass(frozen=True)
+class ActuatedBalanceLQR:
+    """Balance regulator designed with the actuator: a delay and a first-order lag.
+
+    The commands c_k act on the cart ``delay_steps`` periods later, through the
+    lag f' = (c - f) / lag. The regulator's state is the augmented
+
+        z_k = [x_k - x_eq, f_k, c_{k-D}, ..., c_{k-1}],
+
+    with f_k the lagged force at the start of period k (left out without a lag)
+    and the D = ``delay_steps`` commands still in flight (oldest first); with a
+    weight on the command's rate and D = 0 the last command c_{k-1} is one more
+    state (``memory``). The law
+    is ``c_k = -K @ z_k``; the plain :class:`BalanceLQR` is the case D = 0 and
+    lag = 0. Designed on the sampled augmented system, its gains know the phase
+    the actuator costs, which a regulator designed without it (and a prediction
+    over a pure delay) does not.
+
+    Attributes
+    ----------
+    K : ndarray, shape (n + n_lag + D,)
+        Gain on z (N per unit of state, N per N of lagged force or command).
+    S : ndarray, shape (n + n_lag + D, n + n_lag + D)
+        Riccati solution on z.
+    x_eq : ndarray, shape (n,)
+        Operating point (the upright, cart at the centre).
+    Ad, Bd : ndarray, shapes (m, m), (m, 1)
+        The sampled augmented system, m = n + n_lag + D.
+    dt : float
+        Sample period (s).
+    delay_steps : int
+        D.
+    lag : float
+        Time constant (s) of the lag; 0 for none.
+    closed_loop_poles : ndarray, shape (m,)
+        Eigenvalues of ``Ad - Bd K``.
+    memory : bool
+        Whether z ends with the last command (D = 0 and a rate weight).
+    """
+
+    K: np.ndarray
+    S: np.ndarray
+    x_eq: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    dt: float
+    delay_steps: int
+    lag: float
+    closed_loop_poles: np.ndarray
+    memory: bool = False
+
+    @property
+    def n_lag(self) -> int:
+        """1 with a lag state, 0 without."""
+        return 1 if self.lag > 0 else 0
+
+    def command(self, error, lagged_force: float, in_flight, previous: float = 0.0) -> float:
+        """Command (N) for the state error, lagged force and commands in flight.
+
+        Parameters
+        ----------
+        error : ndarray, shape (n,)
+            x - x_eq, angles wrapped.
+        lagged_force : float
+            f_k (N); ignored without a lag.
+        in_flight : sequence of float, length D
+            c_{k-D}, ..., c_{k-1} (N), oldest first.
+        previous : float
+            c_{k-1} (N); read only with ``memory``.
+
+        Returns
+        -------
+        float
+            c_k before saturation.
+        """
+        in_flight = np.asarray(in_flight, float).reshape(-1)
+        if in_flight.size != self.delay_steps:
+            raise ValueError(f"need {self.delay_steps} commands in flight, got {in_flight.size}")
+        z = np.concatenate([np.asarray(error, float), [lagged_force][:self.n_lag], in_flight,
+                            [previous][:int(self.memory)]])
+        return float(-self.K @ z)
+
+
+def actuated_balance_lqr(dynamics: ChainDynamics, Q, R, dt, *, delay_steps: int = 0,
+                         lag: float = 0.0, command_rate: float | None = None
+                         ) -> ActuatedBalanceLQR:
+    """The upright balance LQR designed on the model with the actuator's delay and lag.
+
+    Parameters
+    ----------
+    dynamics : ChainDynamics
+        Nominal model.
+    Q : ndarray, shape (n, n)
+        State weight density (per second); the lagged force and the commands in
+        flight are not weighted.
+    R : float
+        Command weight density (per second, 1/N^2).
+    dt : float
+        Control period (s).
+    delay_steps : int
+        Whole periods between a command and the start of its action (D >= 0).
+    lag : float
+        Time constant (s) of the first-order lag after the delay (>= 0).
+    command_rate : float, optional
+        Bryson excursion of the command's rate (N/s): adds the cost
+        (dc/dt)^2 / command_rate^2 per second, so the regulator sends less of
+        its estimate's high-frequency noise on to the cart. None: no such cost.
+
+    Returns
+    -------
+    ActuatedBalanceLQR
+        With D = 0 and lag = 0 its K and S are those of :func:`balance_lqr`.
+    """
+    if int(delay_steps) != delay_steps or delay_steps < 0:
+        raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
+    if not (np.isfinite(lag) and lag >= 0):
+        raise ValueError(f"lag must be a non-negative time (s), got {lag}")
+    D = int(delay_steps)
+    x_eq = dynamics.upright_state.copy()
+    A, B = dynamics.jacobians(x_eq, 0.0)
+    n = A.shape[0]
+    B = np.asarray(B, float).reshape(n)
+    if lag > 0:
+        # [x; f]' = [[A, B], [0, -1/lag]] [x; f] + [0; 1/lag] c, c held over the period.
+        Ac = np.zeros((n + 1, n + 1))
+        Ac[:n, :n], Ac[:n, n], Ac[n, n] = A, B, -1.0 / lag
+        Bc = np.zeros(n + 1)
+        Bc[n] = 1.0 / lag
+        Phi, Gam = discretize(Ac, Bc, dt)
+    else:
+        Phi, Gam = discretize(A, B, dt)
+    p = Phi.shape[0]
+    memory = command_rate is not None and D == 0
+    m = p + D + int(memory)
+    Ad = np.zeros((m, m))
+    Bd = np.zeros((m, 1))
+    Ad[:p, :p] = Phi
+    if D:
+        # The oldest command in flight reaches the actuator; the rest shift on.
+        Ad[:p, p] = Gam[:, 0]
+        Ad[p:m - 1, p + 1:m] = np.eye(D - 1)
+        Bd[m - 1, 0] = 1.0
+    else:
+        Bd[:p, 0] = Gam[:, 0]
+        if memory:
+            Bd[m - 1, 0] = 1.0
+    Qz = np.zeros((m, m))
+    Qz[:n, :n] = np.asarray(Q, float) * dt
+    Rz = np.atleast_2d(R) * dt
+    Nz = np.zeros((m, 1))
+    if command_rate is not None:
+        if not (np.isfinite(command_rate) and command_rate > 0):
+            raise ValueError(f"command_rate must be a positive rate (N/s), got {command_rate}")
+        # dt ((c_k - c_{k-1}) / dt)^2 / rate^2, with c_{k-1} the last state of z.
+        r = 1.0 / (command_rate ** 2 * dt)
+        e = np.zeros(m)
+        e[m - 1] = 1.0
+        Qz += r * np.outer(e, e)
+        Rz = Rz + r
+        Nz[:, 0] = -r * e
+    K, S, poles = control.dlqr(Ad, Bd, Qz, Rz, Nz)
+    return ActuatedBalanceLQR(K=np.asarray(K).ravel(), S=np.asarray(S), x_eq=x_eq, Ad=Ad, Bd=Bd,
+                              dt=float(dt), delay_steps=D, lag=float(lag),
+                              closed_loop_poles=np.asarray(poles), memory=memory)

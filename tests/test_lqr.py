@@ -4,7 +4,7 @@ import control
 import numpy as np
 import pytest
 
-from controllers.lqr import balance_lqr, discretize, finite_horizon_dlqr
+from controllers.lqr import actuated_balance_lqr, balance_lqr, discretize, finite_horizon_dlqr
 from dip_env.model import wrap_angle_error
 from controllers.tvlqr import default_weights
 from dip_env.model import ChainDynamics
@@ -89,3 +89,52 @@ def test_balance_lqr_stabilises_the_nonlinear_model_near_upright(upright):
 def test_wrap_angle_error_wraps_only_angles():
     e = wrap_angle_error(np.array([7.0, 2 * np.pi + 0.1, -2 * np.pi - 0.1, 7.0, 7.0, 7.0]), 3)
     assert np.allclose(e, [7.0, 0.1, -0.1, 7.0, 7.0, 7.0])
+
+
+def test_actuated_balance_without_delay_or_lag_is_the_plain_balance(upright):
+    dyn, _, _ = upright
+    Q, R = default_weights()
+    plain = balance_lqr(dyn, Q, R, 0.005)
+    actuated = actuated_balance_lqr(dyn, Q, R, 0.005)
+    assert actuated.K.shape == plain.K.shape and not actuated.memory
+    assert np.allclose(actuated.K, plain.K, rtol=1e-10, atol=1e-10)
+    assert np.allclose(actuated.S, plain.S, rtol=1e-10, atol=1e-10 * np.abs(plain.S).max())
+    e = np.array([0.01, 0.02, -0.01, 0.0, 0.1, 0.0])
+    assert actuated.command(e, 5.0, []) == pytest.approx(plain(plain.x_eq + e), rel=1e-10)
+
+
+def test_actuated_balance_state_holds_the_commands_in_flight_and_the_lag(upright):
+    dyn, _, _ = upright
+    Q, R = default_weights()
+    bal = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=2, lag=0.0115)
+    assert bal.K.shape == (6 + 1 + 2,) and bal.n_lag == 1
+    assert np.abs(bal.closed_loop_poles).max() < 1
+    # The model: a held command reaches the lagged force after the delay, then rises as
+    # 1 - exp(-t / lag).
+    z = np.zeros(9)
+    forces = []
+    for _ in range(6):
+        z = bal.Ad @ z + bal.Bd[:, 0] * 1.0
+        forces.append(z[6])
+    a = np.exp(-0.005 / 0.0115)
+    assert forces[:2] == [0.0, 0.0]
+    assert np.allclose(forces[2:], 1 - a ** np.arange(1, 5), rtol=1e-10)
+    with pytest.raises(ValueError, match="in flight"):
+        bal.command(np.zeros(6), 0.0, [0.0])
+    with pytest.raises(ValueError, match="delay_steps"):
+        actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=-1)
+
+
+def test_a_command_rate_cost_lowers_the_gains_and_vanishes_when_loose(upright):
+    dyn, _, _ = upright
+    Q, R = default_weights()
+    free = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=1, lag=0.005)
+    loose = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=1, lag=0.005, command_rate=1e7)
+    tight = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=1, lag=0.005, command_rate=300.0)
+    assert np.allclose(loose.K, free.K, rtol=1e-4)
+    assert np.all(np.abs(tight.K[:3]) < np.abs(free.K[:3]))
+    # Without a delay the last command is one more state.
+    memory = actuated_balance_lqr(dyn, Q, R, 0.005, command_rate=300.0)
+    assert memory.memory and memory.K.shape == (7,)
+    with pytest.raises(ValueError, match="command_rate"):
+        actuated_balance_lqr(dyn, Q, R, 0.005, command_rate=0.0)

@@ -32,6 +32,19 @@ SCENARIOS = ("lab", "harsh")
 #: Variants: name -> (catalog controller, RigController keyword arguments to override).
 VARIANTS = {
     "tvlqr-rig": ("tvlqr-rig", {}),
+    # The balance after t_f (controllers.rig.RIG_BALANCE), one part at a time, then all.
+    "plain balance (the tvlqr-rig before RIG_BALANCE)": (
+        "tvlqr-rig", {"balance_actuator": False, "balance_filter_lag": False,
+                      "balance_excursions": None, "balance_accel_std": None}),
+    "balance not designed with the delay and lag": ("tvlqr-rig", {"balance_actuator": False}),
+    "filter not told of the lag after t_f": ("tvlqr-rig", {"balance_filter_lag": False}),
+    "the design's balance weights": ("tvlqr-rig", {"balance_excursions": None}),
+    "the swing's filter noise after t_f (30 m/s^2)": ("tvlqr-rig", {"balance_accel_std": None}),
+    "quieter filter after t_f (5 m/s^2)": ("tvlqr-rig", {"balance_accel_std": 5.0}),
+    "a cost on the command's rate (1000 N/s)": ("tvlqr-rig", {"balance_command_rate": 1000.0}),
+    "friction feedforward at arrival (1.5 N)": ("tvlqr-rig", {"balance_friction": 1.5}),
+    "faster observer after t_f (200 N/sqrt(s))": ("tvlqr-rig", {"balance_disturbance_std": 200.0}),
+    "low-passed compensation after t_f (20 ms)": ("tvlqr-rig", {"balance_compensation_lag": 0.02}),
     "rates from differences (no filter)": ("tvlqr-rig", {"estimator": False,
                                                         "disturbance_compensation": False}),
     "no disturbance observer": ("tvlqr-rig", {"disturbance_compensation": False}),

@@ -46,11 +46,11 @@ from .estimator import encoder_noise
 from .identification import identify_lumped, momentum_regressor
 from .replan import replan, replan_problem
 from .trajectory import Trajectory
-from .lqr import balance_lqr, finite_horizon_dlqr
+from .lqr import actuated_balance_lqr, balance_lqr, finite_horizon_dlqr
 from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr
 
 __all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
-           "with_balance", "IDENTIFY_AT", "LEAD"]
+           "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE", "rig_balance_settings"]
 
 #: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the 0.25 s lead
 #: a second at 1.0 s (switching at 1.25 s, in the fastest part of the swing) lost trials on
@@ -63,6 +63,28 @@ IDENTIFY_AT = (0.5,)
 #: BLAS thread (0.25-0.33 s with several, which contend); 0.25 s leaves a margin. On 40
 #: tuning trials of ``lab`` (seed 1000) leads of 0.15, 0.2 and 0.25 s all succeed in 40.
 LEAD = 0.25
+
+#: The balance after t_f of ``tvlqr-rig`` by number of links, where it was tuned (the DIP's;
+#: any other N keeps the plain balance of the design). On ``harsh`` the plain balance is held
+#: in a cart-friction limit cycle at 1-3 Hz, and it passes encoder noise on at 12-100 Hz
+#: through a 77 Hz mode (damping 0.17) that its pure-delay view of the motor lag makes.
+#: Tuned on run seeds 1000 and 2000 (24 trials each) of ``harsh``, ``lab`` and a family
+#: between them (README, ``tvlqr-rig``): the regulator designed with the delay and the lag,
+#: and the filter told of the lag after t_f (without it ``lab`` loses 13 of 48 trials whose
+#: delay is a period over the nominal); the link rates weighted (0.4 rad/s) and the force
+#: cheaper (3.5 N; 5 N lost ``lab`` trials, 2.2 N held the friction cycle less); a quieter
+#: filter after t_f (5 m/s^2, rad/s^2), which the upright linearisation allows.
+RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
+                   "balance_excursions": {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307,
+                                          "e_thd": 0.4, "u": 3.5},
+                   "balance_accel_std": 5.0}}
+
+
+def rig_balance_settings(n_links: int) -> dict:
+    """The :class:`RigController` balance settings of ``tvlqr-rig`` for N links (a fresh dict)."""
+    return {k: (dict(v) if isinstance(v, dict) else v)
+            for k, v in RIG_BALANCE.get(int(n_links), {}).items()}
+
 
 #: RK4 steps per control period of the re-planned TVLQR's linearisation and of the
 #: prediction: enough at 5 ms (1.25 and 2.5 ms steps), and they keep the mid-swing
@@ -223,10 +245,17 @@ class DisturbanceKalmanEstimator:
         cart disturbance change.
     joint_disturbance_std : float
         Random-walk intensity of a (rad/s^2 / sqrt(s)); 0 leaves a out.
+    balance_accel_std : float or array_like, shape (N+1,), optional
+        ``accel_std`` after t_f (m/s^2, rad/s^2), on the upright linearisation,
+        which is far more accurate than the swing's; default ``accel_std``. A
+        smaller value passes less encoder noise into the rates.
+    balance_disturbance_std : float, optional
+        ``disturbance_std`` after t_f (N / sqrt(s)); default ``disturbance_std``.
     """
 
     def __init__(self, design: TVLQRResult, *, position_std=1e-3, quantization=0.0,
-                 accel_std=30.0, disturbance_std=100.0, joint_disturbance_std=0.0):
+                 accel_std=30.0, disturbance_std=100.0, joint_disturbance_std=0.0,
+                 balance_accel_std=None, balance_disturbance_std=None):
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2
@@ -246,6 +275,17 @@ class DisturbanceKalmanEstimator:
         W[n, n] = disturbance_std ** 2 * dt
         W[n + 1:, n + 1:] = np.eye(n_joint) * joint_disturbance_std ** 2 * dt
         self._W = W
+        # The process noise after t_f, where the model is the upright linearisation.
+        W_bal = W.copy()
+        if balance_accel_std is not None:
+            _, accel_bal = encoder_noise(position_std, quantization, balance_accel_std, nq)
+            W_bal[:n, :n] = G @ np.diag(accel_bal ** 2) @ G.T
+        if balance_disturbance_std is not None:
+            if not (np.isfinite(balance_disturbance_std) and balance_disturbance_std >= 0):
+                raise ValueError(f"balance_disturbance_std must be non-negative and finite, "
+                                 f"got {balance_disturbance_std}")
+            W_bal[n, n] = balance_disturbance_std ** 2 * dt
+        self._W_balance = W_bal
         self._V = np.diag(pos_var)
         self._C = np.hstack([np.eye(nq), np.zeros((nq, m - nq))])
         # The disturbances are unknown at the start: a few newtons, a few rad/s^2.
@@ -327,7 +367,7 @@ class DisturbanceKalmanEstimator:
                 F, Bd = self._transition(j)
                 z = F @ z
                 z[:self._n] += Bd * self._applied.get(j, 0.0)
-                P = F @ P @ F.T + self._W
+                P = F @ P @ F.T + (self._W if j < self.design.steps else self._W_balance)
         return z, P
 
     def update(self, k, measured_error):
@@ -364,9 +404,12 @@ class DisturbanceKalmanEstimator:
 class _Plan:
     """One tracked plan: its TVLQR tracker, the step it started at and its model."""
 
-    def __init__(self, tracker: TVLQRController, offset: int, trajectory, model, cart_coulomb):
+    def __init__(self, tracker: TVLQRController, offset: int, trajectory, model, cart_coulomb,
+                 actuated=None):
         self.tracker, self.offset, self.trajectory = tracker, offset, trajectory
         self.model, self.cart_coulomb = model, cart_coulomb
+        # The balance regulator designed with the actuator (None: the design's own).
+        self.actuated = actuated
 
     def reference_state(self, k_local: int) -> np.ndarray:
         d = self.tracker.design
@@ -427,6 +470,14 @@ class RigController:
         ``harsh`` from 14 to 0 of 30 and the ``lab`` residual from 0.005 to 0.018 rad.
     friction_smoothing : float
         v_s (m/s).
+    friction_scale : float
+        The fraction of the Coulomb level that is compensated (under-compensation
+        leaves the observer a remainder of one sign rather than an overshoot).
+    friction_level : float, optional
+        The Coulomb level (N) to compensate, e.g. the nominal one of the rig's
+        family; default the one identified at the re-plan.
+    friction_before_replan : bool
+        With ``friction_level``, compensate from the start, not only after the re-plan.
     cart_limit : float, optional
         |x| bound (m) of the re-planned cart path; default 0.8 of the track.
     Q, R : optional
@@ -436,6 +487,33 @@ class RigController:
         another balance regulator after t_f; default that of ``design``.
     identification : dict, optional
         Keyword arguments of :func:`controllers.identification.identify_lumped`.
+    balance_actuator : bool
+        After t_f, balance with :func:`controllers.lqr.actuated_balance_lqr`: the
+        regulator designed on the model with the assumed delay and motor lag (its
+        state holds the commands in flight and the lagged force), instead of the
+        plain balance gain behind a prediction that treats the lag as more delay.
+    balance_command_rate : float, optional
+        With ``balance_actuator``, the Bryson excursion (N/s) of the command's rate
+        in the balance regulator's cost (``command_rate`` of
+        :func:`controllers.lqr.actuated_balance_lqr`); None for none.
+    balance_filter_lag : bool
+        After t_f, tell the filter the force each command puts on the cart through
+        the assumed delay and lag (its mean over each period), instead of the
+        command at ``delay_steps + round(force_lag / dt)`` periods.
+    balance_friction : float
+        With ``balance_actuator``: after t_f, add F tanh(v / v_s) with this F (N),
+        e.g. a fraction of the rig's nominal cart Coulomb friction, and v the cart
+        rate (m/s) the actuated model predicts for when the command has arrived
+        (the delay plus ``round(lag / dt)`` periods on); 0 for none. The filter is
+        told the force, so its disturbance takes the remainder.
+    balance_friction_smoothing : float
+        v_s (m/s) of ``balance_friction``.
+    balance_compensation_lag : float
+        After t_f, the disturbance compensation subtracts the filter's estimate
+        passed through a first-order low-pass of this time constant (s); 0 for none.
+    balance_accel_std, balance_disturbance_std : float, optional
+        The filter's ``accel_std`` and ``disturbance_std`` after t_f
+        (:class:`DisturbanceKalmanEstimator`); default the swing's.
 
     Attributes
     ----------
@@ -453,7 +531,14 @@ class RigController:
                  smoother: str = "savgol", lag_model: bool = True,
                  friction_compensation: bool = False, friction_smoothing: float = 0.05,
                  cart_limit: float | None = None, Q=None, R=None,
-                 balance_excursions: dict | None = None, identification: dict | None = None):
+                 balance_excursions: dict | None = None, identification: dict | None = None,
+                 balance_actuator: bool = False, balance_accel_std: float | None = None,
+                 balance_disturbance_std: float | None = None,
+                 balance_command_rate: float | None = None,
+                 balance_compensation_lag: float = 0.0, friction_scale: float = 1.0,
+                 friction_level: float | None = None, friction_before_replan: bool = False,
+                 balance_filter_lag: bool = False, balance_friction: float = 0.0,
+                 balance_friction_smoothing: float = 0.05):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
         self._settings = dict(
@@ -464,13 +549,29 @@ class RigController:
             accel_std=accel_std, smoother=smoother,
             lag_model=lag_model, friction_compensation=friction_compensation,
             friction_smoothing=friction_smoothing, cart_limit=cart_limit, Q=Q, R=R,
-            balance_excursions=balance_excursions, identification=identification)
+            balance_excursions=balance_excursions, identification=identification,
+            balance_actuator=balance_actuator, balance_accel_std=balance_accel_std,
+            balance_disturbance_std=balance_disturbance_std,
+            balance_command_rate=balance_command_rate,
+            balance_compensation_lag=balance_compensation_lag, friction_scale=friction_scale,
+            friction_level=friction_level, friction_before_replan=friction_before_replan,
+            balance_filter_lag=balance_filter_lag, balance_friction=balance_friction,
+            balance_friction_smoothing=balance_friction_smoothing)
         if not (np.isfinite(force_lag) and force_lag >= 0):
             raise ValueError(f"force_lag must be a non-negative time (s), got {force_lag}")
         if smoother not in ("savgol", "difference"):
             raise ValueError(f"smoother must be 'savgol' or 'difference', got {smoother!r}")
         if disturbance_compensation and not estimator:
             raise ValueError("disturbance_compensation needs the estimator")
+        if balance_friction and not balance_actuator:
+            raise ValueError("balance_friction needs balance_actuator (its model predicts the "
+                             "cart's rate at the command's arrival)")
+        if not (np.isfinite(balance_friction) and balance_friction >= 0):
+            raise ValueError(f"balance_friction must be a non-negative force (N), "
+                             f"got {balance_friction}")
+        if not (np.isfinite(balance_friction_smoothing) and balance_friction_smoothing > 0):
+            raise ValueError(f"balance_friction_smoothing must be a positive rate (m/s), "
+                             f"got {balance_friction_smoothing}")
         if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
             raise ValueError(f"friction_smoothing must be a positive rate (m/s), "
                              f"got {friction_smoothing}")
@@ -511,6 +612,13 @@ class RigController:
         self._nominal_design = (design if self.balance_weights is None else
                                 with_balance(design, ChainDynamics(self.params),
                                              *self.balance_weights))
+        self.balance_actuator = bool(balance_actuator)
+        # One period of the modelled lag: the decay of the lagged force and the weight of
+        # its start in the period's mean (see actuator_forces).
+        self._lag_decay = np.exp(-dt / self._model_lag) if self._model_lag > 0 else 0.0
+        self._lag_mean = (self._model_lag / dt * (1.0 - self._lag_decay)
+                          if self._model_lag > 0 else 0.0)
+        self._nominal_actuated = self._actuated_balance(ChainDynamics(self.params), design)
         self.lead = float(lead)
         times = sorted(float(t) for t in identify_at)
         k_lead = int(round(self.lead / dt))
@@ -533,6 +641,15 @@ class RigController:
         return dict(self._settings)
 
     # --- construction of trackers ----------------------------------------------------
+    def _actuated_balance(self, dynamics, design):
+        """The balance regulator with the assumed delay and lag, or None if not asked for."""
+        if not self.balance_actuator:
+            return None
+        Q, R = self.balance_weights if self.balance_weights is not None else (design.Q, design.R)
+        return actuated_balance_lqr(dynamics, Q, R, self.dt, delay_steps=self.delay_steps,
+                                    lag=self._model_lag,
+                                    command_rate=self._settings["balance_command_rate"])
+
     def _tracker(self, trajectory, design) -> TVLQRController:
         tracker = TVLQRController(trajectory, design=design, delay_steps=self.tracker_delay)
         if self.use_estimator:
@@ -540,7 +657,9 @@ class RigController:
                 design, position_std=np.maximum(self.position_std, 1e-4),
                 quantization=self.quantization, accel_std=self.accel_std,
                 disturbance_std=self.disturbance_std,
-                joint_disturbance_std=self.joint_disturbance_std)
+                joint_disturbance_std=self.joint_disturbance_std,
+                balance_accel_std=self._settings["balance_accel_std"],
+                balance_disturbance_std=self._settings["balance_disturbance_std"])
             tracker.reset()
         return tracker
 
@@ -549,7 +668,14 @@ class RigController:
         if not hasattr(self, "_nominal_tracker"):
             self._nominal_tracker = self._tracker(self.trajectory, self._nominal_design)
         self._nominal_tracker.reset()
-        self._plan = _Plan(self._nominal_tracker, 0, self.trajectory, None, 0.0)
+        self._plan = _Plan(self._nominal_tracker, 0, self.trajectory, None, 0.0,
+                           self._nominal_actuated)
+        # The trackers' own commands (without compensation) and their lagged force on the
+        # cart at the start of the next period, for the actuated balance regulator.
+        self._track_commands, self._lag_force = [], 0.0
+        self._d_smooth = 0.0
+        self._f_ahead = 0.0
+        self._arrival_rate = 0.0
         self._pending = None
         self._positions, self._states, self._references, self._commands = [], [], [], []
         self._differenced = []  # the observation's states, rates as the driver gives them
@@ -614,29 +740,101 @@ class RigController:
         plan = self._plan
         tracker = plan.tracker
         kl = k - plan.offset
-        u_track = tracker.act(kl * self.dt, obs)
+        if plan.actuated is not None and kl >= tracker.design.steps:
+            u_track = self._balance_act(plan, kl, measured)
+        else:
+            u_track = tracker.act(kl * self.dt, obs)
         x_hat = self._estimated_state(plan, kl, measured)
         comp = 0.0
-        if self.friction_compensation and plan.cart_coulomb > 0:
-            comp += plan.cart_coulomb * np.tanh(x_hat[n + 1] / self.friction_smoothing)
+        coulomb = self._coulomb(plan)
+        if self.friction_compensation and coulomb > 0:
+            comp += coulomb * np.tanh(x_hat[n + 1] / self.friction_smoothing)
+        if (self._settings["balance_friction"] > 0 and plan.actuated is not None
+                and kl >= tracker.design.steps):
+            comp += self._settings["balance_friction"] * np.tanh(
+                self._arrival_rate / self._settings["balance_friction_smoothing"])
         if self.disturbance_compensation:
-            comp -= tracker.estimator.disturbance
+            d_hat = tracker.estimator.disturbance
+            tau = self._settings["balance_compensation_lag"]
+            if tau and kl >= tracker.design.steps:
+                # After t_f, compensate a low-passed estimate: the friction it follows is
+                # slow but for its reversals, the encoder noise in d_hat is not.
+                self._d_smooth += (d_hat - self._d_smooth) * (1.0 - np.exp(-self.dt / tau))
+                d_hat = self._d_smooth
+            else:
+                self._d_smooth = d_hat
+            comp -= d_hat
         limit = tracker.force_limit
         u = float(np.clip(u_track + comp, -limit, limit))
+        # The mean force of u on the cart over the period it reaches, D periods on, through
+        # the modelled lag (the state f_ahead is the lagged force at that period's start).
+        arrives = u + (self._f_ahead - u) * self._lag_mean
+        self._f_ahead = u + (self._f_ahead - u) * self._lag_decay
         if tracker.estimator is not None:
-            k_apply = kl + tracker.delay_steps
-            tracker.estimator.command(k_apply, tracker.estimator.applied(k_apply) + (u - u_track))
+            if self._settings["balance_filter_lag"] and kl >= tracker.design.steps:
+                # After t_f the filter is told the force as the lag model has it, at the
+                # step it acts, rather than the command at delay + round(lag / dt) steps.
+                tracker.estimator.command(kl + self.delay_steps, arrives)
+            else:
+                k_apply = kl + tracker.delay_steps
+                tracker.estimator.command(k_apply,
+                                          tracker.estimator.applied(k_apply) + (u - u_track))
         self._positions.append(measured[:n + 1])
         self._states.append(x_hat)
         self._differenced.append(state_from_observation(observation, n))
         self._references.append(plan.reference_state(kl))
         self._commands.append(u)
+        self._track_commands.append(u_track)
+        if self._model_lag > 0:
+            arriving = (self._track_commands[k - self.delay_steps]
+                        if k >= self.delay_steps else 0.0)
+            a = np.exp(-self.dt / self._model_lag)
+            self._lag_force = arriving + (self._lag_force - arriving) * a
         for k_id, k_sw in self._schedule:
             if k == k_id:
                 start = time.perf_counter()
                 self._replan(k, k_sw)
                 self._background_seconds = time.perf_counter() - start
                 self.replan_seconds.append(self._background_seconds)
+        return u
+
+    def _coulomb(self, plan: _Plan) -> float:
+        """The Coulomb level (N) the friction compensation assumes on this plan."""
+        level = self._settings["friction_level"]
+        if level is None:
+            level = plan.cart_coulomb
+        elif plan.model is None and not self._settings["friction_before_replan"]:
+            level = 0.0
+        return float(self._settings["friction_scale"] * level)
+
+    def _balance_act(self, plan: _Plan, k_local: int, measured: np.ndarray) -> float:
+        """The actuated balance regulator's command (N) after t_f, as the tracker would act.
+
+        It replaces the tracker's law (its prediction across a pure delay and the
+        plain balance gain) and keeps its bookkeeping: the filter is updated and
+        told the command, at the step the tracker's delay convention expects.
+        """
+        tracker = plan.tracker
+        balance = plan.actuated
+        error = wrap_angle_error(measured - balance.x_eq, self.params.n_dof)
+        est = tracker.estimator
+        if est is not None:
+            error = est.update(k_local, error)
+        D = self.delay_steps
+        in_flight = ([0.0] * D + self._track_commands)[len(self._track_commands):] if D else []
+        previous = self._track_commands[-1] if self._track_commands else 0.0
+        u = float(np.clip(balance.command(error, self._lag_force, in_flight, previous),
+                          -tracker.force_limit, tracker.force_limit))
+        if est is not None and not self._settings["balance_filter_lag"]:
+            est.command(k_local + tracker.delay_steps, u)
+        if self._settings["balance_friction"] > 0:
+            # The cart's rate when this command has arrived and risen through the lag:
+            # friction compensation must have the sign friction will have then.
+            z = np.concatenate([error, [self._lag_force][:balance.n_lag], in_flight,
+                                [previous][:int(balance.memory)]])
+            for _ in range(D + int(round(self._model_lag / self.dt))):
+                z = balance.Ad @ z + balance.Bd[:, 0] * u
+            self._arrival_rate = float(z[self.params.n_dof])
         return u
 
     # --- identification, prediction, re-planning ------------------------------------
@@ -712,7 +910,8 @@ class RigController:
                               substeps=_DESIGN_SUBSTEPS)
         if self.balance_weights is not None:
             design = with_balance(design, dynamics, *self.balance_weights)
-        self._pending = (k_sw, _Plan(self._tracker(new, design), k_sw, new, model, friction))
+        self._pending = (k_sw, _Plan(self._tracker(new, design), k_sw, new, model, friction,
+                                     self._actuated_balance(dynamics, design)))
         self.events.append("replanned")
 
     def _switch(self, k):

@@ -202,13 +202,14 @@ def make_controller(name: str, scenario: dict) -> Controller:
 
         return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
     if name == "tvlqr-rig":
-        from controllers.rig import RigController
+        from controllers.rig import RigController, rig_balance_settings
 
         n = params.n_links
         pos, quant = scenario["position_noise"], scenario["quantization"]
         return RigController(trajectory, design, delay_steps=delay_steps,
                              force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
-                             quantization=[quant[0]] + [quant[1]] * n)
+                             quantization=[quant[0]] + [quant[1]] * n,
+                             **rig_balance_settings(n))
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
         from controllers.estimator import PositionKalmanEstimator

@@ -167,3 +167,43 @@ def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
     states = np.array([x for _, x, _ in record])
     tail = upright_error(states[-400:, 1:3]).max(axis=1)
     assert np.sqrt(np.mean(tail ** 2)) < 0.03
+
+
+def test_the_catalog_filter_takes_its_noise_from_the_rigs_encoders():
+    """Measurement variance noise^2 + q^2/12 of the family's middle, per encoder."""
+    harsh = validate_scenario(load_scenario("harsh"))
+    rig = make_controller("tvlqr-rig", harsh)
+    est = rig._plan.tracker.estimator
+    pos = np.array([0.0015, 0.0025, 0.0025])
+    q = np.array([0.00125, 0.0046, 0.0046])
+    assert np.allclose(np.diag(est._V), pos ** 2 + q ** 2 / 12, rtol=1e-12)
+    # The DIP's tuned balance: designed with the delay and lag, a quieter filter after t_f.
+    s = rig.settings()
+    assert s["balance_actuator"] and s["balance_filter_lag"] and s["balance_accel_std"] == 5.0
+    bal = rig._plan.actuated
+    assert bal.delay_steps == 2 and bal.lag == pytest.approx(0.0115)
+    assert np.trace(est._W_balance[:6, :6]) < np.trace(est._W[:6, :6])
+
+
+def test_the_balance_settings_leave_the_swing_alone_and_hold_the_upright():
+    """Before t_f the forces are the plain controller's; after it the actuated law holds."""
+    scenario = validate_scenario({"tf": 2.2, "control_period": 0.005, "delay": 0.01,
+                                  "force_lag": 0.01, "winding": "paper"})
+    plain = make_controller("tvlqr-rig", scenario)
+    settings = {**plain.settings(), "balance_friction": 0.5}
+    plain = RigController(plain.trajectory, plain.design,
+                          **{**settings, "balance_actuator": False, "balance_filter_lag": False,
+                             "balance_accel_std": None, "balance_friction": 0.0})
+    tuned = RigController(plain.trajectory, plain.design, **settings)
+    assert tuned._plan.actuated is not None and plain._plan.actuated is None
+    records = []
+    for controller in (plain, tuned):
+        record = []
+        assert run_trial(controller, scenario, 1000, 0, record=record).success
+        records.append(record)
+    swing = int(round(2.2 / 0.005))
+    forces = np.array([[f for *_, f in r] for r in records])
+    assert np.array_equal(forces[0, :swing], forces[1, :swing])
+    assert not np.allclose(forces[0, swing + 5:], forces[1, swing + 5:])
+    with pytest.raises(ValueError, match="balance_actuator"):
+        RigController(plain.trajectory, plain.design, balance_friction=1.0)

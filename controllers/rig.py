@@ -47,7 +47,8 @@ from .identification import identify_lumped, momentum_regressor
 from .replan import replan, replan_problem
 from .trajectory import Trajectory
 from .lqr import actuated_balance_lqr, balance_lqr, finite_horizon_dlqr
-from .tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr
+from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_weights,
+                    design_tvlqr)
 
 __all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
            "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE", "rig_balance_settings"]
@@ -68,15 +69,15 @@ LEAD = 0.25
 #: any other N keeps the plain balance of the design). On ``harsh`` the plain balance is held
 #: in a cart-friction limit cycle at 1-3 Hz, and it passes encoder noise on at 12-100 Hz
 #: through a 77 Hz mode (damping 0.17) that its pure-delay view of the motor lag makes.
-#: Tuned on run seeds 1000 and 2000 (24 trials each) of ``harsh``, ``lab`` and a family
-#: between them (README, ``tvlqr-rig``): the regulator designed with the delay and the lag,
-#: and the filter told of the lag after t_f (without it ``lab`` loses 13 of 48 trials whose
-#: delay is a period over the nominal); the link rates weighted (0.4 rad/s) and the force
-#: cheaper (3.5 N; 5 N lost ``lab`` trials, 2.2 N held the friction cycle less); a quieter
-#: filter after t_f (5 m/s^2, rad/s^2), which the upright linearisation allows.
+#: Tuned on run seeds 1000 and 2000 of ``harsh`` (48 trials), ``lab`` (48, then 150 a seed)
+#: and a family between them (README, ``tvlqr-rig``): the regulator designed with the delay
+#: and the lag, and the filter told of the lag after t_f (without it ``lab`` lost 13 of 48);
+#: the link rates weighted (0.4 rad/s instead of 18); a quieter filter after t_f (5 instead
+#: of 30 m/s^2, rad/s^2), which the upright linearisation allows. A cheaper force (3.5 N)
+#: held ``harsh`` better (34 of 48 against 28) but lost 8 of the 500 ``lab`` benchmark trials
+#: to rate noise (2 of 150 tuning trials); with the design's 2.2 N none of 150 failed.
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
-                   "balance_excursions": {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307,
-                                          "e_thd": 0.4, "u": 3.5},
+                   "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": 0.4},
                    "balance_accel_std": 5.0}}
 
 

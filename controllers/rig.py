@@ -25,6 +25,11 @@ and what it plans with:
    ahead predicted, and the remainder re-planned (cart within ``cart_limit``) and
    tracked by a new TVLQR. More than one re-plan is possible; on the tuning
    trials a second one cost successes.
+5. **A balance designed with the motor** (:data:`RIG_BALANCE`, for N = 2). After
+   t_f the regulator is :func:`controllers.lqr.actuated_balance_lqr`, designed on
+   the model with the assumed delay and lag, with the link rates weighted; the
+   filter is told the lagged force each command puts on the cart and trusts the
+   upright linearisation more.
 
 Every lever is a constructor argument, so ``benchmarks/ablate_rig.py`` can
 switch them off one at a time.

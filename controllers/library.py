@@ -356,7 +356,6 @@ def _keep(best, tf, cand, how):
 
 def _continue_and_check(params, winding, grid, tol, log, best):
     """Steps 2 and 3 from the extremals ``best`` ({tf: Trajectory}); the library rows."""
-    from .direct import solve_direct
     from .swingup import delayed
 
     for sweep in ("up", "down", "up"):

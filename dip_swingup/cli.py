@@ -352,7 +352,13 @@ def _add_train_rl_parser(sub):
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.add_argument("--out", default=None, help="output directory (default runs/<algo>_seed<S>)")
     p.add_argument("--hyperparams", metavar="YAML",
-                   help="hyperparameter file (default: controllers/rl/hyperparams/<algo>.yml)")
+                   help="hyperparameter file, or the name of a shipped one such as sac_lab "
+                   "(default: controllers/rl/hyperparams/<algo>.yml)")
+    p.add_argument("--scenario", metavar="NAME|FILE",
+                   help="train with domain randomisation over this robustness scenario (a "
+                   "family such as lab): every episode a rig drawn as the benchmark draws a "
+                   "trial (default: the hyperparameters' env.scenario; none in sac.yml, lab "
+                   "in sac_lab.yml)")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help="the pendulum to train on: a shipped name (dip, tip) or a YAML/JSON "
                    "parameter file (default: the hyperparameters' env.pendulum, dip in the "
@@ -375,12 +381,14 @@ def _run_train_rl(args) -> int:
         out = args.out or f"runs/{args.algo}_seed{args.seed}"
         config = train(args.algo, steps=args.steps, seed=args.seed, out=out,
                        tensorboard=args.tensorboard, hyperparams=args.hyperparams,
-                       pendulum=args.pendulum,
+                       pendulum=args.pendulum, scenario=args.scenario,
                        max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
                        progress_bar=not args.no_progress_bar)
     except (ImportError, ValueError) as exc:
         return _fail("train-rl", exc)
-    print(f"{args.algo} on pendulum '{config['env']['pendulum']['name']}': "
+    family = config["env"].get("scenario")
+    print(f"{args.algo} on pendulum '{config['env']['pendulum']['name']}'"
+          + (f", rigs of '{family['name']}'" if family else "") + ": "
           f"{config['timesteps']} steps in {config['wall_seconds']:.0f} s "
           f"({config['steps_per_second']:.0f} steps/s); policy in {out}")
     return 0

@@ -15,6 +15,8 @@ from pathlib import Path
 
 from dip_env.model import DEFAULT_PENDULUM, PendulumFileError, pendulum_record
 
+from .observation import OBSERVATIONS
+
 __all__ = ["ALGORITHMS", "INSTALL_HINT", "HYPERPARAMS_DIR", "ENV_DEFAULTS", "NON_SB3_KEYS",
            "require_rl", "algorithm_class", "complete_env_settings", "load_hyperparams"]
 
@@ -27,7 +29,13 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 #: Environment settings of the training wrapper and their defaults. ``pendulum`` is a
 #: shipped name, a YAML/JSON parameter file (relative to the working directory) or a
-#: mapping of its fields (:func:`dip_env.model.resolve_pendulum`).
+#: mapping of its fields (:func:`dip_env.model.resolve_pendulum`). ``scenario`` None
+#: trains on the nominal environment at ``control_period``; a robustness scenario (a
+#: shipped name such as ``lab``, a file, or a mapping) trains with domain randomisation
+#: over it (:class:`controllers.rl.training_env.RigFamilyTrainingEnv`): each episode a
+#: rig drawn as the benchmark draws a trial, simulated at the scenario's control period,
+#: with ``control_period`` the policy's decision period. ``observation`` is one of
+#: :data:`controllers.rl.observation.OBSERVATIONS`; ``"encoders"`` needs a scenario.
 ENV_DEFAULTS = {
     "pendulum": DEFAULT_PENDULUM,
     "control_period": 0.02,
@@ -38,6 +46,8 @@ ENV_DEFAULTS = {
     "balance_rate_margin": 2.0,
     "upright_start_prob": 0.0,
     "reset_noise_scale": 0.01,
+    "scenario": None,
+    "observation": "env",
 }
 
 #: Hyperparameter keys that configure the run rather than the SB3 algorithm.
@@ -118,15 +128,18 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
         A new dictionary with every key of :data:`ENV_DEFAULTS`; ``pendulum`` is
         resolved to its portable form, ``{"name": ..., **fields}``
         (:func:`dip_env.model.pendulum_record`), so that a saved configuration
-        names the same pendulum wherever it is read.
+        names the same pendulum wherever it is read; likewise ``scenario``, when
+        given, is the validated scenario (every key, ranges kept), on the
+        settings' pendulum.
 
     Raises
     ------
     ValueError
         For ``overrides`` that is not a dictionary, a key that
         :data:`ENV_DEFAULTS` does not have (a misspelt setting
-        would otherwise be ignored silently), or a pendulum that cannot be
-        resolved.
+        would otherwise be ignored silently), a pendulum or scenario that cannot
+        be resolved, an unknown observation kind, or ``"encoders"`` without a
+        scenario (the nominal environment has no encoder model).
     """
     overrides = {} if overrides is None else overrides
     if not isinstance(overrides, dict):
@@ -139,6 +152,22 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
         settings["pendulum"] = pendulum_record(settings["pendulum"])
     except PendulumFileError as exc:
         raise ValueError(f"env setting 'pendulum': {exc}") from exc
+    if settings["observation"] not in OBSERVATIONS:
+        raise ValueError(f"env setting 'observation' must be one of {OBSERVATIONS}, "
+                         f"got {settings['observation']!r}")
+    if settings["scenario"] is not None:
+        from dip_env.robustness import load_scenario, validate_scenario, with_pendulum
+
+        scenario = settings["scenario"]
+        try:
+            scenario = (validate_scenario(dict(scenario)) if isinstance(scenario, dict)
+                        else load_scenario(scenario))
+            settings["scenario"] = with_pendulum(scenario, settings["pendulum"])
+        except ValueError as exc:
+            raise ValueError(f"env setting 'scenario': {exc}") from exc
+    elif settings["observation"] == "encoders":
+        raise ValueError("env setting 'observation': 'encoders' needs a 'scenario' (the "
+                         "encoders, their noise and quantisation are the scenario's)")
     return settings
 
 
@@ -149,7 +178,9 @@ def load_hyperparams(algo: str, path=None) -> dict:
     ----------
     algo : {"sac", "tqc", "ppo"}
     path : str or Path, optional
-        A YAML file with the same layout as ``controllers/rl/hyperparams/<algo>.yml``.
+        A YAML file with the same layout as ``controllers/rl/hyperparams/<algo>.yml``,
+        or the stem of a shipped one (``"sac_lab"``: domain randomisation over the
+        ``lab`` rigs, encoders only) when no such file exists.
 
     Returns
     -------
@@ -170,8 +201,13 @@ def load_hyperparams(algo: str, path=None) -> dict:
         text = (HYPERPARAMS_DIR / f"{algo}.yml").read_text()
     else:
         path = Path(path)
+        shipped = HYPERPARAMS_DIR / f"{path}.yml"
+        if not path.is_file() and path.suffix == "" and shipped.is_file():
+            path = shipped
         if not path.is_file():
-            raise ValueError(f"hyperparameter file {path} does not exist")
+            shipped_names = sorted(p.stem for p in HYPERPARAMS_DIR.glob("*.yml"))
+            raise ValueError(f"hyperparameter file {path} does not exist (shipped: "
+                             f"{', '.join(shipped_names)})")
         text = path.read_text()
     hp = yaml.safe_load(text)
     if not isinstance(hp, dict):

@@ -96,10 +96,18 @@ def plot_learning_curve(run_dir, path, title: str = "learning curve", selected=N
             rows = list(csv.DictReader(fh))
         if rows:
             ax2 = ax.twinx()
-            ax2.step([int(r["timesteps"]) for r in rows], [int(r["success"]) for r in rows],
-                     where="post", color="C3", label="nominal benchmark success")
+            # Files of single-trial checks (the nominal policy's) have no trials column.
+            trials = [int(r.get("trials") or 1) for r in rows]
+            ax2.step([int(r["timesteps"]) for r in rows],
+                     [int(r["success"]) / n for r, n in zip(rows, trials)],
+                     where="post", color="C3",
+                     label=("nominal benchmark success" if max(trials) == 1 else
+                            f"benchmark check: successes of {max(trials)} tuning trials"))
             ax2.set_ylim(-0.05, 1.05)
-            ax2.set_yticks([0, 1], ["fail", "success"])
+            if max(trials) == 1:
+                ax2.set_yticks([0, 1], ["fail", "success"])
+            else:
+                ax2.set_ylabel("success fraction")
             ax2.legend(loc="lower right", fontsize=8)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title)

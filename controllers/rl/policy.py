@@ -16,7 +16,9 @@ file                        content
 controller normalises observations itself from ``obs_normalization.json``, so
 only the model needs PyTorch and Stable-Baselines3, loaded on its first action.
 A configuration without ``env.pendulum`` (written before pendulums could be
-chosen, like the committed policy's) is of the paper's DIP, ``dip``.
+chosen, like the committed policy's) is of the paper's DIP, ``dip``; one without
+``env.observation`` observes the environment's observation as it is (``"env"``),
+and one without ``env.scenario`` was trained on the nominal environment.
 """
 
 from __future__ import annotations
@@ -31,12 +33,17 @@ from dip_env.model import DEFAULT_PENDULUM, PendulumFileError, pendulum_record, 
 from dip_env.robustness import scenario_params
 
 from .config import algorithm_class, require_rl
+from .observation import OBSERVATIONS, EncoderObserver
 
-__all__ = ["DEFAULT_POLICY_DIR", "PolicyController", "load_policy_controller", "save_policy",
+__all__ = ["DEFAULT_POLICY_DIR", "LAB_POLICY_DIR", "PolicyController", "load_policy_controller", "save_policy",
            "save_normalization"]
 
 #: The committed policy (see its README.md for how it was trained).
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "sac_dip"
+
+#: The committed policy trained with domain randomisation on the ``lab`` family,
+#: observing the encoders only (its README.md says how it was made).
+LAB_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "sac_dip_lab"
 
 
 class PolicyController:
@@ -66,6 +73,13 @@ class PolicyController:
         The pendulum the policy was trained on (anything
         :func:`dip_env.model.resolve_pendulum` reads); :meth:`check_scenario`
         refuses any other. None: not known, nothing is checked.
+    observation : {"env", "encoders"}
+        What the policy was trained on (:mod:`controllers.rl.observation`):
+        ``"env"`` passes the environment's observation (3N+2 entries) as it is;
+        ``"encoders"`` builds, at each decision, the encoder positions, their
+        backward differences over ``control_period`` and the previous action
+        (3N+3 entries) from the environment's observation, ignoring its rate
+        entries, exactly as the training environment did.
 
     Attributes
     ----------
@@ -76,7 +90,7 @@ class PolicyController:
     """
 
     def __init__(self, predict, *, obs_mean=None, obs_var=None, clip_obs=10.0, epsilon=1e-8,
-                 control_period=0.02, force_limit=80.0, pendulum=None):
+                 control_period=0.02, force_limit=80.0, pendulum=None, observation="env"):
         if not callable(predict):
             raise TypeError(f"predict must be callable, got {type(predict).__name__}")
         if not (control_period > 0 and math.isfinite(control_period)):
@@ -91,6 +105,14 @@ class PolicyController:
         record = None if pendulum is None else pendulum_record(pendulum)
         self.pendulum = None if record is None else resolve_pendulum(record)
         self.pendulum_name = None if record is None else record["name"]
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        self.observation = observation
+        self._observer = None
+        if observation == "encoders":
+            if self.pendulum is None:
+                raise ValueError("observation 'encoders' needs the pendulum (its number of links)")
+            self._observer = EncoderObserver(self.pendulum.n_links, self.control_period)
         self.reset()
 
     def check_scenario(self, scenario: dict) -> None:
@@ -129,6 +151,9 @@ class PolicyController:
         """Forget the held action: the next :meth:`act` decides afresh."""
         self._next_decision = 0.0
         self._force = 0.0
+        self._action = 0.0
+        if self._observer is not None:
+            self._observer.reset()
 
     def normalize(self, observation) -> np.ndarray:
         """The observation as the policy saw it in training, shape (d,)."""
@@ -137,18 +162,29 @@ class PolicyController:
             return obs
         return np.clip((obs - self.obs_mean) / self.obs_std, -self.clip_obs, self.clip_obs)
 
+    def policy_observation(self, observation) -> np.ndarray:
+        """What the policy sees at a decision (before normalisation), shape (d,).
+
+        For ``"encoders"`` this advances the differencing: call it once per decision.
+        """
+        if self._observer is None:
+            return np.asarray(observation, float)
+        return self._observer.observe(observation, self._action)
+
     def act(self, t: float, observation) -> float:
-        """Cart force (N) at time ``t`` (s) for the environment observation, shape (d,)."""
+        """Cart force (N) at time ``t`` (s) for the environment observation, shape (3N+2,)."""
         if t >= self._next_decision - 1e-9:
-            action = float(np.asarray(self._predict(self.normalize(observation))).reshape(-1)[0])
-            self._force = float(np.clip(action, -1.0, 1.0)) * self.force_limit
+            seen = self.normalize(self.policy_observation(observation))
+            action = float(np.asarray(self._predict(seen)).reshape(-1)[0])
+            self._action = float(np.clip(action, -1.0, 1.0))
+            self._force = self._action * self.force_limit
             while self._next_decision <= t + 1e-9:
                 self._next_decision += self.control_period
         return self._force
 
     @classmethod
     def from_model(cls, model, vec_normalize=None, *, control_period: float,
-                   force_limit: float = 80.0, pendulum=None):
+                   force_limit: float = 80.0, pendulum=None, observation: str = "env"):
         """A controller from an in-memory SB3 model and its VecNormalize (or None).
 
         Parameters
@@ -163,6 +199,8 @@ class PolicyController:
             Force of the action +1 (N).
         pendulum : None, str, os.PathLike, dict or PendulumParams
             The pendulum the model is trained on (None: not known).
+        observation : {"env", "encoders"}
+            What the model observes (see the class).
 
         Returns
         -------
@@ -178,7 +216,7 @@ class PolicyController:
                           obs_var=vec_normalize.obs_rms.var.copy(),
                           clip_obs=vec_normalize.clip_obs, epsilon=vec_normalize.epsilon)
         return cls(predict, control_period=control_period, force_limit=force_limit,
-                   pendulum=pendulum, **kwargs)
+                   pendulum=pendulum, observation=observation, **kwargs)
 
 
 class _LazyPolicy:
@@ -228,7 +266,9 @@ def load_policy_controller(path=None) -> PolicyController:
     PolicyController
         Its ``act(t, observation)`` may be called at any period dividing the
         training period (0.005 s in the benchmark); its ``pendulum`` is the
-        training pendulum (``dip`` for a configuration that does not record one).
+        training pendulum (``dip`` for a configuration that does not record one)
+        and its ``observation`` the configuration's ``env.observation``
+        (``"env"`` when it records none).
 
     Raises
     ------
@@ -236,7 +276,7 @@ def load_policy_controller(path=None) -> PolicyController:
         Without the ``rl`` extra.
     ValueError
         When the directory lacks the model or its configuration, or the
-        configuration's pendulum is not valid.
+        configuration's pendulum or observation kind is not valid.
     """
     directory = _policy_dir(path)
     # Here rather than at the first action, deep inside a benchmark trial.
@@ -256,7 +296,8 @@ def load_policy_controller(path=None) -> PolicyController:
     return PolicyController(_LazyPolicy(directory / "model.zip", config["algo"]),
                             control_period=config["env"]["control_period"],
                             force_limit=config.get("force_limit", pendulum["force_limit"]),
-                            pendulum=pendulum, **norm)
+                            pendulum=pendulum,
+                            observation=config["env"].get("observation", "env"), **norm)
 
 
 def save_policy(directory: Path, model, vec_normalize, config: dict | None = None) -> None:

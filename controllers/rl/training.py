@@ -32,10 +32,16 @@ from .training_env import make_training_env
 __all__ = ["train"]
 
 
+def _force_limit(env) -> float:
+    """Force of the action +1 (N) of an unwrapped training env (nominal or rig family)."""
+    limit = getattr(env, "force_limit", None)
+    return float(limit if limit is not None else env.params.force_limit)
+
+
 def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="runs/sac",
           tensorboard: bool = False, max_seconds: float | None = None, hyperparams=None,
-          pendulum=None, progress_bar: bool = True, benchmark_eval: bool = True,
-          verbose: int = 0) -> dict:
+          pendulum=None, scenario=None, progress_bar: bool = True,
+          benchmark_eval: bool = True, verbose: int = 0) -> dict:
     """Train a policy and write it, its logs and its learning curve to ``out``.
 
     Parameters
@@ -45,10 +51,14 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         Environment steps (all copies together); default the YAML's ``n_timesteps``.
     seed : int
         Seeds SB3 (torch, numpy), the training envs (seed + i) and the EvalCallback
-        env (seed + 10000).
+        env (seed + 10000). With a scenario, env seed s runs the trials of
+        benchmark run seed 10^6 + s (:func:`controllers.rl.training_env.training_run_seed`),
+        disjoint from the evaluation (0) and tuning (1000) run seeds.
     out : str or Path
         Output directory: ``model.zip`` (last), ``best_benchmark/`` (best policy on
-        the benchmark's nominal swing-up, checked every ``eval.eval_freq`` steps),
+        the benchmark check, checked every ``eval.eval_freq`` steps: by default
+        the nominal swing-up, trial 0 of run seed 0; ``eval.benchmark_scenario``,
+        ``eval.benchmark_seed`` and ``eval.benchmark_trials`` choose others),
         ``eval/best_model.zip`` (EvalCallback's best mean training reward),
         ``monitor/``, ``benchmark_evals.csv``, ``learning_curve.png``, ``rl_config.json``.
     tensorboard : bool
@@ -64,6 +74,12 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         the hyperparameters' ``env.pendulum``. None keeps theirs (``dip`` in the
         shipped files). The benchmark check runs the nominal scenario on it, and
         ``rl_config.json`` records it by name and every field.
+    scenario : None, str, os.PathLike or dict
+        A robustness scenario (family) to train on with domain randomisation
+        (:class:`controllers.rl.training_env.RigFamilyTrainingEnv`); it replaces
+        the hyperparameters' ``env.scenario``. None keeps theirs (none in
+        ``sac.yml``, ``lab`` in ``sac_lab.yml``). ``rl_config.json`` records the
+        validated scenario with its ranges.
     progress_bar : bool
         SB3's progress bar (tqdm + rich).
     benchmark_eval : bool
@@ -103,6 +119,8 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
     if pendulum is not None:
         # Resolved here so that a bad name is reported as the argument, not as an env setting.
         hp["env"] = complete_env_settings({**hp["env"], "pendulum": pendulum_record(pendulum)})
+    if scenario is not None:
+        hp["env"] = complete_env_settings({**hp["env"], "scenario": scenario})
     steps = int(hp.get("n_timesteps", 100_000) if steps is None else steps)
     if steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps}")
@@ -155,7 +173,11 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
     bench = None
     if benchmark_eval:
         bench = BenchmarkEval(out, eval_freq, n_envs, env_settings["control_period"],
-                              vec_normalize, pendulum=env_settings["pendulum"])
+                              vec_normalize, pendulum=env_settings["pendulum"],
+                              scenario=eval_cfg.get("benchmark_scenario", "nominal"),
+                              seed=int(eval_cfg.get("benchmark_seed", 0)),
+                              trials=int(eval_cfg.get("benchmark_trials", 1)),
+                              observation=env_settings["observation"])
         callbacks.append(bench)
     clock = None
     if max_seconds is not None:
@@ -185,7 +207,7 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
         "max_seconds": max_seconds,
         "env_id": "DIPSwingUp-v0",
         "env": env_settings,
-        "force_limit": float(venv.get_attr("unwrapped")[0].params.force_limit),
+        "force_limit": _force_limit(venv.get_attr("unwrapped")[0]),
         "hyperparams": {k: v for k, v in hp.items() if k != "env"},
         "command": " ".join([os.path.basename(sys.argv[0])] + sys.argv[1:]),
         "versions": {"python": platform.python_version(), "torch": torch.__version__,
@@ -202,7 +224,9 @@ def train(algo: str = "sac", *, steps: int | None = None, seed: int = 0, out="ru
     try:
         plot_learning_curve(out, out / "learning_curve.png",
                             title=f"{algo.upper()} on DIPSwingUp-v0, pendulum "
-                                  f"'{env_settings['pendulum']['name']}'")
+                                  f"'{env_settings['pendulum']['name']}'"
+                                  + (f", rigs of '{env_settings['scenario']['name']}'"
+                                     if env_settings["scenario"] is not None else ""))
     except Exception as exc:  # a failed plot must not lose a finished run
         print(f"learning curve not drawn: {exc}", file=sys.stderr)
     venv.close()

@@ -67,7 +67,12 @@ CONTROLLERS = (
                    "baseline)", ("encoders", "rates")),
     ControllerInfo("rl", "the committed Stable-Baselines3 SAC policy", ("encoders", "rates"),
                    extra="rl"),
+    ControllerInfo("rl-lab", "SAC policy trained with domain randomisation on lab, "
+                   "encoder-only", ("encoders",), extra="rl"),
 )
+
+#: The catalog's trained policies: name -> policy directory name in controllers/rl/policies.
+_POLICIES = {"rl": "sac_dip", "rl-lab": "sac_dip_lab"}
 
 CONTROLLER_NAMES = tuple(info.name for info in CONTROLLERS)
 
@@ -127,7 +132,7 @@ def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, windi
 
 
 def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | None:
-    """The swing-up reference a controller of the catalog tracks, or None (``rl``).
+    """The swing-up reference a controller of the catalog tracks, or None (``rl``, ``rl-lab``).
 
     Parameters
     ----------
@@ -138,7 +143,7 @@ def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | Non
     """
     if name not in CONTROLLER_NAMES:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
-    if name == "rl":
+    if name in _POLICIES:
         return None
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario),
@@ -168,10 +173,11 @@ def make_controller(name: str, scenario: dict) -> Controller:
     Raises
     ------
     ValueError
-        For an unknown name, or ``rl`` on a scenario whose pendulum is not the
-        committed policy's (``dip``).
+        For an unknown name, or ``rl``/``rl-lab`` on a scenario whose pendulum is
+        not the committed policy's (``dip``).
     ImportError
-        For ``rl`` without the ``rl`` extra (the message says what to install).
+        For ``rl``/``rl-lab`` without the ``rl`` extra (the message says what to
+        install).
     controllers._bvp.SolverDidNotConverge
         When no swing-up is found for the scenario's t_f.
     """
@@ -182,10 +188,10 @@ def make_controller(name: str, scenario: dict) -> Controller:
     dt = scenario["control_period"]
     delay_steps = int(round(scenario["delay"] / dt))
     params = scenario_params(scenario)
-    if name == "rl":
-        from controllers.rl import load_policy_controller
+    if name in _POLICIES:
+        from controllers.rl import DEFAULT_POLICY_DIR, load_policy_controller
 
-        controller = load_policy_controller()
+        controller = load_policy_controller(DEFAULT_POLICY_DIR.parent / _POLICIES[name])
         controller.check_scenario(scenario)
         return controller
     from controllers.tvlqr import TVLQRController

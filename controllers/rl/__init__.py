@@ -9,7 +9,10 @@ module                              what
 ==================================  ===========================================================
 :mod:`controllers.rl.config`        the optional extra, algorithms, hyperparameter YAML files
                                     (``hyperparams/``), training-env settings
-:mod:`controllers.rl.training_env`  the training environment: reward variant, upright starts
+:mod:`controllers.rl.training_env`  the training environment: reward variant, upright starts;
+                                    domain randomisation over a scenario family
+:mod:`controllers.rl.observation`   what a policy observes: the env's observation, or the
+                                    encoders only (differenced rates, previous action)
 :mod:`controllers.rl.policy`        a trained policy as a benchmark controller; the policy
                                     directory format (``policies/`` holds the committed one)
 :mod:`controllers.rl.evaluation`    success rate and effort on the benchmark's swing-up task
@@ -22,11 +25,14 @@ module                              what
 from .config import ALGORITHMS, ENV_DEFAULTS, INSTALL_HINT, load_hyperparams, require_rl
 from .evaluation import evaluate
 from .logs import plot_learning_curve, read_monitor_logs
-from .policy import DEFAULT_POLICY_DIR, PolicyController, load_policy_controller
+from .observation import OBSERVATIONS, EncoderObserver
+from .policy import DEFAULT_POLICY_DIR, LAB_POLICY_DIR, PolicyController, load_policy_controller
 from .training import train
-from .training_env import SwingUpTrainingWrapper, make_training_env
+from .training_env import RigFamilyTrainingEnv, SwingUpTrainingWrapper, make_training_env
 
-__all__ = ["ALGORITHMS", "INSTALL_HINT", "ENV_DEFAULTS", "DEFAULT_POLICY_DIR", "require_rl",
-           "load_hyperparams", "SwingUpTrainingWrapper", "make_training_env", "PolicyController",
+__all__ = ["ALGORITHMS", "INSTALL_HINT", "ENV_DEFAULTS", "DEFAULT_POLICY_DIR", "LAB_POLICY_DIR",
+           "OBSERVATIONS", "EncoderObserver", "require_rl", "load_hyperparams",
+           "SwingUpTrainingWrapper", "RigFamilyTrainingEnv", "make_training_env",
+           "PolicyController",
            "load_policy_controller", "train", "evaluate", "read_monitor_logs",
            "plot_learning_curve"]

@@ -2,12 +2,14 @@
 
 A run of ``dip-swingup train-rl`` checks its policy every ``eval.eval_freq`` steps
 (``benchmark_evals.csv``) and saves each snapshot with a success to
-``benchmark_successes/<timesteps>/``. This script takes the ``--top`` snapshots with
-the most successes in those checks (ties: the later snapshot), runs each on
-``--trials`` trials of ``--scenario`` with run seed 1000 (tuning seeds, disjoint
-from the benchmark's evaluation seed 0), and ranks them by successes, then by the
-median residual over the successful trials. It prints one line per snapshot and,
-with ``--json``, writes the table; the benchmark's evaluation seeds are never run.
+``benchmark_successes/<timesteps>/``, the best check so far to ``best_benchmark/``,
+EvalCallback's best to ``eval/`` and the last policy to the run directory itself.
+This script takes the ``--top`` saved snapshots with the most successes in those
+checks (ties: the later snapshot) and the other three, runs each on ``--trials``
+trials of ``--scenario`` with run seed 1000 (tuning seeds, disjoint from the
+benchmark's evaluation seed 0), and ranks them by successes, then by the median
+final angle error over all trials. It prints one line per policy and, with
+``--json``, writes the table; the benchmark's evaluation seeds are never run.
 
 Run: ``python benchmarks/select_rl_snapshot.py RUN_DIR [--scenario lab] [--trials 100]
 [--top 6] [--jobs 2] [--json FILE]`` (about 0.1-0.3 s per trial and core).
@@ -21,6 +23,8 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from controllers.rl import load_policy_controller
 from dip_env.robustness import load_scenario, run_trials, summarise
 
@@ -28,8 +32,12 @@ from dip_env.robustness import load_scenario, run_trials, summarise
 SEED = 1000
 
 
-def candidates(run_dir: Path, top: int) -> list[tuple[int, int]]:
-    """(timesteps, check successes) of the ``top`` saved snapshots with the most check successes.
+def candidates(run_dir: Path, top: int) -> list[tuple[str, Path, int | None]]:
+    """(label, directory, check successes) of the policies to compare.
+
+    The ``top`` saved snapshots with the most check successes (label: their
+    timesteps), then ``best_benchmark``, ``eval`` and ``last`` where the run wrote
+    them (check successes None: not recorded per directory).
 
     Parameters
     ----------
@@ -41,7 +49,7 @@ def candidates(run_dir: Path, top: int) -> list[tuple[int, int]]:
     Raises
     ------
     ValueError
-        When the run has no ``benchmark_evals.csv`` or no saved snapshot.
+        When the run has no ``benchmark_evals.csv``, or no policy at all.
     """
     evals = run_dir / "benchmark_evals.csv"
     if not evals.is_file():
@@ -50,9 +58,15 @@ def candidates(run_dir: Path, top: int) -> list[tuple[int, int]]:
         rows = [(int(r["timesteps"]), int(r["success"])) for r in csv.DictReader(fh)]
     saved = [(t, k) for t, k in rows
              if (run_dir / "benchmark_successes" / f"{t:08d}" / "model.zip").is_file()]
-    if not saved:
-        raise ValueError(f"{run_dir} saved no snapshot (no check had a success)")
-    return sorted(saved, key=lambda r: (r[1], r[0]), reverse=True)[:top]
+    out = [(str(t), run_dir / "benchmark_successes" / f"{t:08d}", k)
+           for t, k in sorted(saved, key=lambda r: (r[1], r[0]), reverse=True)[:top]]
+    for label, directory in (("best_benchmark", run_dir / "best_benchmark"),
+                             ("eval", run_dir / "eval"), ("last", run_dir)):
+        if (directory / "model.zip").is_file() and (directory / "rl_config.json").is_file():
+            out.append((label, directory, None))
+    if not out:
+        raise ValueError(f"{run_dir} has no policy")
+    return out
 
 
 def main(argv=None) -> int:
@@ -68,21 +82,23 @@ def main(argv=None) -> int:
         parser.error("--trials and --top must be positive")
     scenario = load_scenario(args.scenario)
     table = []
-    for timesteps, check in candidates(args.run_dir, args.top):
-        directory = args.run_dir / "benchmark_successes" / f"{timesteps:08d}"
+    for label, directory, check in candidates(args.run_dir, args.top):
         controller = load_policy_controller(directory)
         controller.check_scenario(scenario)
-        stats = summarise(run_trials(controller, scenario, trials=args.trials, seed=SEED,
-                                     n_jobs=args.jobs))
-        table.append({"timesteps": timesteps, "check_successes": check,
-                      "directory": str(directory), **stats})
+        results = run_trials(controller, scenario, trials=args.trials, seed=SEED,
+                             n_jobs=args.jobs)
+        errors = [r.final_angle_error if math.isfinite(r.final_angle_error) else math.inf
+                  for r in results]
+        stats = summarise(results)
+        table.append({"policy": label, "check_successes": check, "directory": str(directory),
+                      "final_angle_error_median": float(np.median(errors)), **stats})
         residual = stats["residual_rms_median"]
-        print(f"{timesteps:>8} steps (check {check}): {stats['successes']}/{stats['trials']} "
-              f"[{stats['ci_low']:.3f}, {stats['ci_high']:.3f}], residual "
+        print(f"{label:>14} (check {check}): {stats['successes']}/{stats['trials']} "
+              f"[{stats['ci_low']:.3f}, {stats['ci_high']:.3f}], median final angle error "
+              f"{table[-1]['final_angle_error_median']:.3f} rad, residual "
               + (f"{residual:.4f} rad" if residual is not None else "-"), flush=True)
-    table.sort(key=lambda r: (-r["successes"], r["residual_rms_median"]
-                              if r["residual_rms_median"] is not None else math.inf))
-    print(f"chosen: {table[0]['timesteps']} steps ({table[0]['directory']})")
+    table.sort(key=lambda r: (-r["successes"], r["final_angle_error_median"]))
+    print(f"chosen: {table[0]['policy']} ({table[0]['directory']})")
     if args.json:
         Path(args.json).write_text(json.dumps({"scenario": scenario["name"], "seed": SEED,
                                                "trials": args.trials, "ranked": table},

@@ -210,3 +210,18 @@ def test_a_short_lab_run_records_its_family_and_checks_on_tuning_trials(tmp_path
     assert [int(r["timesteps"]) for r in rows] == [100, 200]
     assert all(int(r["trials"]) == 2 for r in rows)
     assert rl.load_policy_controller(tmp_path).observation == "encoders"
+
+
+def test_rl_lab_is_in_the_catalog_and_reads_the_encoders_only(lab):
+    from dip_swingup.catalog import CONTROLLERS, controller_reference, make_controller
+
+    info = {c.name: c for c in CONTROLLERS}["rl-lab"]
+    assert info.reads == ("encoders",) and info.extra == "rl"
+    assert controller_reference("rl-lab", lab) is None
+    _require_rl_extra()
+    controller = make_controller("rl-lab", lab)
+    config = json.loads((rl.LAB_POLICY_DIR / "rl_config.json").read_text())
+    assert config["env"]["scenario"]["name"] == "lab" and controller.observation == "encoders"
+    assert controller.obs_mean.shape == (9,)
+    force = controller.act(0.0, np.zeros(8))
+    assert np.isfinite(force) and abs(force) <= 80.0

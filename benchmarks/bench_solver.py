@@ -27,12 +27,12 @@ With ``--fresh``, instead: the default ``solve(tf)`` in a fresh process for
 every t_f of ``--tf-min``..``--tf-max`` (step ``--tf-step``), printing its
 ``solve_seconds`` (wall time, which includes building the problem: loading or
 compiling the CasADi functions, loading the library), the CPU time of the
-solve (the wall time a quiet machine would show: other jobs on the machine
-stretch the wall time, not this), the import time before it, and J per winding.
+process over the solve (all its threads: numpy's BLAS may use both cores, so it
+can exceed the wall time), the import time before it, and J per winding.
 
     .venv/bin/python benchmarks/bench_solver.py [--repeats 7]
     .venv/bin/python benchmarks/bench_solver.py --fresh [--tf-min 1.5 --tf-max 6 --tf-step 0.25]
-    .venv/bin/python benchmarks/bench_solver.py --fresh --tf-min 1.525 --tf-max 5.975 --tf-step 0.05
+    .venv/bin/python benchmarks/bench_solver.py --fresh --tf-min 1.5 --tf-max 6 --tf-step 0.025
 """
 
 from __future__ import annotations

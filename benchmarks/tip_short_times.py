@@ -52,7 +52,7 @@ def continue_down(params, lib, winding, tf_min, step, intervals):
     idx = lib.indices(winding)
     current = lib.trajectory(idx[0])
     tf_now = float(lib.tf[idx[0]])
-    targets = [t for t in np.round(np.arange(tf_now - step, tf_min - 1e-9, -step), 6)]
+    targets = np.round(np.arange(tf_now - step, tf_min - 1e-9, -step), 6)
     entries = []
     for target in targets:
         h = tf_now - target

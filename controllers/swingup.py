@@ -177,7 +177,7 @@ def _library_for(params, use_library):
     return lib if lib is not None and lib.applies_to(params) else None
 
 
-def _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes):
+def _from_library(tf, lib, winding, tol, max_nodes, outcomes):
     """The "library" start: the stored extremals of ``winding`` nearest ``tf`` (the nearer
     first, the other if that fails), rescaled in time and refined by the indirect
     solver. If none converges to at most the cheapest stored extremal of a shorter
@@ -260,7 +260,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,
             outcomes["library"] = ("skipped: no library for this model" if library
                                    else "skipped: library=False")
         else:
-            best = _from_library(tf, lib, winding, tol, max_nodes, coarse_intervals, outcomes)
+            best = _from_library(tf, lib, winding, tol, max_nodes, outcomes)
             bound = outcomes["library"]["bound"]
             if best is not None and (bound is None or best.cost <= bound * (1 + BOUND_SLACK)):
                 for start in starts:

@@ -20,7 +20,8 @@ __all__ = ["main"]
 # --- info -----------------------------------------------------------------------------
 _REFERENCE_WINDING_HELP = ("the reference's upright end state: best (the cheapest), paper (every "
                            "link at pi, as the paper's method finds it) or a pinned winding such "
-                           "as 1,-1 (default: the scenario's; best unless it says)")
+                           "as 1,-1, written --winding=-1,1 when it starts with a minus "
+                           "(default: the scenario's; best unless it says)")
 
 
 def _with_options(scenario: dict, args) -> dict:
@@ -449,7 +450,8 @@ def _add_solve_parser(sub):
     p.add_argument("--plots", metavar="DIR", help="write the paper's Figs. 3-9 as PNG files")
     p.add_argument("--winding", default="best",
                    help="end state th_i(t_f) = pi w_i: comma-separated odd integers, e.g. 1,1 "
-                        "(the paper's) or 1,-1; default 'best', the cheapest of every |w_i| = 1")
+                        "(the paper's) or 1,-1 (--winding=-1,1 when it starts with a minus); "
+                        "default 'best', the cheapest of every |w_i| = 1")
     # Resolved to controllers.swingup.DEFAULT_STARTS when run (importing it here would
     # load CasADi for every subcommand).
     p.add_argument("--starts", default=None,

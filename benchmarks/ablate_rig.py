@@ -35,7 +35,10 @@ VARIANTS = {
     # The balance after t_f (controllers.rig.RIG_BALANCE), one part at a time, then all.
     "plain balance (the tvlqr-rig before RIG_BALANCE)": (
         "tvlqr-rig", {"balance_actuator": False, "balance_filter_lag": False,
-                      "balance_excursions": None, "balance_accel_std": None}),
+                      "balance_excursions": None, "balance_accel_std": None,
+                      "balance_dither": 0.0}),
+    "no dither after t_f": ("tvlqr-rig", {"balance_dither": 0.0}),
+    "a stronger dither (16 N)": ("tvlqr-rig", {"balance_dither": 16.0}),
     "balance not designed with the delay and lag": ("tvlqr-rig", {"balance_actuator": False}),
     "filter not told of the lag after t_f": ("tvlqr-rig", {"balance_filter_lag": False}),
     "the design's balance weights": ("tvlqr-rig", {"balance_excursions": None}),

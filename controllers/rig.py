@@ -30,6 +30,10 @@ and what it plans with:
    the model with the assumed delay and lag, with the link rates weighted; the
    filter is told the lagged force each command puts on the cart and trusts the
    upright linearisation more.
+6. **Dither against joint friction** (:data:`RIG_BALANCE`, for N = 2). After t_f a
+   50 Hz square wave, as strong on the cart as 8 N applied directly, keeps the
+   unactuated joints slipping, which ends the limit cycle their Coulomb friction
+   holds the balance in.
 
 Every lever is a constructor argument, so ``benchmarks/ablate_rig.py`` can
 switch them off one at a time.
@@ -54,8 +58,8 @@ from .lqr import actuated_balance_lqr
 from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_weights,
                     design_tvlqr, with_balance)
 
-__all__ = ["smoothed_states", "actuator_forces", "DisturbanceKalmanEstimator", "RigController",
-           "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE", "rig_balance_settings"]
+__all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceKalmanEstimator",
+           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE", "rig_balance_settings"]
 
 #: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the 0.25 s lead
 #: a second at 1.0 s (switching at 1.25 s, in the fastest part of the swing) lost trials on
@@ -80,9 +84,17 @@ LEAD = 0.25
 #: of 30 m/s^2, rad/s^2), which the upright linearisation allows. A cheaper force (3.5 N)
 #: held ``harsh`` better (34 of 48 against 28) but lost 8 of the 500 ``lab`` benchmark trials
 #: to rate noise (2 of 150 tuning trials); with the design's 2.2 N none of 150 failed.
+#: A 50 Hz dither after t_f (``balance_dither``, 8 N: it moves the cart as an 8 N square wave
+#: would) ends the joint-friction limit cycle. On tuning trials (run seeds 1000 + 2000, 24 each,
+#: unless marked) it took ``harsh`` from 26 to 35 of 48 (seed 3000: 29 to 36 of 48) and its
+#: median residual from 0.034 to 0.023 rad, ``lab`` from 0.0079 to 0.0036 rad (150 of 150 either
+#: way, seed 1000), and kept ``realistic`` and ``hard`` at 200 of 200 (seed 1000); 6 and 10 N
+#: gave 36 and 38 of 48 on ``harsh``, 10 N lost one ``hard`` trial of 200. Sized as a peak at
+#: the cart instead (16 N), the lag-free ``realistic`` got twice the dither and lost 4 of its
+#: 200 benchmark trials to the link rates it adds.
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
                    "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": 0.4},
-                   "balance_accel_std": 5.0}}
+                   "balance_accel_std": 5.0, "balance_dither": 8.0}}
 
 
 def rig_balance_settings(n_links: int) -> dict:
@@ -188,6 +200,37 @@ def actuator_forces(commands, delay_steps: int, lag: float, dt: float, *, initia
         mean[k] = c + (f - c) * w
         f = c + (f - c) * a
     return mean, f
+
+
+def dither_command(amplitude: float, half_period: float, lag: float) -> float:
+    """Command (N) of a square wave that, through a first-order lag, moves the cart as much
+    as a square wave of ``amplitude`` applied directly.
+
+    What keeps a joint slipping is the rate the dither gives it, and a rate swing is the
+    area of one lobe of the force. In steady state a command square of +-c through the lag
+    f' = (c - f) / lag swings between +-c T, T = tanh(h / (2 lag)); each lobe (between two
+    zero crossings) has the area c (h - 2 lag ln(1 + T) - lag + lag (1 + T) exp(-h / lag)
+    + lag T), against c h without the lag.
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude (N) of the equivalent square wave on the cart.
+    half_period : float
+        h (s).
+    lag : float
+        Time constant (s) of the lag; 0 for none.
+
+    Returns
+    -------
+    float
+        The command's amplitude c (N).
+    """
+    if lag == 0:
+        return float(amplitude)
+    h, T = half_period, np.tanh(half_period / (2 * lag))
+    lobe = (h - 2 * lag * np.log1p(T) - lag + lag * (1 + T) * np.exp(-h / lag) + lag * T)
+    return float(amplitude) * h / lobe
 
 
 class DisturbanceKalmanEstimator:
@@ -493,6 +536,17 @@ class RigController:
     balance_accel_std, balance_disturbance_std : float, optional
         The filter's ``accel_std`` and ``disturbance_std`` after t_f
         (:class:`DisturbanceKalmanEstimator`); default the swing's.
+    balance_dither : float
+        After t_f, add a square wave that moves the cart, through the assumed lag,
+        as a square wave of this amplitude (N) applied directly would
+        (:func:`dither_command`); 0 for none. Coulomb friction in the unactuated joints
+        holds the plain balance in a limit cycle near 1 Hz (a describing-function
+        crossing of the loop from joint torque to joint rate); a fast dither keeps
+        the joints slipping, so their friction acts as a small viscous damping.
+        The filter is told the force, so the dither is not fed back.
+    dither_period : int
+        Period of the dither in control periods (even; 4 is 50 Hz at 5 ms: fast
+        enough to add little to the link rates, slow enough to pass the lag).
 
     Attributes
     ----------
@@ -517,7 +571,8 @@ class RigController:
                  balance_compensation_lag: float = 0.0, friction_scale: float = 1.0,
                  friction_level: float | None = None, friction_before_replan: bool = False,
                  balance_filter_lag: bool = False, balance_friction: float = 0.0,
-                 balance_friction_smoothing: float = 0.05):
+                 balance_friction_smoothing: float = 0.05, balance_dither: float = 0.0,
+                 dither_period: int = 4):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
         self._settings = dict(
@@ -535,7 +590,8 @@ class RigController:
             balance_compensation_lag=balance_compensation_lag, friction_scale=friction_scale,
             friction_level=friction_level, friction_before_replan=friction_before_replan,
             balance_filter_lag=balance_filter_lag, balance_friction=balance_friction,
-            balance_friction_smoothing=balance_friction_smoothing)
+            balance_friction_smoothing=balance_friction_smoothing,
+            balance_dither=balance_dither, dither_period=dither_period)
         if not (np.isfinite(force_lag) and force_lag >= 0):
             raise ValueError(f"force_lag must be a non-negative time (s), got {force_lag}")
         if smoother not in ("savgol", "difference"):
@@ -551,6 +607,11 @@ class RigController:
         if not (np.isfinite(balance_friction_smoothing) and balance_friction_smoothing > 0):
             raise ValueError(f"balance_friction_smoothing must be a positive rate (m/s), "
                              f"got {balance_friction_smoothing}")
+        if not (np.isfinite(balance_dither) and balance_dither >= 0):
+            raise ValueError(f"balance_dither must be a non-negative force (N), got {balance_dither}")
+        if int(dither_period) != dither_period or dither_period < 2 or dither_period % 2:
+            raise ValueError(f"dither_period must be an even number of control periods >= 2, "
+                             f"got {dither_period!r}")
         if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
             raise ValueError(f"friction_smoothing must be a positive rate (m/s), "
                              f"got {friction_smoothing}")
@@ -598,6 +659,9 @@ class RigController:
         self._lag_mean = (self._model_lag / dt * (1.0 - self._lag_decay)
                           if self._model_lag > 0 else 0.0)
         self._nominal_actuated = self._actuated_balance(ChainDynamics(self.params), design)
+        self.dither_period = int(dither_period)
+        self._dither_command = dither_command(balance_dither, self.dither_period // 2 * dt,
+                                              self._model_lag)
         self.lead = float(lead)
         times = sorted(float(t) for t in identify_at)
         k_lead = int(round(self.lead / dt))
@@ -744,6 +808,10 @@ class RigController:
                 self._d_smooth = d_hat
             comp -= d_hat
         limit = tracker.force_limit
+        if self._dither_command and kl >= tracker.design.steps:
+            half = self.dither_period // 2
+            comp += self._dither_command * (1.0 if (kl - tracker.design.steps) % (2 * half) < half
+                                            else -1.0)
         u = float(np.clip(u_track + comp, -limit, limit))
         # The mean force of u on the cart over the period it reaches, D periods on, through
         # the modelled lag (the state f_ahead is the lagged force at that period's start).

@@ -207,3 +207,71 @@ def test_the_balance_settings_leave_the_swing_alone_and_hold_the_upright():
     assert not np.allclose(forces[0, swing + 5:], forces[1, swing + 5:])
     with pytest.raises(ValueError, match="balance_actuator"):
         RigController(plain.trajectory, plain.design, balance_friction=1.0)
+
+
+def _upright_scenario(**knobs):
+    return validate_scenario({"tf": 2.2, "control_period": 0.005, "delay": 0.01,
+                              "force_lag": 0.01, "winding": "paper", **knobs})
+
+
+def test_the_dither_moves_the_cart_as_its_amplitude_would_directly_and_only_after_t_f():
+    """With the same observations, the dithered commands differ by a 50 Hz square wave whose
+    lagged force swings the cart's momentum by as much as an 8 N square applied directly."""
+    from dip_env.observation import observation_from_state
+
+    scenario = _upright_scenario()
+    base = make_controller("tvlqr-rig", scenario)
+    # Without the filter nothing the controller is told feeds back: the observations alone
+    # set the tracking command, so the difference is the dither itself.
+    settings = {**base.settings(), "estimator": False, "disturbance_compensation": False}
+    quiet = RigController(base.trajectory, base.design, **{**settings, "balance_dither": 0.0})
+    dithered = RigController(base.trajectory, base.design, **{**settings, "balance_dither": 8.0})
+    rng = np.random.default_rng(3)
+    dt, steps = 0.005, int(round(3.0 / 0.005))
+    diff = []
+    for k in range(steps):
+        x = base.trajectory.state(min(k * dt, 2.2)) + rng.normal(0, 1e-3, 6)
+        obs = observation_from_state(x, 2)
+        diff.append(dithered.act(k * dt, obs) - quiet.act(k * dt, obs))
+    diff = np.array(diff)
+    swing = int(round(2.2 / dt))
+    assert np.all(diff[:swing] == 0.0)
+    command = abs(diff[swing])
+    assert command > 8.0
+    assert np.allclose(diff[swing:], command * np.resize([1.0, 1.0, -1.0, -1.0], steps - swing),
+                       rtol=1e-9)
+    # The square through the 10 ms lag, integrated finely: in steady state its impulse swings
+    # by 8 N times the 10 ms half period, as the direct 8 N square's does.
+    h = 1e-5
+    square = np.repeat(diff[swing:], int(round(dt / h)))
+    force, f = np.empty_like(square), 0.0
+    for i, c in enumerate(square):
+        f = c + (f - c) * np.exp(-h / 0.01)
+        force[i] = f
+    impulse = np.cumsum(force[-int(round(0.1 / h)):]) * h
+    assert np.ptp(impulse) == pytest.approx(8.0 * 2 * dt, rel=2e-3)
+
+
+def test_the_dither_ends_the_joint_friction_limit_cycle():
+    """Coulomb friction in the joints alone holds the undithered balance in a cycle of a few
+    hundredths of a radian; the shipped dither brings it below a hundredth."""
+    scenario = _upright_scenario(joint_friction=0.009, winding="best")
+    shipped = make_controller("tvlqr-rig", scenario)
+    assert shipped.settings()["balance_dither"] == 8.0
+    undithered = RigController(shipped.trajectory, shipped.design,
+                               **{**shipped.settings(), "balance_dither": 0.0})
+    cycle = run_trial(undithered, scenario, 1000, 0)
+    still = run_trial(shipped, scenario, 1000, 0)
+    assert still.success
+    assert cycle.residual_rms > 0.02
+    assert still.residual_rms < 0.01
+
+
+@pytest.mark.parametrize("kwargs, match", [({"balance_dither": -1.0}, "balance_dither"),
+                                           ({"balance_dither": float("nan")}, "balance_dither"),
+                                           ({"dither_period": 3}, "even"),
+                                           ({"dither_period": 0}, "even")])
+def test_the_dither_refuses_bad_settings(kwargs, match):
+    base = make_controller("tvlqr-rig", _upright_scenario())
+    with pytest.raises(ValueError, match=match):
+        RigController(base.trajectory, base.design, **{**base.settings(), **kwargs})

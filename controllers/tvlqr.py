@@ -45,9 +45,11 @@ def bryson_weights(e_x, e_th, e_xd, e_thd, u, n_links: int = 2):
 
     Parameters
     ----------
-    e_x, e_th, e_xd, e_thd : float
-        Acceptable excursions of the cart (m), each angle (rad), the cart rate
-        (m/s) and each angular rate (rad/s).
+    e_x, e_xd : float
+        Acceptable excursions of the cart (m) and the cart rate (m/s).
+    e_th, e_thd : float or sequence of float, length N
+        Acceptable excursions of each angle (rad) and each angular rate (rad/s):
+        one for all links, or one per link (link 1 first).
     u : float
         Acceptable corrective force (N).
     n_links : int
@@ -60,7 +62,16 @@ def bryson_weights(e_x, e_th, e_xd, e_thd, u, n_links: int = 2):
     R : float
         Force weight density (1/(N^2 s)).
     """
-    e_max = np.array([e_x] + [e_th] * n_links + [e_xd] + [e_thd] * n_links, float)
+    def per_link(name, value):
+        value = np.atleast_1d(np.asarray(value, float))
+        if value.size == 1:
+            return np.repeat(value, n_links)
+        if value.shape != (n_links,):
+            raise ValueError(f"{name} must be one number or one per link ({n_links}), got {value.tolist()}")
+        return value
+
+    e_max = np.concatenate([[float(e_x)], per_link("e_th", e_th), [float(e_xd)],
+                            per_link("e_thd", e_thd)])
     if not np.all(np.isfinite(e_max) & (e_max > 0)) or not (np.isfinite(u) and u > 0):
         raise ValueError(f"excursions must be positive and finite, got {e_max.tolist()} and u={u}")
     return np.diag(1.0 / e_max ** 2), 1.0 / float(u) ** 2

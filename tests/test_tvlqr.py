@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from controllers.estimator import PositionKalmanEstimator
-from controllers.tvlqr import TVLQRController, design_tvlqr
+from controllers.tvlqr import TVLQRController, bryson_weights, design_tvlqr
 from dip_env.model import upright_error
 from dip_env.observation import observation_from_state, state_from_observation
 from dip_env.robustness import load_scenario, run_trial, validate_scenario
@@ -137,3 +137,15 @@ def test_the_default_best_winding_reference_is_tracked_too():
     assert controller.trajectory.extra["winding"] == [1, -1]
     result = run_trial(controller, shipped, seed=0, trial=0)
     assert result.success and result.final_angle_error < 1e-3
+
+
+def test_bryson_weights_take_one_excursion_per_link_or_one_for_all():
+    Q, R = bryson_weights(0.5, 0.1, 0.2, (0.25, 0.7), 2.0)
+    assert np.allclose(np.diag(Q), 1.0 / np.array([0.5, 0.1, 0.1, 0.2, 0.25, 0.7]) ** 2)
+    assert R == 0.25
+    same, _ = bryson_weights(0.5, [0.1, 0.1], 0.2, 0.4, 2.0)
+    assert np.allclose(same, bryson_weights(0.5, 0.1, 0.2, (0.4, 0.4), 2.0)[0])
+    with pytest.raises(ValueError, match="one per link"):
+        bryson_weights(0.5, 0.1, 0.2, (0.25, 0.7, 1.0), 2.0)
+    with pytest.raises(ValueError, match="positive"):
+        bryson_weights(0.5, 0.1, 0.2, (0.25, -0.7), 2.0)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.tvlqr import DEFAULT_EXCURSIONS
 from dip_env.model import upright_error
 from dip_env.robustness import load_scenario, run_trial, validate_scenario, wilson_interval
 
@@ -38,6 +39,8 @@ VARIANTS = {
                       "balance_excursions": None, "balance_accel_std": None,
                       "balance_dither": 0.0}),
     "no dither after t_f": ("tvlqr-rig", {"balance_dither": 0.0}),
+    "both link rates weighted 0.4 rad/s (change 5)": (
+        "tvlqr-rig", {"balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": 0.4}}),
     "a stronger dither (16 N)": ("tvlqr-rig", {"balance_dither": 16.0}),
     "balance not designed with the delay and lag": ("tvlqr-rig", {"balance_actuator": False}),
     "filter not told of the lag after t_f": ("tvlqr-rig", {"balance_filter_lag": False}),

@@ -92,8 +92,15 @@ LEAD = 0.25
 #: gave 36 and 38 of 48 on ``harsh``, 10 N lost one ``hard`` trial of 200. Sized as a peak at
 #: the cart instead (16 N), the lag-free ``realistic`` got twice the dither and lost 4 of its
 #: 200 benchmark trials to the link rates it adds.
+#: The link rates weighted apart (``e_thd`` 0.25 rad/s on link 1, 0.7 on link 2, instead of 0.4
+#: on both): what fails ``harsh`` is link 1's rate running over the 1 rad/s bound while the angles
+#: stay well inside theirs. On tuning trials ``harsh`` went from 139 to 154 of 240 (run seeds
+#: 1000 + 2000, 3000, 4000 + 5000), ``lab`` stayed at 150 and 148 of 150 (seeds 1000, 2000)
+#: and 496 of 500 (3000 + 4000),
+#: ``realistic`` and ``hard`` at 100 of 100; (0.2, 1.0) gave ``harsh`` 45 of the first 48 but
+#: lost ``lab`` trials (149 of 150) and 5 of 48 in a middle family, and (0.3, 1.0) helped less.
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
-                   "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": 0.4},
+                   "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": (0.25, 0.7)},
                    "balance_accel_std": 5.0, "balance_dither": 8.0}}
 
 

@@ -59,7 +59,8 @@ from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_wei
                     design_tvlqr, with_balance)
 
 __all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceKalmanEstimator",
-           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE", "rig_balance_settings"]
+           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE",
+           "rig_balance_settings"]
 
 #: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the 0.25 s lead
 #: a second at 1.0 s (switching at 1.25 s, in the fastest part of the swing) lost trials on
@@ -96,9 +97,9 @@ LEAD = 0.25
 #: on both): what fails ``harsh`` is link 1's rate running over the 1 rad/s bound while the angles
 #: stay well inside theirs. On tuning trials ``harsh`` went from 139 to 154 of 240 (run seeds
 #: 1000 + 2000, 3000, 4000 + 5000), ``lab`` stayed at 150 and 148 of 150 (seeds 1000, 2000)
-#: and 496 of 500 (3000 + 4000),
-#: ``realistic`` and ``hard`` at 100 of 100; (0.2, 1.0) gave ``harsh`` 45 of the first 48 but
-#: lost ``lab`` trials (149 of 150) and 5 of 48 in a middle family, and (0.3, 1.0) helped less.
+#: and 496 of 500 (3000 + 4000), ``realistic`` and ``hard`` at 100 of 100; (0.2, 1.0) gave
+#: ``harsh`` 45 of the first 48 but lost ``lab`` trials (149 of 150) and 5 of 48 in a middle
+#: family, and (0.3, 1.0) helped less. README, ``tvlqr-rig``, changes 6 and 7.
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
                    "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": (0.25, 0.7)},
                    "balance_accel_std": 5.0, "balance_dither": 8.0}}
@@ -615,7 +616,8 @@ class RigController:
             raise ValueError(f"balance_friction_smoothing must be a positive rate (m/s), "
                              f"got {balance_friction_smoothing}")
         if not (np.isfinite(balance_dither) and balance_dither >= 0):
-            raise ValueError(f"balance_dither must be a non-negative force (N), got {balance_dither}")
+            raise ValueError(f"balance_dither must be a non-negative force (N), "
+                             f"got {balance_dither}")
         if int(dither_period) != dither_period or dither_period < 2 or dither_period % 2:
             raise ValueError(f"dither_period must be an even number of control periods >= 2, "
                              f"got {dither_period!r}")

@@ -67,7 +67,8 @@ def bryson_weights(e_x, e_th, e_xd, e_thd, u, n_links: int = 2):
         if value.size == 1:
             return np.repeat(value, n_links)
         if value.shape != (n_links,):
-            raise ValueError(f"{name} must be one number or one per link ({n_links}), got {value.tolist()}")
+            raise ValueError(f"{name} must be one number or one per link ({n_links}), "
+                             f"got {value.tolist()}")
         return value
 
     e_max = np.concatenate([[float(e_x)], per_link("e_th", e_th), [float(e_xd)],

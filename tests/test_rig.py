@@ -9,6 +9,7 @@ from controllers.rig import (DisturbanceKalmanEstimator, RigController, actuator
                              smoothed_states, with_balance)
 from controllers.tvlqr import design_tvlqr
 from dip_env.model import ChainDynamics, upright_error
+from dip_env.observation import observation_from_state
 from dip_env.protocols import DeclaresBackgroundWork, ReportsDiagnostics
 from dip_env.robustness import load_scenario, validate_scenario, run_trial
 from dip_swingup.catalog import CONTROLLERS, make_controller
@@ -217,8 +218,6 @@ def _upright_scenario(**knobs):
 def test_the_dither_moves_the_cart_as_its_amplitude_would_directly_and_only_after_t_f():
     """With the same observations, the dithered commands differ by a 50 Hz square wave whose
     lagged force swings the cart's momentum by as much as an 8 N square applied directly."""
-    from dip_env.observation import observation_from_state
-
     scenario = _upright_scenario()
     base = make_controller("tvlqr-rig", scenario)
     # Without the filter nothing the controller is told feeds back: the observations alone

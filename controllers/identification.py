@@ -11,7 +11,8 @@ vanishes at both ends of a window [t_a, t_a + T], and integrating by parts,
 
     -(int phi' Y_p dt + int phi Y_f dt) theta + F_c int phi sign(x') dt e_0 = int phi tau dt,
 
-with the cart's Coulomb friction F_c as one more unknown. Each window gives
+with the cart's Coulomb friction F_c as one more unknown (and, if asked for, the
+force of one push on the cart, located by trying every start). Each window gives
 N + 1 linear equations in which the measured rates are averaged over the window
 rather than differentiated. The integrals of the samples use Simpson's rule;
 the held (zero-order-hold) force is integrated exactly.
@@ -108,6 +109,9 @@ class IdentificationResult:
         Number of windows used.
     residual_rms : ndarray, shape (N+1,)
         RMS of the weighted fit's residuals per equation (N s, N m s).
+    pulse : tuple of float, optional
+        With ``pulse_duration``, the force pulse on the cart taken out of the fit:
+        (force N, start s, end s), times from the first sample; otherwise None.
     """
 
     theta: np.ndarray
@@ -116,6 +120,7 @@ class IdentificationResult:
     names: list
     windows: int
     residual_rms: np.ndarray
+    pulse: tuple | None = None
 
 
 def _window_equations(reg, states, forces, dt, window, stride):
@@ -135,9 +140,7 @@ def _window_equations(reg, states, forces, dt, window, stride):
     simpson *= dt / 3
     phi = simpson * np.sin(np.pi * s / span) ** 2
     phi_dot = simpson * (np.pi / span) * np.sin(2 * np.pi * s / span)
-    # Exact integral of phi over each interval, for the held force.
-    cum = s / 2 - span / (4 * np.pi) * np.sin(2 * np.pi * s / span)
-    phi_interval = np.diff(cum)
+    phi_interval = _phi_over_intervals(window, dt)
     starts = np.arange(0, m - window + 1, stride)
     A = np.zeros((starts.size, nq, nt + 1))
     rhs = np.zeros((starts.size, nq))
@@ -149,9 +152,31 @@ def _window_equations(reg, states, forces, dt, window, stride):
     return A, rhs
 
 
+def _phi_over_intervals(window, dt):
+    """The exact integral of phi over each of a window's intervals (s), shape (window,).
+
+    A force held over an interval enters the cart row with this weight.
+    """
+    span = window * dt
+    s = np.arange(window + 1) * dt
+    return np.diff(s / 2 - span / (4 * np.pi) * np.sin(2 * np.pi * s / span))
+
+
+def _force_map(m, dt, window, stride):
+    """P, shape (w, m): the cart row's right-hand side of each window is P @ (held forces)."""
+    phi_interval = _phi_over_intervals(window, dt)
+    starts = np.arange(0, m - window + 1, stride)
+    P = np.zeros((starts.size, m))
+    for r, a in enumerate(starts):
+        P[r, a:a + window] = phi_interval
+    return P
+
+
 def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window: int = 20,
                     stride: int = 4, prior_relative_std: float = 0.3,
-                    coulomb_prior_std: float = 2.0, instruments=None) -> IdentificationResult:
+                    coulomb_prior_std: float = 2.0, instruments=None,
+                    pulse_duration: float | None = None,
+                    pulse_prior_std: float = 20.0) -> IdentificationResult:
     """Estimate the lumped parameters from sampled states and the held forces.
 
     Parameters
@@ -181,6 +206,17 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
         controller tracks). Their regressors serve as instrumental variables:
         noise in the measured regressors then no longer biases theta towards
         zero, as it does in plain least squares.
+    pulse_duration : float, optional
+        Also fit one force pulse of this duration (s) on the cart, of unknown
+        force and start: somebody pushing the rig during the record. Unmodelled,
+        a 15 N push of 50 ms in a 0.5 s record can put the identified masses 20%
+        off. Every start on the sample grid is tried (the pulse may overhang
+        either end of the record), and the fit with the smallest objective
+        (weighted residuals and prior) is kept. A record without a push gets a
+        small pulse that fits noise, which the prior keeps small. None (the
+        default) fits none.
+    pulse_prior_std : float
+        Prior standard deviation of the pulse's force (N), mean zero.
 
     Returns
     -------
@@ -223,6 +259,11 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
             raise ValueError(f"instruments must be finite with the shape of states {states.shape}, "
                              f"got {instruments.shape}")
         Z, _ = _window_equations(reg, instruments, forces, dt, window, stride)
+    if pulse_duration is not None:
+        if not (np.isfinite(pulse_duration) and pulse_duration > 0):
+            raise ValueError(f"pulse_duration must be a positive time (s), got {pulse_duration}")
+        if not (np.isfinite(pulse_prior_std) and pulse_prior_std > 0):
+            raise ValueError(f"pulse_prior_std must be a positive force (N), got {pulse_prior_std}")
 
     theta0 = lumped_parameters(prior)
     scale = np.abs(theta0)
@@ -232,22 +273,52 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     prior_mean = np.append(theta0, 0.0)
     prior_std = np.append(prior_relative_std * scale, coulomb_prior_std)
 
-    def solve(row_std):
+    def solve(row_std, pulse=None):
+        """The weighted MAP estimate, its normal matrix, residuals and objective."""
         W = A / row_std[None, :, None]
         V = Z / row_std[None, :, None]
         r = rhs / row_std[None, :]
-        H = np.einsum("kri,krj->ij", V, W) + np.diag(1.0 / prior_std ** 2)
-        g = np.einsum("kri,kr->i", V, r) + prior_mean / prior_std ** 2
+        mean, std = prior_mean, prior_std
+        if pulse is not None:
+            # The pulse enters the cart row only, and its column is the same for A and Z.
+            column = np.zeros((A.shape[0], nq, 1))
+            column[:, 0, 0] = pulse / row_std[0]
+            W, V = np.concatenate([W, column], axis=2), np.concatenate([V, column], axis=2)
+            mean, std = np.append(mean, 0.0), np.append(std, pulse_prior_std)
+        H = np.einsum("kri,krj->ij", V, W) + np.diag(1.0 / std ** 2)
+        g = np.einsum("kri,kr->i", V, r) + mean / std ** 2
         est = np.linalg.solve(H, g)
-        res = rhs - np.einsum("kri,i->kr", A, est)
-        return est, H, res
+        weighted = r - np.einsum("kri,i->kr", W, est)
+        objective = np.sum(weighted ** 2) + np.sum(((est - mean) / std) ** 2)
+        return est, H, weighted * row_std[None, :], objective
 
     # Rows have different units (N s, N m s); weight each by its own residual scatter.
-    est, _, res = solve(np.ones(nq))
+    est, _, res, _ = solve(np.ones(nq))
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
-    est, H, res = solve(row_std)
+    pulse, pulse_column = None, None
+    if pulse_duration is not None:
+        steps = max(1, int(round(pulse_duration / dt)))
+        force_map = _force_map(m, dt, window, stride)
+        cumulative = np.concatenate([np.zeros((A.shape[0], 1)), np.cumsum(force_map, axis=1)],
+                                    axis=1)
+        best = (np.inf, None, None)
+        for first in range(1 - steps, m):
+            column = cumulative[:, min(first + steps, m)] - cumulative[:, max(first, 0)]
+            if np.any(column):
+                objective = solve(row_std, column)[3]
+                if objective < best[0]:
+                    best = (objective, first, column)
+        _, start, pulse_column = best
+        if pulse_column is not None:
+            # The pulse inflated the cart row's scatter: weigh the rows again without it.
+            _, _, res, _ = solve(row_std, pulse_column)
+            row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
+    est, H, res, _ = solve(row_std, pulse_column)
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
     std = np.sqrt(np.diag(np.linalg.inv(H)))
+    if pulse_column is not None:
+        # Its column sits with the unknowns on the left, opposite the applied force.
+        pulse = (-float(est[nt + 1]), start * dt, (start + steps) * dt)
     return IdentificationResult(theta=est[:nt], theta_std=std[:nt], cart_coulomb=float(est[nt]),
                                 names=list(reg.names), windows=int(A.shape[0]),
-                                residual_rms=row_std)
+                                residual_rms=row_std, pulse=pulse)

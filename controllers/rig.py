@@ -14,7 +14,8 @@ and what it plans with:
 2. **Identification from a smoother.** Identification is offline on a window, so
    it can look ahead: the recorded encoder positions are smoothed and
    differentiated by a centred Savitzky-Golay filter (:func:`smoothed_states`)
-   before :func:`controllers.identification.identify_lumped`.
+   before :func:`controllers.identification.identify_lumped`, which also fits one
+   push on the cart of unknown force and start (``push_duration``).
 3. **The actuator in the model.** The forces that identification and prediction
    use are the commands delayed by the delay and passed through the motor's
    first-order lag (:func:`actuator_forces`); the trackers treat the lag as
@@ -59,7 +60,7 @@ from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_wei
                     design_tvlqr, with_balance)
 
 __all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceKalmanEstimator",
-           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "RIG_BALANCE",
+           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "PUSH_DURATION", "RIG_BALANCE",
            "rig_balance_settings"]
 
 #: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the 0.25 s lead
@@ -67,6 +68,12 @@ __all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceK
 #: 25 + 25 tuning trials (run seeds 1000, 2000) of ``lab`` (48 against 50 of 50) and of
 #: ``harsh`` (9 against 22 of 50); see ``benchmarks/ablate_rig.py``.
 IDENTIFY_AT = (0.5,)
+
+#: Default duration (s) of the push identification looks for in its record: that of the
+#: ``lab`` and ``harsh`` families' pushes. On 200 tuning trials of ``lab`` with the push in
+#: the record (run seed 1000) it took the successes from 178 to 200, and with a 100 ms push
+#: from 82 to 100 of 100 (seed 5000); README, ``tvlqr-rig``, change 8.
+PUSH_DURATION = 0.05
 
 #: Default time (s) from an identification to its switch. Identification, prediction,
 #: re-plan and design took 0.13-0.20 s on this 2-core machine at a load of 12 with one
@@ -517,6 +524,13 @@ class RigController:
         another balance regulator after t_f; default that of ``design``.
     identification : dict, optional
         Keyword arguments of :func:`controllers.identification.identify_lumped`.
+    push_duration : float, optional
+        Identification also fits one push on the cart of this duration (s), of
+        unknown force and start (``pulse_duration`` of
+        :func:`controllers.identification.identify_lumped`); None for none. A push
+        inside the record otherwise puts the identified masses up to 25% off. The
+        default is the families' 50 ms; on tuning trials it also takes out a
+        100 ms push (README, ``tvlqr-rig``, change 8).
     balance_actuator : bool
         After t_f, balance with :func:`controllers.lqr.actuated_balance_lqr`: the
         regulator designed on the model with the assumed delay and motor lag (its
@@ -562,6 +576,9 @@ class RigController:
         What each scheduled re-plan did in this episode ("replanned" or why not).
     replan_seconds : list of float
         Wall time (s) of each identification, prediction, re-plan and design.
+    pushes : list of tuple
+        The push (force N, start s, end s) each identification took out of its
+        record (``push_duration``).
     """
 
     def __init__(self, trajectory: Trajectory, design: TVLQRResult, *, delay_steps: int = 0,
@@ -580,7 +597,7 @@ class RigController:
                  friction_level: float | None = None, friction_before_replan: bool = False,
                  balance_filter_lag: bool = False, balance_friction: float = 0.0,
                  balance_friction_smoothing: float = 0.05, balance_dither: float = 0.0,
-                 dither_period: int = 4):
+                 dither_period: int = 4, push_duration: float | None = PUSH_DURATION):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
         self._settings = dict(
@@ -599,7 +616,8 @@ class RigController:
             friction_level=friction_level, friction_before_replan=friction_before_replan,
             balance_filter_lag=balance_filter_lag, balance_friction=balance_friction,
             balance_friction_smoothing=balance_friction_smoothing,
-            balance_dither=balance_dither, dither_period=dither_period)
+            balance_dither=balance_dither, dither_period=dither_period,
+            push_duration=push_duration)
         if not (np.isfinite(force_lag) and force_lag >= 0):
             raise ValueError(f"force_lag must be a non-negative time (s), got {force_lag}")
         if smoother not in ("savgol", "difference"):
@@ -621,6 +639,9 @@ class RigController:
         if int(dither_period) != dither_period or dither_period < 2 or dither_period % 2:
             raise ValueError(f"dither_period must be an even number of control periods >= 2, "
                              f"got {dither_period!r}")
+        if push_duration is not None and not (np.isfinite(push_duration) and push_duration > 0):
+            raise ValueError(f"push_duration must be a positive time (s) or None, "
+                             f"got {push_duration!r}")
         if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
             raise ValueError(f"friction_smoothing must be a positive rate (m/s), "
                              f"got {friction_smoothing}")
@@ -654,6 +675,8 @@ class RigController:
         self.Q = design.Q if Q is None else Q
         self.R = design.R if R is None else R
         self.identification = dict(identification or {})
+        if push_duration is not None:
+            self.identification = {"pulse_duration": float(push_duration), **self.identification}
         self.balance_weights = (None if balance_excursions is None else
                                 bryson_weights(**balance_excursions, n_links=self.params.n_links))
         # The design as given stays in self.design (to build variants from); the
@@ -733,6 +756,7 @@ class RigController:
         self._differenced = []  # the observation's states, rates as the driver gives them
         self.events = []
         self.replan_seconds = []
+        self.pushes = []
         self._background_seconds = 0.0
 
     # --- protocols -------------------------------------------------------------------
@@ -752,13 +776,15 @@ class RigController:
         -------
         dict
             ``events`` (list of str), ``replan_seconds`` (list of s),
-            ``switch_times`` (s), ``cart_coulomb`` (N, the last identified) and
+            ``switch_times`` (s), ``cart_coulomb`` (N, the last identified),
+            ``pushes`` (the push each identification took out of its record,
+            [force N, start s, end s]; a small one where there was none) and
             ``disturbance`` (N, the filter's last estimate; None without one).
         """
         est = self._plan.tracker.estimator
         return {"events": list(self.events), "replan_seconds": list(self.replan_seconds),
                 "switch_times": [k_sw * self.dt for _, k_sw in self._schedule],
-                "cart_coulomb": self._plan.cart_coulomb,
+                "cart_coulomb": self._plan.cart_coulomb, "pushes": [list(p) for p in self.pushes],
                 "disturbance": est.disturbance if est is not None else None}
 
     # --- the loop --------------------------------------------------------------------
@@ -906,6 +932,8 @@ class RigController:
             result = identify_lumped(states, forces, dt, self.params,
                                      instruments=np.array(self._references[:k + 1]),
                                      **self.identification)
+            if result.pulse is not None:
+                self.pushes.append(list(result.pulse))
             return params_from_lumped(result.theta, self.params), max(result.cart_coulomb, 0.0)
         except ValueError as exc:
             return None, f"identification rejected: {exc}"

@@ -9,7 +9,7 @@ from dip_swingup.catalog import make_controller
 from controllers.identification import identify_lumped
 from controllers.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
-from dip_env.robustness import load_scenario, run_trial, validate_scenario
+from dip_env.robustness import load_scenario, run_trial, trial_pulse, validate_scenario
 
 NOMINAL = PendulumParams()
 
@@ -86,6 +86,35 @@ def test_instruments_remove_the_bias_of_noisy_regressors(nominal, optimal):
     assert np.abs(iv_bias).max() < 0.03
     with pytest.raises(ValueError, match="instruments"):
         identify_lumped(states, forces, dt, NOMINAL, instruments=reference[:-1])
+
+
+def test_identification_takes_a_push_out_of_the_record(nominal):
+    scales = {"m2": 1.1, "l1": 0.92, "I1": 1.08, "M": 0.95}
+    pushed = {**nominal, "pulse_force": 15.0, "pulse_window": [0.3, 0.3], "pulse_duration": 0.05}
+    states, forces, dt = _swing_record(pushed, scales, 0.5)
+    push = trial_pulse(validate_scenario({**pushed, "name": "pushed"}), 0, 0)
+    true = lumped_parameters(NOMINAL.scaled(**scales))
+    inertial = slice(0, 6)
+    blind = identify_lumped(states, forces, dt, NOMINAL)
+    fitted = identify_lumped(states, forces, dt, NOMINAL, pulse_duration=0.05)
+    err_blind = np.abs(blind.theta[inertial] / true[inertial] - 1).max()
+    err_fitted = np.abs(fitted.theta[inertial] / true[inertial] - 1).max()
+    print("push", push, "found", fitted.pulse, "relative error", err_blind, "->", err_fitted)
+    assert blind.pulse is None and err_blind > 0.1
+    assert err_fitted < 0.01
+    force, start, end = fitted.pulse
+    assert force == pytest.approx(push[0], rel=0.02)
+    assert start == pytest.approx(push[1], abs=dt) and end == pytest.approx(push[2], abs=dt)
+    # Without a push the fitted pulse is small and the estimate as good as without one.
+    clean_states, clean_forces, _ = _swing_record(nominal, scales, 0.5)
+    quiet = identify_lumped(clean_states, clean_forces, dt, NOMINAL, pulse_duration=0.05)
+    assert abs(quiet.pulse[0]) < 0.5
+    assert np.abs(quiet.theta[inertial] / true[inertial] - 1).max() < 0.02
+    for bad in (0.0, -0.05, np.nan):
+        with pytest.raises(ValueError, match="pulse_duration"):
+            identify_lumped(states, forces, dt, NOMINAL, pulse_duration=bad)
+    with pytest.raises(ValueError, match="pulse_prior_std"):
+        identify_lumped(states, forces, dt, NOMINAL, pulse_duration=0.05, pulse_prior_std=0.0)
 
 
 def test_identification_rejects_bad_records():

@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from controllers.rig import (DisturbanceKalmanEstimator, RigController, actuator_forces,
-                             smoothed_states, with_balance)
+from controllers.rig import (IDENTIFY_AT, PUSH_DURATION, DisturbanceKalmanEstimator, RigController,
+                             actuator_forces, smoothed_states, with_balance)
 from controllers.tvlqr import design_tvlqr
 from dip_env.model import ChainDynamics, upright_error
 from dip_env.observation import observation_from_state
 from dip_env.protocols import DeclaresBackgroundWork, ReportsDiagnostics
-from dip_env.robustness import load_scenario, validate_scenario, run_trial
+from dip_env.robustness import load_scenario, run_trial, trial_pulse, trial_scenario, validate_scenario
 from dip_swingup.catalog import CONTROLLERS, make_controller
 
 
@@ -117,6 +117,8 @@ def test_the_filter_finds_a_constant_cart_force_from_positions(design):
     ({"cart_limit": 1.2}, "cart_limit"),
     ({"identify_at": (0.5, 0.6)}, "previous switch"),
     ({"force_lag": -0.01}, "force_lag"),
+    ({"push_duration": 0.0}, "push_duration"),
+    ({"push_duration": float("nan")}, "push_duration"),
 ])
 def test_rig_controller_refuses_bad_settings(optimal, design, kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -168,6 +170,23 @@ def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
     states = np.array([x for _, x, _ in record])
     tail = upright_error(states[-400:, 1:3]).max(axis=1)
     assert np.sqrt(np.mean(tail ** 2)) < 0.03
+
+
+def test_a_push_in_the_identification_record_is_taken_out():
+    """Trial 83 of run seed 1000 on lab with the push early: 13.6 N at 0.39-0.44 s."""
+    lab = validate_scenario(load_scenario("lab"))
+    early = validate_scenario({**lab, "name": "lab-early-push", "pulse_window": [0.2, 0.45]})
+    force, start, _ = trial_pulse(trial_scenario(early, 1000, 83), 1000, 83)
+    assert start < IDENTIFY_AT[0] - 0.05
+    rig = make_controller("tvlqr-rig", lab)
+    assert rig.settings()["push_duration"] == PUSH_DURATION
+    blind = RigController(rig.trajectory, rig.design, **{**rig.settings(), "push_duration": None})
+    assert run_trial(rig, early, 1000, 83).success
+    assert not run_trial(blind, early, 1000, 83).success
+    [(found, found_start, _)] = rig.diagnostics()["pushes"]
+    assert blind.diagnostics()["pushes"] == []
+    assert np.sign(found) == np.sign(force) and abs(found - force) < 0.3 * abs(force)
+    assert abs(found_start - start) < 0.02
 
 
 def test_the_catalog_filter_takes_its_noise_from_the_rigs_encoders():

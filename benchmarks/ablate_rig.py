@@ -39,6 +39,7 @@ VARIANTS = {
                       "balance_excursions": None, "balance_accel_std": None,
                       "balance_dither": 0.0}),
     "no dither after t_f": ("tvlqr-rig", {"balance_dither": 0.0}),
+    "no push fitted in the identification": ("tvlqr-rig", {"push_duration": None}),
     "both link rates weighted 0.4 rad/s (change 5)": (
         "tvlqr-rig", {"balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": 0.4}}),
     "a stronger dither (16 N)": ("tvlqr-rig", {"balance_dither": 16.0}),

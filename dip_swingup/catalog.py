@@ -60,8 +60,9 @@ CONTROLLERS = (
                    "that swing and a re-planned optimal remainder, tracked by a new TVLQR",
                    ("encoders", "rates")),
     ControllerInfo("tvlqr-rig", "tvlqr-adaptive for a rig: encoders only; a Kalman filter with a "
-                   "cart disturbance observer, identification from smoothed encoder records, the "
-                   "motor lag in the model, a balance dithered against joint friction",
+                   "cart disturbance observer, identification from smoothed encoder records with "
+                   "any push fitted out, the motor lag in the model, a balance dithered against "
+                   "joint friction",
                    ("encoders",)),
     ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
     ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "

@@ -61,7 +61,10 @@ VARIANTS = {
     "faster observer (300 N/sqrt(s))": ("tvlqr-rig", {"disturbance_std": 300.0}),
     "identification on differenced rates": ("tvlqr-rig", {"smoother": "difference"}),
     "no lag in the model": ("tvlqr-rig", {"lag_model": False}),
-    "a second re-plan at 1.0 s": ("tvlqr-rig", {"identify_at": (0.5, 1.0)}),
+    "one re-plan, at 0.5 s": ("tvlqr-rig", {"identify_at": (0.5,)}),
+    "the second re-plan at 1.0 s": ("tvlqr-rig", {"identify_at": (0.5, 1.0)}),
+    "one re-plan and no push fitted (the tvlqr-rig before changes 8-9)": (
+        "tvlqr-rig", {"identify_at": (0.5,), "push_duration": None}),
     "lead 0.15 s (too short for this machine)": ("tvlqr-rig", {"lead": 0.15}),
     "with identified Coulomb compensation": ("tvlqr-rig", {"friction_compensation": True}),
     "re-planned cart within 0.9 m": ("tvlqr-rig", {"cart_limit": 0.9}),

@@ -21,11 +21,11 @@ and what it plans with:
    first-order lag (:func:`actuator_forces`); the trackers treat the lag as
    ``round(lag / dt)`` more periods of delay, which their delay compensation
    predicts across.
-4. **Re-planning.** At each time of ``identify_at`` (by default once, at 0.5 s)
-   the model is identified on everything measured so far, the state ``lead``
-   ahead predicted, and the remainder re-planned (cart within ``cart_limit``) and
-   tracked by a new TVLQR. More than one re-plan is possible; on the tuning
-   trials a second one cost successes.
+4. **Re-planning.** At each time of ``identify_at`` (by default once, at 0.5 s;
+   ``tvlqr-rig`` for the DIP twice, :data:`RIG_IDENTIFY_AT`) the model is
+   identified on everything measured so far, the state ``lead`` ahead predicted,
+   and the remainder re-planned (cart within ``cart_limit``) and tracked by a new
+   TVLQR.
 5. **A balance designed with the motor** (:data:`RIG_BALANCE`, for N = 2). After
    t_f the regulator is :func:`controllers.lqr.actuated_balance_lqr`, designed on
    the model with the assumed delay and lag, with the link rates weighted; the
@@ -60,14 +60,24 @@ from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_wei
                     design_tvlqr, with_balance)
 
 __all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceKalmanEstimator",
-           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "PUSH_DURATION", "RIG_BALANCE",
-           "rig_balance_settings"]
+           "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "PUSH_DURATION",
+           "RIG_IDENTIFY_AT", "rig_identify_at", "RIG_BALANCE", "rig_balance_settings"]
 
-#: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the 0.25 s lead
-#: a second at 1.0 s (switching at 1.25 s, in the fastest part of the swing) lost trials on
-#: 25 + 25 tuning trials (run seeds 1000, 2000) of ``lab`` (48 against 50 of 50) and of
-#: ``harsh`` (9 against 22 of 50); see ``benchmarks/ablate_rig.py``.
+#: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the plain
+#: balance (before :data:`RIG_BALANCE`) a second at 1.0 s (switching at 1.25 s, in the fastest
+#: part of the swing) lost trials on 25 + 25 tuning trials (run seeds 1000, 2000) of ``lab``
+#: (48 against 50 of 50) and of ``harsh`` (9 against 22 of 50); see ``benchmarks/ablate_rig.py``.
 IDENTIFY_AT = (0.5,)
+
+#: The identification times (s) of ``tvlqr-rig`` by number of links, where tuned (the DIP's;
+#: any other N keeps :data:`IDENTIFY_AT`). With the balance of :data:`RIG_BALANCE` a second
+#: re-plan pays: on tuning trials (run seeds 1000 + 3000 and 2000,
+#: 400 trials) ``harsh`` went from 329 to 364, 359 and 351 successes with it at 1.0, 1.1 and
+#: 1.2 s, ``lab`` kept 549-550 of 550 (seeds 3000, 4000) and ``realistic`` and ``hard`` went
+#: from 98 to 100 of 100 (seed 1000). 1.0 s lost ``lab`` trials with the push at 0.6-1.2 s (198
+#: of 200, seed 1000; 200 at 1.1 s) and raised its residual from 0.0036 to 0.0045 rad.
+#: README, ``tvlqr-rig``, change 9.
+RIG_IDENTIFY_AT = {2: (0.5, 1.1)}
 
 #: Default duration (s) of the push identification looks for in its record: that of the
 #: ``lab`` and ``harsh`` families' pushes. On 200 tuning trials of ``lab`` with the push in
@@ -110,6 +120,16 @@ LEAD = 0.25
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
                    "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": (0.25, 0.7)},
                    "balance_accel_std": 5.0, "balance_dither": 8.0}}
+
+
+def rig_identify_at(n_links: int, tf: float, dt: float, lead: float = LEAD) -> tuple:
+    """The identification times (s) of ``tvlqr-rig`` for N links that fit a swing of t_f (s).
+
+    Those of :data:`RIG_IDENTIFY_AT` (or :data:`IDENTIFY_AT`) whose switch, ``lead``
+    later, comes more than 10 control periods of ``dt`` (s) before t_f.
+    """
+    times = RIG_IDENTIFY_AT.get(int(n_links), IDENTIFY_AT)
+    return tuple(t for t in times if t + lead < tf - 10 * dt) or times[:1]
 
 
 def rig_balance_settings(n_links: int) -> dict:

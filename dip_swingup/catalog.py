@@ -61,8 +61,8 @@ CONTROLLERS = (
                    ("encoders", "rates")),
     ControllerInfo("tvlqr-rig", "tvlqr-adaptive for a rig: encoders only; a Kalman filter with a "
                    "cart disturbance observer, identification from smoothed encoder records with "
-                   "any push fitted out, the motor lag in the model, a balance dithered against "
-                   "joint friction",
+                   "any push fitted out, re-planned twice (the DIP), the motor lag in the model, a "
+                   "balance dithered against joint friction",
                    ("encoders",)),
     ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
     ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "
@@ -210,11 +210,12 @@ def make_controller(name: str, scenario: dict) -> Controller:
 
         return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
     if name == "tvlqr-rig":
-        from controllers.rig import RigController, rig_balance_settings
+        from controllers.rig import RigController, rig_balance_settings, rig_identify_at
 
         n = params.n_links
         pos, quant = scenario["position_noise"], scenario["quantization"]
         return RigController(trajectory, design, delay_steps=delay_steps,
+                             identify_at=rig_identify_at(n, tf, float(dt)),
                              force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
                              quantization=[quant[0]] + [quant[1]] * n,
                              **rig_balance_settings(n))

@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from controllers.rig import (IDENTIFY_AT, PUSH_DURATION, DisturbanceKalmanEstimator, RigController,
-                             actuator_forces, smoothed_states, with_balance)
+from controllers.rig import (IDENTIFY_AT, LEAD, PUSH_DURATION, RIG_IDENTIFY_AT,
+                             DisturbanceKalmanEstimator, RigController, actuator_forces,
+                             rig_identify_at, smoothed_states, with_balance)
 from controllers.tvlqr import design_tvlqr
 from dip_env.model import ChainDynamics, upright_error
 from dip_env.observation import observation_from_state
@@ -163,13 +164,22 @@ def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
     result = run_trial(rig, lab, 1000, 19, record=record)
     assert result.success
     d = rig.diagnostics()
-    assert d["events"] == ["replanned"]
-    assert len(d["replan_seconds"]) == 1 and d["replan_seconds"][0] > 0
+    # The DIP's rig controller re-plans twice (RIG_IDENTIFY_AT), each switch a lead later.
+    assert d["events"] == ["replanned", "replanned"]
+    assert len(d["replan_seconds"]) == 2 and min(d["replan_seconds"]) > 0
+    assert d["switch_times"] == pytest.approx([t + LEAD for t in RIG_IDENTIFY_AT[2]])
     json.dumps(d, allow_nan=False)
     # After the swing-up the balance holds well inside the success tolerance.
     states = np.array([x for _, x, _ in record])
     tail = upright_error(states[-400:, 1:3]).max(axis=1)
     assert np.sqrt(np.mean(tail ** 2)) < 0.03
+
+
+def test_the_default_replans_fit_the_swing():
+    assert rig_identify_at(2, 2.2, 0.005) == RIG_IDENTIFY_AT[2]
+    # A swing too short for the second switch keeps the first; other N keep the single one.
+    assert rig_identify_at(2, 1.3, 0.005) == (RIG_IDENTIFY_AT[2][0],)
+    assert rig_identify_at(3, 2.5, 0.005) == IDENTIFY_AT
 
 
 def test_a_push_in_the_identification_record_is_taken_out():
@@ -178,9 +188,12 @@ def test_a_push_in_the_identification_record_is_taken_out():
     early = validate_scenario({**lab, "name": "lab-early-push", "pulse_window": [0.2, 0.45]})
     force, start, _ = trial_pulse(trial_scenario(early, 1000, 83), 1000, 83)
     assert start < IDENTIFY_AT[0] - 0.05
-    rig = make_controller("tvlqr-rig", lab)
-    assert rig.settings()["push_duration"] == PUSH_DURATION
-    blind = RigController(rig.trajectory, rig.design, **{**rig.settings(), "push_duration": None})
+    shipped = make_controller("tvlqr-rig", lab)
+    assert shipped.settings()["push_duration"] == PUSH_DURATION
+    # One re-plan, from the record with the push in it (the second one would dilute it).
+    once = {**shipped.settings(), "identify_at": IDENTIFY_AT}
+    rig = RigController(shipped.trajectory, shipped.design, **once)
+    blind = RigController(shipped.trajectory, shipped.design, **{**once, "push_duration": None})
     assert run_trial(rig, early, 1000, 83).success
     assert not run_trial(blind, early, 1000, 83).success
     [(found, found_start, _)] = rig.diagnostics()["pushes"]

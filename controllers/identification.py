@@ -172,6 +172,39 @@ def _force_map(m, dt, window, stride):
     return P
 
 
+def _pulse_objectives(A, Z, rhs, row_std, prior_mean, prior_std, columns, pulse_std):
+    """The MAP objective of the fit with each candidate pulse column, shape (k,).
+
+    One weighted normal matrix serves every candidate: a pulse adds one row and column
+    to it (the pulse enters the cart row only, with the same column in A and Z).
+
+    Parameters
+    ----------
+    columns : ndarray, shape (k, w)
+        Each candidate's column of the cart row, one entry per window.
+    """
+    W = A / row_std[None, :, None]
+    V = Z / row_std[None, :, None]
+    r = rhs / row_std[None, :]
+    c = columns / row_std[0]
+    p, k = W.shape[2], c.shape[0]
+    H = np.zeros((k, p + 1, p + 1))
+    H[:, :p, :p] = np.einsum("kri,krj->ij", V, W) + np.diag(1.0 / prior_std ** 2)
+    H[:, :p, p] = c @ V[:, 0, :]
+    H[:, p, :p] = c @ W[:, 0, :]
+    H[:, p, p] = np.einsum("kw,kw->k", c, c) + 1.0 / pulse_std ** 2
+    g = np.zeros((k, p + 1))
+    g[:, :p] = np.einsum("kri,kr->i", V, r) + prior_mean / prior_std ** 2
+    g[:, p] = c @ r[:, 0]
+    est = np.linalg.solve(H, g[:, :, None])[:, :, 0]
+    weighted = r[None] - np.einsum("kri,ci->ckr", W, est[:, :p])
+    weighted[:, :, 0] -= c * est[:, p:]
+    mean = np.append(prior_mean, 0.0)
+    std = np.append(prior_std, pulse_std)
+    return (np.sum(weighted ** 2, axis=(1, 2))
+            + np.sum(((est - mean) / std) ** 2, axis=1))
+
+
 def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window: int = 20,
                     stride: int = 4, prior_relative_std: float = 0.3,
                     coulomb_prior_std: float = 2.0, instruments=None,
@@ -274,7 +307,7 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     prior_std = np.append(prior_relative_std * scale, coulomb_prior_std)
 
     def solve(row_std, pulse=None):
-        """The weighted MAP estimate, its normal matrix, residuals and objective."""
+        """The weighted MAP estimate, its normal matrix and the residuals."""
         W = A / row_std[None, :, None]
         V = Z / row_std[None, :, None]
         r = rhs / row_std[None, :]
@@ -288,12 +321,10 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
         H = np.einsum("kri,krj->ij", V, W) + np.diag(1.0 / std ** 2)
         g = np.einsum("kri,kr->i", V, r) + mean / std ** 2
         est = np.linalg.solve(H, g)
-        weighted = r - np.einsum("kri,i->kr", W, est)
-        objective = np.sum(weighted ** 2) + np.sum(((est - mean) / std) ** 2)
-        return est, H, weighted * row_std[None, :], objective
+        return est, H, (r - np.einsum("kri,i->kr", W, est)) * row_std[None, :]
 
     # Rows have different units (N s, N m s); weight each by its own residual scatter.
-    est, _, res, _ = solve(np.ones(nq))
+    est, _, res = solve(np.ones(nq))
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
     pulse, pulse_column = None, None
     if pulse_duration is not None:
@@ -301,19 +332,19 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
         force_map = _force_map(m, dt, window, stride)
         cumulative = np.concatenate([np.zeros((A.shape[0], 1)), np.cumsum(force_map, axis=1)],
                                     axis=1)
-        best = (np.inf, None, None)
-        for first in range(1 - steps, m):
-            column = cumulative[:, min(first + steps, m)] - cumulative[:, max(first, 0)]
-            if np.any(column):
-                objective = solve(row_std, column)[3]
-                if objective < best[0]:
-                    best = (objective, first, column)
-        _, start, pulse_column = best
-        if pulse_column is not None:
-            # The pulse inflated the cart row's scatter: weigh the rows again without it.
-            _, _, res, _ = solve(row_std, pulse_column)
-            row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
-    est, H, res, _ = solve(row_std, pulse_column)
+        firsts = np.arange(1 - steps, m)
+        columns = (cumulative[:, np.minimum(firsts + steps, m)]
+                   - cumulative[:, np.maximum(firsts, 0)]).T
+        keep = np.any(columns != 0, axis=1)
+        firsts, columns = firsts[keep], columns[keep]
+        objectives = _pulse_objectives(A, Z, rhs, row_std, prior_mean, prior_std, columns,
+                                       pulse_prior_std)
+        best = int(np.argmin(objectives))
+        start, pulse_column = int(firsts[best]), columns[best]
+        # The pulse inflated the cart row's scatter: weigh the rows again without it.
+        _, _, res = solve(row_std, pulse_column)
+        row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
+    est, H, res = solve(row_std, pulse_column)
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
     std = np.sqrt(np.diag(np.linalg.inv(H)))
     if pulse_column is not None:

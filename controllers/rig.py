@@ -953,7 +953,7 @@ class RigController:
                                      instruments=np.array(self._references[:k + 1]),
                                      **self.identification)
             if result.pulse is not None:
-                self.pushes.append(list(result.pulse))
+                self.pushes.append(result.pulse)
             return params_from_lumped(result.theta, self.params), max(result.cart_coulomb, 0.0)
         except ValueError as exc:
             return None, f"identification rejected: {exc}"

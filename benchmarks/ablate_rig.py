@@ -37,13 +37,18 @@ VARIANTS = {
     "plain balance (the tvlqr-rig before RIG_BALANCE)": (
         "tvlqr-rig", {"balance_actuator": False, "balance_filter_lag": False,
                       "balance_excursions": None, "balance_accel_std": None,
-                      "balance_dither": 0.0}),
+                      "balance_dither": 0.0, "balance_delay": None}),
     "no dither after t_f": ("tvlqr-rig", {"balance_dither": 0.0}),
     "no push fitted in the identification": ("tvlqr-rig", {"push_duration": None}),
+    "balance delay not identified (change 10)": ("tvlqr-rig", {"balance_delay": None}),
+    "dither 8 N (change 10)": ("tvlqr-rig", {"balance_dither": 8.0}),
+    "8 N dither, delay not identified (the tvlqr-rig before change 10)": (
+        "tvlqr-rig", {"balance_dither": 8.0, "balance_delay": None}),
     "both link rates weighted 0.4 rad/s (change 5)": (
         "tvlqr-rig", {"balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": 0.4}}),
     "a stronger dither (16 N)": ("tvlqr-rig", {"balance_dither": 16.0}),
-    "balance not designed with the delay and lag": ("tvlqr-rig", {"balance_actuator": False}),
+    "balance not designed with the delay and lag": ("tvlqr-rig", {"balance_actuator": False,
+                                                                  "balance_delay": None}),
     "filter not told of the lag after t_f": ("tvlqr-rig", {"balance_filter_lag": False}),
     "the design's balance weights": ("tvlqr-rig", {"balance_excursions": None}),
     "the swing's filter noise after t_f (30 m/s^2)": ("tvlqr-rig", {"balance_accel_std": None}),

@@ -36,6 +36,13 @@ and what it plans with:
    unactuated joints slipping, which ends the limit cycle their Coulomb friction
    holds the balance in.
 
+7. **The delay identified after the catch** (``balance_delay="identified"``, for N = 2).
+   At t_f + 0.25 s the whole record is identified once for each delay within three
+   periods of the assumed one; where the cart equation fits best
+   (:func:`identified_latency`) lies two or more periods off, the balance regulator,
+   its commands in flight and the filter's force queue switch to it
+   (:func:`balance_delay_from_residuals`) ``lead`` later.
+
 Every lever is a constructor argument, so ``benchmarks/ablate_rig.py`` can
 switch them off one at a time.
 """
@@ -61,7 +68,9 @@ from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_wei
 
 __all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceKalmanEstimator",
            "RigController", "with_balance", "IDENTIFY_AT", "LEAD", "PUSH_DURATION",
-           "RIG_IDENTIFY_AT", "rig_identify_at", "RIG_BALANCE", "rig_balance_settings"]
+           "RIG_IDENTIFY_AT", "rig_identify_at", "RIG_BALANCE", "rig_balance_settings",
+           "BALANCE_DELAY_AFTER", "BALANCE_DELAY_MISMATCH",
+           "identified_latency", "balance_delay_from_residuals"]
 
 #: Default times (s) of the identifications and re-plans. One, at 0.5 s: with the plain
 #: balance (before :data:`RIG_BALANCE`) a second at 1.0 s (switching at 1.25 s, in the fastest
@@ -84,6 +93,15 @@ RIG_IDENTIFY_AT = {2: (0.5, 1.1)}
 #: the record (run seed 1000) it took the successes from 178 to 200, and with a 100 ms push
 #: from 82 to 100 of 100 (seed 5000); README, ``tvlqr-rig``, change 8.
 PUSH_DURATION = 0.05
+
+#: Default time (s) after t_f of the identification that picks the balance's delay
+#: (``balance_delay="identified"``): the catch at the top, whose large and fast forces show
+#: the actuator's latency best, is in the record.
+BALANCE_DELAY_AFTER = 0.25
+
+#: The smallest mismatch (periods) between the identified and the assumed delay that makes
+#: the balance change its delay (:func:`balance_delay_from_residuals`).
+BALANCE_DELAY_MISMATCH = 2
 
 #: Default time (s) from an identification to its switch. Identification, prediction,
 #: re-plan and design took 0.13-0.20 s on this 2-core machine at a load of 12 with one
@@ -117,9 +135,18 @@ LEAD = 0.25
 #: and 496 of 500 (3000 + 4000), ``realistic`` and ``hard`` at 100 of 100; (0.2, 1.0) gave
 #: ``harsh`` 45 of the first 48 but lost ``lab`` trials (149 of 150) and 5 of 48 in a middle
 #: family, and (0.3, 1.0) helped less. README, ``tvlqr-rig``, changes 6 and 7.
+#: With the second re-plan and the push fit (changes 8, 9) a stronger dither paid: 10 N took
+#: ``harsh`` from 358 to 369 of 400 (run seeds 1000-4000), 9, 12 and 14 N gave 182, 178 and
+#: 151 of 200; ``lab``, ``realistic`` kept 199 and 200 of 200, ``hard`` 199 (200 at 8 N).
+#: The balance's delay identified after the catch (``balance_delay="identified"``): with a
+#: delay two or more periods off the assumed one the balance fails (``lab`` with 0-20 ms of
+#: delay, assumed 10: 31 of 50, run seed 11); with it, 43 of 50; a middle family 41 -> 46 of
+#: 50, ``harsh`` with 0-20 ms 35 -> 44 of 50; ``harsh`` itself unchanged (182 against 183 of
+#: 200). README, ``tvlqr-rig``, change 10.
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
                    "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": (0.25, 0.7)},
-                   "balance_accel_std": 5.0, "balance_dither": 8.0}}
+                   "balance_accel_std": 5.0, "balance_dither": 10.0,
+                   "balance_delay": "identified"}}
 
 
 def rig_identify_at(n_links: int, tf: float, dt: float, lead: float = LEAD) -> tuple:
@@ -142,6 +169,9 @@ def rig_balance_settings(n_links: int) -> dict:
 #: prediction: enough at 5 ms (1.25 and 2.5 ms steps), and they keep the mid-swing
 #: computation inside its lead.
 _DESIGN_SUBSTEPS = 4
+
+#: Periods either side of the assumed delay that the balance's delay identification tries.
+_DELAY_SEARCH = 3
 _PREDICT_SUBSTEPS = 2
 
 
@@ -394,6 +424,10 @@ class DisturbanceKalmanEstimator:
         """Record the force deviation du (N) that will act during step k (a later call wins)."""
         self._applied[int(k)] = float(du)
 
+    def forget_commands(self, k):
+        """Drop the force deviations recorded for steps >= k."""
+        self._applied = {j: v for j, v in self._applied.items() if j < int(k)}
+
     def applied(self, k) -> float:
         """The force deviation (N) recorded for step k (0 if none)."""
         return self._applied.get(int(k), 0.0)
@@ -456,6 +490,47 @@ class DisturbanceKalmanEstimator:
         self._P = I_KC @ P @ I_KC.T + gain @ self._V @ gain.T
         self._z = z
         return z[:self._n].copy()
+
+
+def identified_latency(residuals: dict) -> float:
+    """The delay (periods, fractional) at the minimum of the cart row's residual.
+
+    Parameters
+    ----------
+    residuals : dict of int to float
+        The cart equation's residual RMS (N s) identified with each whole delay.
+
+    Returns
+    -------
+    float
+        The vertex of the parabola through the smallest residual and its two
+        neighbours; the smallest residual's delay where a neighbour is missing.
+    """
+    best = min(residuals, key=residuals.get)
+    if best - 1 not in residuals or best + 1 not in residuals:
+        return float(best)
+    r0, r1, r2 = residuals[best - 1], residuals[best], residuals[best + 1]
+    curvature = r0 - 2 * r1 + r2
+    return float(best + 0.5 * (r0 - r2) / curvature) if curvature > 0 else float(best)
+
+
+def balance_delay_from_residuals(residuals: dict, assumed: int) -> int | None:
+    """The whole delay (periods) to balance with, or None to keep the assumed one.
+
+    The identified delay (:func:`identified_latency`, rounded) when it lies at
+    least :data:`BALANCE_DELAY_MISMATCH` periods from the assumed one; None
+    otherwise, or when the smallest residual is at the longest delay tried (the
+    fit still improves there, so something other than the delay is wrong with it).
+    A period's mismatch is left alone: the identification cannot resolve it (it
+    sees the lag's error as delay), and the balance tolerates it.
+    """
+    best = min(residuals, key=residuals.get)
+    if best == max(residuals):
+        return None
+    delay = max(0, int(round(identified_latency(residuals))))
+    if delay >= int(assumed) + BALANCE_DELAY_MISMATCH:
+        return delay - 1
+    return delay if delay <= int(assumed) - BALANCE_DELAY_MISMATCH else None
 
 
 class _Plan:
@@ -589,16 +664,28 @@ class RigController:
     dither_period : int
         Period of the dither in control periods (even; 4 is 50 Hz at 5 ms: fast
         enough to add little to the link rates, slow enough to pass the lag).
+    balance_delay : int or "identified", optional
+        The delay (periods) the balance regulator after t_f is designed for, with
+        ``balance_actuator``: None (the default) for ``delay_steps``, a number for
+        another, or "identified" to pick it from the record ``balance_delay_after``
+        past t_f and switch to it ``lead`` later (:meth:`_identify_balance_delay`,
+        :func:`balance_delay_from_residuals`). The swing keeps ``delay_steps``.
+    balance_delay_after : float
+        Time (s) after t_f of that identification.
 
     Attributes
     ----------
     events : list of str
         What each scheduled re-plan did in this episode ("replanned" or why not).
     replan_seconds : list of float
-        Wall time (s) of each identification, prediction, re-plan and design.
+        Wall time (s) of each identification, prediction, re-plan and design, and of
+        the balance's delay identification.
     pushes : list of tuple
         The push (force N, start s, end s) each identification took out of its
         record (``push_duration``).
+    delay_residuals : dict of int to float or None
+        With ``balance_delay="identified"``, the cart equation's residual RMS (N s)
+        with each delay tried; None before that identification.
     """
 
     def __init__(self, trajectory: Trajectory, design: TVLQRResult, *, delay_steps: int = 0,
@@ -617,7 +704,9 @@ class RigController:
                  friction_level: float | None = None, friction_before_replan: bool = False,
                  balance_filter_lag: bool = False, balance_friction: float = 0.0,
                  balance_friction_smoothing: float = 0.05, balance_dither: float = 0.0,
-                 dither_period: int = 4, push_duration: float | None = PUSH_DURATION):
+                 dither_period: int = 4, push_duration: float | None = PUSH_DURATION,
+                 balance_delay: int | str | None = None,
+                 balance_delay_after: float = BALANCE_DELAY_AFTER):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
         self._settings = dict(
@@ -637,7 +726,8 @@ class RigController:
             balance_filter_lag=balance_filter_lag, balance_friction=balance_friction,
             balance_friction_smoothing=balance_friction_smoothing,
             balance_dither=balance_dither, dither_period=dither_period,
-            push_duration=push_duration)
+            push_duration=push_duration, balance_delay=balance_delay,
+            balance_delay_after=balance_delay_after)
         if not (np.isfinite(force_lag) and force_lag >= 0):
             raise ValueError(f"force_lag must be a non-negative time (s), got {force_lag}")
         if smoother not in ("savgol", "difference"):
@@ -659,6 +749,16 @@ class RigController:
         if int(dither_period) != dither_period or dither_period < 2 or dither_period % 2:
             raise ValueError(f"dither_period must be an even number of control periods >= 2, "
                              f"got {dither_period!r}")
+        if not (balance_delay is None or balance_delay == "identified"
+                or (isinstance(balance_delay, (int, np.integer)) and balance_delay >= 0)):
+            raise ValueError(f"balance_delay must be None, a non-negative whole number of "
+                             f"periods or 'identified', got {balance_delay!r}")
+        if balance_delay is not None and not balance_actuator:
+            raise ValueError("balance_delay needs balance_actuator (the regulator designed "
+                             "with the delay)")
+        if not (np.isfinite(balance_delay_after) and balance_delay_after >= 0):
+            raise ValueError(f"balance_delay_after must be a non-negative time (s), "
+                             f"got {balance_delay_after!r}")
         if push_duration is not None and not (np.isfinite(push_duration) and push_duration > 0):
             raise ValueError(f"push_duration must be a positive time (s) or None, "
                              f"got {push_duration!r}")
@@ -710,7 +810,12 @@ class RigController:
         self._lag_decay = np.exp(-dt / self._model_lag) if self._model_lag > 0 else 0.0
         self._lag_mean = (self._model_lag / dt * (1.0 - self._lag_decay)
                           if self._model_lag > 0 else 0.0)
+        self.balance_delay = balance_delay
+        # The delay (periods) the balance starts with: a fixed one, else the assumed one.
+        self._balance_delay0 = (int(balance_delay) if isinstance(balance_delay, (int, np.integer))
+                                else self.delay_steps)
         self._nominal_actuated = self._actuated_balance(ChainDynamics(self.params), design)
+        self._nominal_actuated_by_delay = {self._balance_delay0: self._nominal_actuated}
         self.dither_period = int(dither_period)
         self._dither_command = dither_command(balance_dither, self.dither_period // 2 * dt,
                                               self._model_lag)
@@ -718,6 +823,9 @@ class RigController:
         times = sorted(float(t) for t in identify_at)
         k_lead = int(round(self.lead / dt))
         self._schedule = [(int(round(t / dt)), int(round(t / dt)) + k_lead) for t in times]
+        k_delay = design.steps + int(round(float(balance_delay_after) / dt))
+        self._delay_schedule = ((k_delay, k_delay + k_lead) if balance_delay == "identified"
+                                else None)
         previous = 0
         for k_id, k_sw in self._schedule:
             if not (previous <= k_id and k_id > 20 and k_sw < design.steps - 10):
@@ -736,12 +844,16 @@ class RigController:
         return dict(self._settings)
 
     # --- construction of trackers ----------------------------------------------------
-    def _actuated_balance(self, dynamics, design):
-        """The balance regulator with the assumed delay and lag, or None if not asked for."""
+    def _actuated_balance(self, dynamics, design, delay_steps=None):
+        """The balance regulator with the delay (default the balance's first) and the lag.
+
+        None if not asked for.
+        """
         if not self.balance_actuator:
             return None
         Q, R = self.balance_weights if self.balance_weights is not None else (design.Q, design.R)
-        return actuated_balance_lqr(dynamics, Q, R, self.dt, delay_steps=self.delay_steps,
+        delay = self._balance_delay0 if delay_steps is None else int(delay_steps)
+        return actuated_balance_lqr(dynamics, Q, R, self.dt, delay_steps=delay,
                                     lag=self._model_lag,
                                     command_rate=self._settings["balance_command_rate"])
 
@@ -768,6 +880,13 @@ class RigController:
         # The trackers' own commands (without compensation) and their lagged force on the
         # cart at the start of the next period, for the actuated balance regulator.
         self._track_commands, self._lag_force = [], 0.0
+        # The delay (periods) of the balance's bookkeeping: its regulator, the commands in
+        # flight and the force the filter is told; and each command's mean force on the
+        # cart over the period it reaches, whatever the delay.
+        self._balance_delay = self._balance_delay0
+        self._arrivals = []
+        self._pending_delay = None
+        self.delay_residuals = None
         self._d_smooth = 0.0
         self._f_ahead = 0.0
         self._arrival_rate = 0.0
@@ -798,13 +917,18 @@ class RigController:
             ``events`` (list of str), ``replan_seconds`` (list of s),
             ``switch_times`` (s), ``cart_coulomb`` (N, the last identified),
             ``pushes`` (the push each identification took out of its record,
-            [force N, start s, end s]; a small one where there was none) and
-            ``disturbance`` (N, the filter's last estimate; None without one).
+            [force N, start s, end s]; a small one where there was none),
+            ``balance_delay`` (periods, the balance's delay now), ``delay_residuals``
+            (:attr:`delay_residuals`, keys as strings) and ``disturbance`` (N, the
+            filter's last estimate; None without one).
         """
         est = self._plan.tracker.estimator
         return {"events": list(self.events), "replan_seconds": list(self.replan_seconds),
                 "switch_times": [k_sw * self.dt for _, k_sw in self._schedule],
                 "cart_coulomb": self._plan.cart_coulomb, "pushes": [list(p) for p in self.pushes],
+                "balance_delay": int(self._balance_delay),
+                "delay_residuals": (None if self.delay_residuals is None else
+                                    {str(d): r for d, r in self.delay_residuals.items()}),
                 "disturbance": est.disturbance if est is not None else None}
 
     # --- the loop --------------------------------------------------------------------
@@ -835,6 +959,8 @@ class RigController:
         measured = state_from_observation(obs, n)
         if self._pending is not None and k == self._pending[0]:
             self._switch(k)
+        if self._pending_delay is not None and k == self._pending_delay[0]:
+            self._switch_balance_delay(k, self._pending_delay[1])
         plan = self._plan
         tracker = plan.tracker
         kl = k - plan.offset
@@ -876,7 +1002,7 @@ class RigController:
             if self._settings["balance_filter_lag"] and kl >= tracker.design.steps:
                 # After t_f the filter is told the force as the lag model has it, at the
                 # step it acts, rather than the command at delay + round(lag / dt) steps.
-                tracker.estimator.command(kl + self.delay_steps, arrives)
+                tracker.estimator.command(kl + self._balance_delay, arrives)
             else:
                 k_apply = kl + tracker.delay_steps
                 tracker.estimator.command(k_apply,
@@ -887,9 +1013,10 @@ class RigController:
         self._references.append(plan.reference_state(kl))
         self._commands.append(u)
         self._track_commands.append(u_track)
+        self._arrivals.append(arrives)
         if self._model_lag > 0:
-            arriving = (self._track_commands[k - self.delay_steps]
-                        if k >= self.delay_steps else 0.0)
+            D = self._balance_delay
+            arriving = self._track_commands[k - D] if k >= D else 0.0
             a = np.exp(-self.dt / self._model_lag)
             self._lag_force = arriving + (self._lag_force - arriving) * a
         for k_id, k_sw in self._schedule:
@@ -898,6 +1025,11 @@ class RigController:
                 self._replan(k, k_sw)
                 self._background_seconds = time.perf_counter() - start
                 self.replan_seconds.append(self._background_seconds)
+        if self._delay_schedule is not None and k == self._delay_schedule[0]:
+            start = time.perf_counter()
+            self._identify_balance_delay(k, self._delay_schedule[1])
+            self._background_seconds = time.perf_counter() - start
+            self.replan_seconds.append(self._background_seconds)
         return u
 
     def _coulomb(self, plan: _Plan) -> float:
@@ -922,7 +1054,7 @@ class RigController:
         est = tracker.estimator
         if est is not None:
             error = est.update(k_local, error)
-        D = self.delay_steps
+        D = self._balance_delay
         in_flight = ([0.0] * D + self._track_commands)[len(self._track_commands):] if D else []
         previous = self._track_commands[-1] if self._track_commands else 0.0
         u = float(np.clip(balance.command(error, self._lag_force, in_flight, previous),
@@ -1017,6 +1149,68 @@ class RigController:
         self._pending = (k_sw, _Plan(self._tracker(new, design), k_sw, new, model, friction,
                                      self._actuated_balance(dynamics, design)))
         self.events.append("replanned")
+
+    def _identify_balance_delay(self, k, k_sw):
+        """Pick the balance's delay from steps 0..k, to take effect at step k_sw.
+
+        Each candidate, the assumed delay and up to ``_DELAY_SEARCH`` periods either
+        side, is identified on the whole record (the swing and the catch at the top,
+        whose large and fast forces show the latency best) with the assumed lag, and
+        :func:`balance_delay_from_residuals` decides from the cart row's residuals.
+        What it measures is the actuator's latency as a whole: a lag longer than the
+        assumed one shows as a longer delay.
+        """
+        dt = self.dt
+        if self.smoother == "savgol":
+            states = smoothed_states(np.array(self._positions[:k + 1]), dt)
+        else:
+            states = np.array(self._differenced[:k + 1])
+        instruments = np.array(self._references[:k + 1])
+        residuals = {}
+        for d in range(max(0, self.delay_steps - _DELAY_SEARCH), self.delay_steps + _DELAY_SEARCH + 1):
+            forces, _ = actuator_forces(self._commands[:k], d, self._model_lag, dt)
+            try:
+                result = identify_lumped(states, forces, dt, self.params,
+                                         instruments=instruments, **self.identification)
+            except ValueError:
+                continue
+            residuals[d] = float(result.residual_rms[0])
+        self.delay_residuals = residuals
+        if not residuals:
+            return
+        best = balance_delay_from_residuals(residuals, self.delay_steps)
+        if best is None:
+            return
+        plan = self._plan
+        if best not in self._nominal_actuated_by_delay or plan.model is not None:
+            actuated = self._actuated_balance(ChainDynamics(plan.model or self.params),
+                                              plan.tracker.design, best)
+            if plan.model is None:
+                self._nominal_actuated_by_delay[best] = actuated
+        else:
+            actuated = self._nominal_actuated_by_delay[best]
+        self._pending_delay = (k_sw, (best, actuated))
+
+    def _switch_balance_delay(self, k, pending):
+        """From step k on, balance with another delay (periods) and its regulator."""
+        delay, actuated = pending
+        self._pending_delay = None
+        plan = self._plan
+        kl = k - plan.offset
+        if plan.actuated is None or kl < plan.tracker.design.steps:
+            return
+        plan.actuated = actuated
+        self._balance_delay = delay
+        if self._model_lag > 0:
+            _, self._lag_force = actuator_forces(self._track_commands, delay, self._model_lag,
+                                                 self.dt)
+        est = plan.tracker.estimator
+        if est is not None and self._settings["balance_filter_lag"]:
+            # The forces in flight, as the new delay has them.
+            est.forget_commands(kl)
+            for j in range(kl, kl + delay):
+                c = j + plan.offset - delay
+                est.command(j, self._arrivals[c] if c >= 0 else 0.0)
 
     def _switch(self, k):
         """Hand over from the current plan to the pending one at step k."""

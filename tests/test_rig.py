@@ -5,9 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from controllers.rig import (IDENTIFY_AT, LEAD, PUSH_DURATION, RIG_IDENTIFY_AT,
-                             DisturbanceKalmanEstimator, RigController, actuator_forces,
-                             rig_identify_at, smoothed_states, with_balance)
+from controllers.rig import (BALANCE_DELAY_AFTER, BALANCE_DELAY_MISMATCH, IDENTIFY_AT, LEAD,
+                             PUSH_DURATION, RIG_IDENTIFY_AT, DisturbanceKalmanEstimator,
+                             RigController, actuator_forces, balance_delay_from_residuals,
+                             identified_latency, rig_identify_at, smoothed_states, with_balance)
 from controllers.tvlqr import design_tvlqr
 from dip_env.model import ChainDynamics, upright_error
 from dip_env.observation import observation_from_state
@@ -166,7 +167,8 @@ def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
     d = rig.diagnostics()
     # The DIP's rig controller re-plans twice (RIG_IDENTIFY_AT), each switch a lead later.
     assert d["events"] == ["replanned", "replanned"]
-    assert len(d["replan_seconds"]) == 2 and min(d["replan_seconds"]) > 0
+    # Both, and the balance's delay identification after the catch, were timed.
+    assert len(d["replan_seconds"]) == 3 and min(d["replan_seconds"]) > 0
     assert d["switch_times"] == pytest.approx([t + LEAD for t in RIG_IDENTIFY_AT[2]])
     json.dumps(d, allow_nan=False)
     # After the swing-up the balance holds well inside the success tolerance.
@@ -183,10 +185,10 @@ def test_the_default_replans_fit_the_swing():
 
 
 def test_a_push_in_the_identification_record_is_taken_out():
-    """Trial 83 of run seed 1000 on lab with the push early: 13.6 N at 0.39-0.44 s."""
+    """Trial 35 of run seed 1000 on lab with the push early: -12.2 N at 0.21-0.26 s."""
     lab = validate_scenario(load_scenario("lab"))
     early = validate_scenario({**lab, "name": "lab-early-push", "pulse_window": [0.2, 0.45]})
-    force, start, _ = trial_pulse(trial_scenario(early, 1000, 83), 1000, 83)
+    force, start, _ = trial_pulse(trial_scenario(early, 1000, 35), 1000, 35)
     assert start < IDENTIFY_AT[0] - 0.05
     shipped = make_controller("tvlqr-rig", lab)
     assert shipped.settings()["push_duration"] == PUSH_DURATION
@@ -194,8 +196,8 @@ def test_a_push_in_the_identification_record_is_taken_out():
     once = {**shipped.settings(), "identify_at": IDENTIFY_AT}
     rig = RigController(shipped.trajectory, shipped.design, **once)
     blind = RigController(shipped.trajectory, shipped.design, **{**once, "push_duration": None})
-    assert run_trial(rig, early, 1000, 83).success
-    assert not run_trial(blind, early, 1000, 83).success
+    assert run_trial(rig, early, 1000, 35).success
+    assert not run_trial(blind, early, 1000, 35).success
     [(found, found_start, _)] = rig.diagnostics()["pushes"]
     assert blind.diagnostics()["pushes"] == []
     assert np.sign(found) == np.sign(force) and abs(found - force) < 0.3 * abs(force)
@@ -226,6 +228,7 @@ def test_the_balance_settings_leave_the_swing_alone_and_hold_the_upright():
     settings = {**plain.settings(), "balance_friction": 0.5}
     plain = RigController(plain.trajectory, plain.design,
                           **{**settings, "balance_actuator": False, "balance_filter_lag": False,
+                             "balance_delay": None,
                              "balance_accel_std": None, "balance_friction": 0.0})
     tuned = RigController(plain.trajectory, plain.design, **settings)
     assert tuned._plan.actuated is not None and plain._plan.actuated is None
@@ -288,7 +291,7 @@ def test_the_dither_ends_the_joint_friction_limit_cycle():
     hundredths of a radian; the shipped dither brings it below a hundredth."""
     scenario = _upright_scenario(joint_friction=0.009, winding="best")
     shipped = make_controller("tvlqr-rig", scenario)
-    assert shipped.settings()["balance_dither"] == 8.0
+    assert shipped.settings()["balance_dither"] == 10.0
     undithered = RigController(shipped.trajectory, shipped.design,
                                **{**shipped.settings(), "balance_dither": 0.0})
     cycle = run_trial(undithered, scenario, 1000, 0)
@@ -306,3 +309,61 @@ def test_the_dither_refuses_bad_settings(kwargs, match):
     base = make_controller("tvlqr-rig", _upright_scenario())
     with pytest.raises(ValueError, match=match):
         RigController(base.trajectory, base.design, **{**base.settings(), **kwargs})
+
+
+def test_the_identified_latency_is_the_vertex_of_the_residuals_parabola():
+    residuals = {d: 0.05 + 0.01 * (d - 1.3) ** 2 for d in range(5)}
+    assert identified_latency(residuals) == pytest.approx(1.3, abs=1e-12)
+    # No neighbour on one side: the best whole delay.
+    assert identified_latency({0: 0.05, 1: 0.06, 2: 0.08}) == 0.0
+    assert identified_latency({2: 0.05}) == 2.0
+
+
+def test_the_balance_changes_its_delay_only_for_a_gross_mismatch():
+    def parabola(centre, tried=range(7)):
+        return {d: 0.05 + 0.01 * (d - centre) ** 2 for d in tried}
+    assumed = 3
+    # Within a period of the assumed delay: kept (None).
+    assert balance_delay_from_residuals(parabola(3.9), assumed) is None
+    assert balance_delay_from_residuals(parabola(2.2), assumed) is None
+    # Two or more periods shorter: the identified delay.
+    assert balance_delay_from_residuals(parabola(1.2), assumed) == 1
+    assert balance_delay_from_residuals(parabola(-0.4), assumed) == 0
+    # Two or more periods longer: a period short of it (an over-estimate destabilises more).
+    assert balance_delay_from_residuals(parabola(5.1), assumed) == assumed + BALANCE_DELAY_MISMATCH - 1
+    # Still falling at the longest delay tried: not a delay error, so kept.
+    assert balance_delay_from_residuals(parabola(9.0), assumed) is None
+
+
+@pytest.mark.parametrize("kwargs, match", [({"balance_delay": "measured"}, "balance_delay"),
+                                           ({"balance_delay": -1}, "balance_delay"),
+                                           ({"balance_delay": 1.5}, "balance_delay"),
+                                           ({"balance_delay_after": -0.1}, "balance_delay_after"),
+                                           ({"balance_actuator": False}, "balance_actuator")])
+def test_the_balance_delay_refuses_bad_settings(kwargs, match):
+    base = make_controller("tvlqr-rig", _upright_scenario())
+    with pytest.raises(ValueError, match=match):
+        RigController(base.trajectory, base.design, **{**base.settings(), **kwargs})
+
+
+def test_a_delay_assumed_two_periods_too_long_is_identified_after_the_catch():
+    """Trial 0 of run seed 1000 on lab without delay, the controller assuming 10 ms: with
+    the delay it balances with fixed, the balance fails; identified, it switches to none."""
+    lab = validate_scenario(load_scenario("lab"))
+    shipped = make_controller("tvlqr-rig", validate_scenario({**lab, "delay": 0.01}))
+    assert shipped.delay_steps == 2 and shipped.settings()["balance_delay"] == "identified"
+    fixed = RigController(shipped.trajectory, shipped.design,
+                          **{**shipped.settings(), "balance_delay": None})
+    no_delay = validate_scenario({**lab, "name": "lab-no-delay", "delay": 0.0})
+    assert not run_trial(fixed, no_delay, 1000, 0).success
+    assert fixed.diagnostics()["balance_delay"] == 2 and fixed.delay_residuals is None
+    assert run_trial(shipped, no_delay, 1000, 0).success
+    d = shipped.diagnostics()
+    assert d["balance_delay"] == 0 and shipped._plan.actuated.delay_steps == 0
+    residuals = shipped.delay_residuals
+    assert sorted(residuals) == list(range(0, 2 + 3 + 1))
+    assert min(residuals, key=residuals.get) == 0
+    # One more background computation, a lead before its switch.
+    assert len(d["replan_seconds"]) == len(RIG_IDENTIFY_AT[2]) + 1
+    json.dumps(d, allow_nan=False)
+    assert BALANCE_DELAY_AFTER + LEAD < lab["hold_seconds"] - lab["success_window"]

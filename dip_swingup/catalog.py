@@ -62,7 +62,8 @@ CONTROLLERS = (
     ControllerInfo("tvlqr-rig", "tvlqr-adaptive for a rig: encoders only; a Kalman filter with a "
                    "cart disturbance observer, identification from smoothed encoder records with "
                    "any push fitted out, re-planned twice (the DIP), the motor lag in the model, a "
-                   "balance dithered against joint friction",
+                   "balance dithered against joint friction that switches to the actuator delay "
+                   "identified after the catch (the DIP)",
                    ("encoders",)),
     ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
     ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "

@@ -39,9 +39,9 @@ and what it plans with:
 7. **The delay identified after the catch** (``balance_delay="identified"``, for N = 2).
    At t_f + 0.25 s the whole record is identified once for each delay within three
    periods of the assumed one; where the cart equation fits best
-   (:func:`identified_latency`) lies two or more periods off, the balance regulator,
-   its commands in flight and the filter's force queue switch to it
-   (:func:`balance_delay_from_residuals`) ``lead`` later.
+   (:func:`identified_latency`) is shorter, or two or more periods longer, the balance
+   regulator, its commands in flight and the filter's force queue switch to it (a
+   period short of it if longer; :func:`balance_delay_from_residuals`) ``lead`` later.
 
 Every lever is a constructor argument, so ``benchmarks/ablate_rig.py`` can
 switch them off one at a time.
@@ -99,8 +99,8 @@ PUSH_DURATION = 0.05
 #: the actuator's latency best, is in the record.
 BALANCE_DELAY_AFTER = 0.25
 
-#: The smallest mismatch (periods) between the identified and the assumed delay that makes
-#: the balance change its delay (:func:`balance_delay_from_residuals`).
+#: How many periods longer than the assumed delay the identified one must be for the balance
+#: to lengthen its delay (:func:`balance_delay_from_residuals`; a shorter one is always taken).
 BALANCE_DELAY_MISMATCH = 2
 
 #: Default time (s) from an identification to its switch. Identification, prediction,
@@ -140,9 +140,10 @@ LEAD = 0.25
 #: 151 of 200; ``lab``, ``realistic`` kept 199 and 200 of 200, ``hard`` 199 (200 at 8 N).
 #: The balance's delay identified after the catch (``balance_delay="identified"``): with a
 #: delay two or more periods off the assumed one the balance fails (``lab`` with 0-20 ms of
-#: delay, assumed 10: 31 of 50, run seed 11); with it, 43 of 50; a middle family 41 -> 46 of
-#: 50, ``harsh`` with 0-20 ms 35 -> 44 of 50; ``harsh`` itself unchanged (182 against 183 of
-#: 200). README, ``tvlqr-rig``, change 10.
+#: delay, assumed 10: 31 of 50, run seed 11); with it, 46 of 50; a middle family 41 -> 46 of
+#: 50, ``harsh`` with 0-20 ms 35 -> 44 of 50; ``harsh`` 369 -> 378 of 400 (seeds 1000-4000),
+#: ``lab``, ``realistic``, ``hard`` (1000 + 2000) unchanged at 199, 200, 199 of 200.
+#: README, ``tvlqr-rig``, change 10.
 RIG_BALANCE = {2: {"balance_actuator": True, "balance_filter_lag": True,
                    "balance_excursions": {**DEFAULT_EXCURSIONS, "e_thd": (0.25, 0.7)},
                    "balance_accel_std": 5.0, "balance_dither": 10.0,
@@ -517,12 +518,14 @@ def identified_latency(residuals: dict) -> float:
 def balance_delay_from_residuals(residuals: dict, assumed: int) -> int | None:
     """The whole delay (periods) to balance with, or None to keep the assumed one.
 
-    The identified delay (:func:`identified_latency`, rounded) when it lies at
-    least :data:`BALANCE_DELAY_MISMATCH` periods from the assumed one; None
-    otherwise, or when the smallest residual is at the longest delay tried (the
-    fit still improves there, so something other than the delay is wrong with it).
-    A period's mismatch is left alone: the identification cannot resolve it (it
-    sees the lag's error as delay), and the balance tolerates it.
+    The identified delay (:func:`identified_latency`, rounded) when it is shorter
+    than the assumed one; when it is at least :data:`BALANCE_DELAY_MISMATCH` periods
+    longer, one period less than it; None otherwise, or when the smallest residual
+    is at the longest delay tried (the fit still improves there, so something other
+    than the delay is wrong with it). The balance tolerates a delay assumed a period
+    short far better than a period long, and the identification reads a lag longer
+    than the assumed one as more delay: so it shortens freely and lengthens only for
+    a gross mismatch, and then not all the way.
     """
     best = min(residuals, key=residuals.get)
     if best == max(residuals):
@@ -530,7 +533,7 @@ def balance_delay_from_residuals(residuals: dict, assumed: int) -> int | None:
     delay = max(0, int(round(identified_latency(residuals))))
     if delay >= int(assumed) + BALANCE_DELAY_MISMATCH:
         return delay - 1
-    return delay if delay <= int(assumed) - BALANCE_DELAY_MISMATCH else None
+    return delay if delay < int(assumed) else None
 
 
 class _Plan:

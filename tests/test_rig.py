@@ -319,14 +319,15 @@ def test_the_identified_latency_is_the_vertex_of_the_residuals_parabola():
     assert identified_latency({2: 0.05}) == 2.0
 
 
-def test_the_balance_changes_its_delay_only_for_a_gross_mismatch():
+def test_the_balance_shortens_its_delay_and_lengthens_it_only_for_a_gross_mismatch():
     def parabola(centre, tried=range(7)):
         return {d: 0.05 + 0.01 * (d - centre) ** 2 for d in tried}
     assumed = 3
-    # Within a period of the assumed delay: kept (None).
+    # The assumed delay, or up to a period longer: kept (None).
+    assert balance_delay_from_residuals(parabola(3.4), assumed) is None
     assert balance_delay_from_residuals(parabola(3.9), assumed) is None
-    assert balance_delay_from_residuals(parabola(2.2), assumed) is None
-    # Two or more periods shorter: the identified delay.
+    # Shorter: the identified delay.
+    assert balance_delay_from_residuals(parabola(2.2), assumed) == 2
     assert balance_delay_from_residuals(parabola(1.2), assumed) == 1
     assert balance_delay_from_residuals(parabola(-0.4), assumed) == 0
     # Two or more periods longer: a period short of it (an over-estimate destabilises more).

@@ -753,7 +753,8 @@ class RigController:
             raise ValueError(f"dither_period must be an even number of control periods >= 2, "
                              f"got {dither_period!r}")
         if not (balance_delay is None or balance_delay == "identified"
-                or (isinstance(balance_delay, (int, np.integer)) and balance_delay >= 0)):
+                or (isinstance(balance_delay, (int, np.integer))
+                    and not isinstance(balance_delay, bool) and balance_delay >= 0)):
             raise ValueError(f"balance_delay must be None, a non-negative whole number of "
                              f"periods or 'identified', got {balance_delay!r}")
         if balance_delay is not None and not balance_actuator:
@@ -1170,7 +1171,8 @@ class RigController:
             states = np.array(self._differenced[:k + 1])
         instruments = np.array(self._references[:k + 1])
         residuals = {}
-        for d in range(max(0, self.delay_steps - _DELAY_SEARCH), self.delay_steps + _DELAY_SEARCH + 1):
+        D = self.delay_steps
+        for d in range(max(0, D - _DELAY_SEARCH), D + _DELAY_SEARCH + 1):
             forces, _ = actuator_forces(self._commands[:k], d, self._model_lag, dt)
             try:
                 result = identify_lumped(states, forces, dt, self.params,
@@ -1181,7 +1183,7 @@ class RigController:
         self.delay_residuals = residuals
         if not residuals:
             return
-        best = balance_delay_from_residuals(residuals, self.delay_steps)
+        best = balance_delay_from_residuals(residuals, D)
         if best is None:
             return
         plan = self._plan

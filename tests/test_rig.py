@@ -331,7 +331,8 @@ def test_the_balance_shortens_its_delay_and_lengthens_it_only_for_a_gross_mismat
     assert balance_delay_from_residuals(parabola(1.2), assumed) == 1
     assert balance_delay_from_residuals(parabola(-0.4), assumed) == 0
     # Two or more periods longer: a period short of it (an over-estimate destabilises more).
-    assert balance_delay_from_residuals(parabola(5.1), assumed) == assumed + BALANCE_DELAY_MISMATCH - 1
+    longer = assumed + BALANCE_DELAY_MISMATCH
+    assert balance_delay_from_residuals(parabola(longer + 0.1), assumed) == longer - 1
     # Still falling at the longest delay tried: not a delay error, so kept.
     assert balance_delay_from_residuals(parabola(9.0), assumed) is None
 
@@ -339,6 +340,7 @@ def test_the_balance_shortens_its_delay_and_lengthens_it_only_for_a_gross_mismat
 @pytest.mark.parametrize("kwargs, match", [({"balance_delay": "measured"}, "balance_delay"),
                                            ({"balance_delay": -1}, "balance_delay"),
                                            ({"balance_delay": 1.5}, "balance_delay"),
+                                           ({"balance_delay": True}, "balance_delay"),
                                            ({"balance_delay_after": -0.1}, "balance_delay_after"),
                                            ({"balance_actuator": False}, "balance_actuator")])
 def test_the_balance_delay_refuses_bad_settings(kwargs, match):

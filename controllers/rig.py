@@ -1021,8 +1021,7 @@ class RigController:
         if self._model_lag > 0:
             D = self._balance_delay
             arriving = self._track_commands[k - D] if k >= D else 0.0
-            a = np.exp(-self.dt / self._model_lag)
-            self._lag_force = arriving + (self._lag_force - arriving) * a
+            self._lag_force = arriving + (self._lag_force - arriving) * self._lag_decay
         for k_id, k_sw in self._schedule:
             if k == k_id:
                 start = time.perf_counter()
@@ -1076,13 +1075,16 @@ class RigController:
         return u
 
     # --- identification, prediction, re-planning ------------------------------------
+    def _recorded_states(self, k):
+        """The states identification sees at steps 0..k, shape (k+1, 2(N+1))."""
+        if self.smoother == "savgol":
+            return smoothed_states(np.array(self._positions[:k + 1]), self.dt)
+        return np.array(self._differenced[:k + 1])
+
     def _identify(self, k):
         """The identified model and cart Coulomb friction from steps 0..k, or (None, why)."""
         dt = self.dt
-        if self.smoother == "savgol":
-            states = smoothed_states(np.array(self._positions[:k + 1]), dt)
-        else:
-            states = np.array(self._differenced[:k + 1])
+        states = self._recorded_states(k)
         forces, _ = actuator_forces(self._commands[:k], self.delay_steps, self._model_lag, dt)
         try:
             result = identify_lumped(states, forces, dt, self.params,
@@ -1165,10 +1167,7 @@ class RigController:
         assumed one shows as a longer delay.
         """
         dt = self.dt
-        if self.smoother == "savgol":
-            states = smoothed_states(np.array(self._positions[:k + 1]), dt)
-        else:
-            states = np.array(self._differenced[:k + 1])
+        states = self._recorded_states(k)
         instruments = np.array(self._references[:k + 1])
         residuals = {}
         D = self.delay_steps
@@ -1187,13 +1186,15 @@ class RigController:
         if best is None:
             return
         plan = self._plan
-        if best not in self._nominal_actuated_by_delay or plan.model is not None:
-            actuated = self._actuated_balance(ChainDynamics(plan.model or self.params),
-                                              plan.tracker.design, best)
-            if plan.model is None:
-                self._nominal_actuated_by_delay[best] = actuated
+        if plan.model is not None:
+            actuated = self._actuated_balance(ChainDynamics(plan.model), plan.tracker.design, best)
         else:
-            actuated = self._nominal_actuated_by_delay[best]
+            # The nominal plan's regulators serve every episode that keeps it.
+            cache = self._nominal_actuated_by_delay
+            if best not in cache:
+                cache[best] = self._actuated_balance(ChainDynamics(self.params),
+                                                     plan.tracker.design, best)
+            actuated = cache[best]
         self._pending_delay = (k_sw, (best, actuated))
 
     def _switch_balance_delay(self, k, pending):

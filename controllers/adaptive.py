@@ -39,7 +39,7 @@ from dip_env.observation import observation_from_state, state_from_observation
 from ._bvp import SolverDidNotConverge
 from .identification import momentum_regressor, identify_lumped
 from .replan import replan, replan_problem, shifted_guess
-from .tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance
+from .tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance, with_balance_gain
 
 __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD", "REPLAN_INTERVAL_BY_LINKS"]
 
@@ -97,6 +97,11 @@ class ReplanningTVLQRController:
         balance regulator after t_f, for the nominal and the re-planned TVLQR (whose
         gains then lead into it, :func:`controllers.tvlqr.with_balance`); default
         that of ``design`` (its Q and R).
+    balance_gain : ndarray, shape (2(N+1),), optional
+        Gain of the balance regulator after t_f, for the nominal and every re-planned
+        TVLQR (:func:`controllers.tvlqr.with_balance_gain`), e.g. the nominal model's
+        :func:`controllers.lqr.damping_robust_gain`; default that of the balance LQR
+        (of the identified model, after a re-plan).
 
     Attributes
     ----------
@@ -115,7 +120,7 @@ class ReplanningTVLQRController:
                  lead: float = LEAD, Q=None, R=None, identification: dict | None = None,
                  friction_compensation: bool = True, friction_smoothing: float = 0.05,
                  cart_limit: float | None = None, replan_interval: float | None = None,
-                 balance_excursions: dict | None = None):
+                 balance_excursions: dict | None = None, balance_gain=None):
         if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
             raise ValueError(f"friction_smoothing must be a positive rate (m/s), got {friction_smoothing}")
         self.cart_limit = None if cart_limit is None else float(cart_limit)
@@ -127,6 +132,10 @@ class ReplanningTVLQRController:
                                                n_links=trajectory.params.n_links))
         if self.balance_weights is not None:
             design = with_balance(design, ChainDynamics(trajectory.params), *self.balance_weights)
+        self.balance_gain = None
+        if balance_gain is not None:
+            design = with_balance_gain(design, balance_gain)  # checks the gain
+            self.balance_gain = design.balance.K
         self.nominal = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
         self.trajectory = trajectory
         self.params = trajectory.params
@@ -254,6 +263,8 @@ class ReplanningTVLQRController:
         design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
         if self.balance_weights is not None:
             design = with_balance(design, dynamics, *self.balance_weights)
+        if self.balance_gain is not None:
+            design = with_balance_gain(design, self.balance_gain)
         self._pending = TVLQRController(plan, design=design, delay_steps=self.delay_steps)
         self.plan = plan
         self.last_event = "replanned"

@@ -1,11 +1,14 @@
 """Linear-quadratic regulators on the sampled (zero-order-hold) cart-pendulum.
 
-Two pieces:
+Three pieces:
 
 * :func:`finite_horizon_dlqr`, the backward Riccati recursion for a time-varying
   discrete system (python-control has no time-varying LQR);
 * :func:`balance_lqr`, the infinite-horizon regulator at the upright, from
-  python-control's ``dlqr``.
+  python-control's ``dlqr``;
+* :func:`damping_robust_gain`, a balance gain that stays stable when one joint is
+  damped far more than the model says: what Coulomb friction in that joint looks like
+  to the loop (README, "What limits the triple's tracking").
 
 Why discrete: the controllers run at the environment's control period with the
 force held constant in between, so the exact sampled linearisation is the system
@@ -20,16 +23,18 @@ so ``dlqr(A_d, B_d, Q dt, R dt)`` and the gains barely change with dt.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import control
 import numpy as np
 from scipy.linalg import expm
+from scipy.optimize import minimize
 
 from dip_env.model import ChainDynamics, wrap_angle_error
 
 __all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR",
-           "actuated_balance_lqr", "ActuatedBalanceLQR"]
+           "actuated_balance_lqr", "ActuatedBalanceLQR", "damping_robust_gain",
+           "DampingRobustGain", "DAMPING_TOPS", "DAMPING_RADIUS_BOUND"]
 
 
 def discretize(A, B, dt):
@@ -134,6 +139,20 @@ class BalanceLQR:
     def __call__(self, x):
         """Force (N) for state x of shape (n,), before saturation."""
         return float(-self.K @ wrap_angle_error(np.asarray(x, float) - self.x_eq, self.x_eq.size // 2))
+
+    def with_gain(self, K) -> "BalanceLQR":
+        """The same regulator with another gain K of shape (n,); ``S`` stays the LQR's.
+
+        Raises
+        ------
+        ValueError
+            For a gain of the wrong shape or with a non-finite entry.
+        """
+        K = np.asarray(K, float)
+        if K.shape != self.K.shape or not np.all(np.isfinite(K)):
+            raise ValueError(f"the gain must be finite with shape {self.K.shape}, got {K!r}")
+        poles = np.linalg.eigvals(self.Ad - self.Bd @ K.reshape(1, -1))
+        return replace(self, K=K.copy(), closed_loop_poles=poles)
 
 
 def balance_lqr(dynamics: ChainDynamics, Q, R, dt) -> BalanceLQR:
@@ -326,3 +345,140 @@ def actuated_balance_lqr(dynamics: ChainDynamics, Q, R, dt, *, delay_steps: int 
     return ActuatedBalanceLQR(K=np.asarray(K).ravel(), S=np.asarray(S), x_eq=x_eq, Ad=Ad, Bd=Bd,
                               dt=float(dt), delay_steps=D, lag=float(lag),
                               closed_loop_poles=np.asarray(poles), memory=memory)
+
+
+#: Continuation of :func:`damping_robust_gain`: the largest added damping (N m s/rad) of
+#: the family, raised step by step while a gain meets the bound.
+DAMPING_TOPS = (0.02, 0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.3, 0.5)
+#: Largest spectral radius (per control period) every member of the family must keep:
+#: at 5 ms, 0.998 is a decay time constant of 2.5 s, against the triple's LQR's 1.4 s.
+DAMPING_RADIUS_BOUND = 0.998
+_SMALLEST_ADDED_DAMPING = 0.01  # N m s/rad, the family's smallest non-zero member
+_FAMILY_LEVELS = 6              # non-zero members of the family, geometrically spaced
+
+
+@dataclass(frozen=True)
+class DampingRobustGain:
+    """A balance gain stable with extra damping in one joint (:func:`damping_robust_gain`).
+
+    Attributes
+    ----------
+    K : ndarray, shape (n,)
+        The gain (law u = -K (x - x_eq)).
+    joint : int
+        The joint (1-based, joint 1 on the cart) whose damping the family varies.
+    added_damping : float
+        Largest added damping (N m s/rad) for which the gain meets the bound; 0 when
+        no step of the continuation did (then ``K`` is the LQR's).
+    spectral_radius : float
+        Largest spectral radius of the closed loop over that family.
+    lqr_spectral_radius : float
+        The same for the LQR's gain, over the same family.
+    """
+
+    K: np.ndarray
+    joint: int
+    added_damping: float
+    spectral_radius: float
+    lqr_spectral_radius: float
+
+
+def _damped_systems(dynamics: ChainDynamics, joint: int, top: float, dt: float):
+    """Sampled upright linearisations with 0 and ``_FAMILY_LEVELS`` added dampings up to top."""
+    params = dynamics.params
+    levels = [0.0, *np.geomspace(_SMALLEST_ADDED_DAMPING, top, _FAMILY_LEVELS)]
+    Ads, Bds = [], []
+    for added in levels:
+        damping = np.array(params.joint_damping, float)
+        damping[joint - 1] += added
+        damped = ChainDynamics(replace(params, joint_damping=tuple(damping)))
+        A, B = damped.jacobians(damped.upright_state, 0.0)
+        Ad, Bd = discretize(A, B, dt)
+        Ads.append(Ad)
+        Bds.append(Bd)
+    return np.array(Ads), np.array(Bds)
+
+
+def _largest_radius(K, Ads, Bds) -> float:
+    return float(np.abs(np.linalg.eigvals(Ads - Bds @ K.reshape(1, 1, -1))).max())
+
+
+def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
+                        tops=DAMPING_TOPS,
+                        radius_bound: float = DAMPING_RADIUS_BOUND) -> DampingRobustGain:
+    """A static balance gain that stays stable with one joint damped far beyond the model.
+
+    Coulomb friction F in a joint acts on a loop oscillating at amplitude A and
+    frequency omega like viscous damping 4 F / (pi A omega) (its describing function):
+    large for small motion, small for large. A limit cycle settles at the amplitude
+    whose equivalent damping turns the loop unstable, so a gain that stays stable up to
+    more damping holds a smaller cycle. The LQR's gain, tuned to the model's light
+    damping, does not: for the triple of ``tip.yaml``, 0.1 N m s/rad more in joint 3
+    makes it unstable, and 0.005 N m of friction there holds it in a 0.06 rad cycle.
+
+    The family is the upright linearisation of ``dynamics`` sampled at ``dt`` (zero-order
+    hold) with 0 and six added dampings from 0.01 N m s/rad up to a top value (geometric)
+    in ``joint``. Starting from ``K``, a local search (BFGS on the gain, each entry
+    scaled by its LQR magnitude) minimises the largest spectral radius over the family;
+    the top is raised through ``tops``, each search starting from the last gain, until
+    the radius no longer stays below ``radius_bound``. The gain of the last top that met
+    it is returned. A local search: a gain robust to more may exist.
+
+    Parameters
+    ----------
+    dynamics : ChainDynamics
+        The design model.
+    K : ndarray, shape (2(N+1),)
+        The starting gain, usually the balance LQR's (:func:`balance_lqr`).
+    dt : float
+        Control period (s).
+    joint : int
+        1-based joint (1 is the cart's) whose damping the family varies.
+    tops : sequence of float
+        Increasing largest added dampings (N m s/rad, each above 0.01) of the continuation.
+    radius_bound : float
+        In (0, 1): the largest spectral radius per period allowed over the family.
+
+    Returns
+    -------
+    DampingRobustGain
+
+    Raises
+    ------
+    ValueError
+        For a joint outside 1..N, a gain of the wrong shape, tops that are not increasing
+        and above 0.01, or a bound outside (0, 1).
+    """
+    n_links = dynamics.params.n_links
+    K = np.asarray(K, float).ravel()
+    if K.shape != (dynamics.n_state,) or not np.all(np.isfinite(K)):
+        raise ValueError(f"K must be a finite gain of shape ({dynamics.n_state},), got {K!r}")
+    if int(joint) != joint or not 1 <= joint <= n_links:
+        raise ValueError(f"joint must be one of 1..{n_links}, got {joint!r}")
+    tops = [float(t) for t in tops]
+    if not tops or tops[0] <= _SMALLEST_ADDED_DAMPING or np.any(np.diff(tops) <= 0):
+        raise ValueError(f"tops must increase from above {_SMALLEST_ADDED_DAMPING} N m s/rad, "
+                         f"got {tops}")
+    if not 0 < radius_bound < 1:
+        raise ValueError(f"radius_bound must lie in (0, 1), got {radius_bound}")
+    scale = np.abs(K)
+    z = np.zeros_like(K)
+    best_K, best_top, best_radius = K.copy(), 0.0, None
+    for top in tops:
+        Ads, Bds = _damped_systems(dynamics, int(joint), top, dt)
+
+        def largest(z, Ads=Ads, Bds=Bds):
+            return _largest_radius(K + z * scale, Ads, Bds)
+
+        # Two rounds: BFGS on this non-smooth maximum often stops early the first time.
+        for _ in range(2):
+            z = minimize(largest, z, method="BFGS", options={"maxiter": 600, "gtol": 1e-12}).x
+        radius = largest(z)
+        if radius >= radius_bound:
+            break
+        best_K, best_top, best_radius = K + z * scale, top, radius
+    Ads, Bds = _damped_systems(dynamics, int(joint), best_top or tops[0], dt)
+    return DampingRobustGain(
+        K=best_K, joint=int(joint), added_damping=best_top,
+        spectral_radius=best_radius if best_radius is not None else _largest_radius(K, Ads, Bds),
+        lqr_spectral_radius=_largest_radius(K, Ads, Bds))

@@ -35,7 +35,8 @@ from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights",
            "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "TIP_EXCURSIONS",
-           "INITIAL_EXCURSIONS", "with_balance"]
+           "INITIAL_EXCURSIONS", "with_balance", "with_balance_gain",
+           "FRICTION_ROBUST_JOINT_BY_LINKS"]
 
 _SUBSTEPS = 10
 
@@ -241,6 +242,34 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     t = np.arange(steps + 1) * dt
     return TVLQRResult(t=t, x_ref=trajectory.state(t), u_ref=u_avg, K=K[:, 0, :], S=S, Ad=Ad,
                        Bd=Bd, Q=Q, R=R, dt=float(dt), balance=balance)
+
+
+#: The joint whose Coulomb friction the balance gain is made robust to
+#: (:func:`controllers.lqr.damping_robust_gain`), by number of links, where it was
+#: measured. For the triple, joint 3's friction alone holds the LQR's balance in a
+#: 0.06 rad cycle, joint 1's and joint 2's in 0.004 and 0.011 rad
+#: (``benchmarks/tip_balance_friction.py``). The DIP has none: its rig controller breaks
+#: the cycle with a dither. README, "What limits the triple's tracking".
+FRICTION_ROBUST_JOINT_BY_LINKS = {3: 3}
+
+
+def with_balance_gain(design: TVLQRResult, K) -> TVLQRResult:
+    """The TVLQR ``design`` handing over to its balance regulator with another gain.
+
+    The gains along the reference and the cost-to-go stay those of ``design``: its
+    terminal weight is still the LQR's Riccati solution, only the law after t_f changes.
+
+    Parameters
+    ----------
+    design : controllers.tvlqr.TVLQRResult
+    K : ndarray, shape (2(N+1),)
+        Balance gain (u = -K (x - x_eq)).
+
+    Returns
+    -------
+    controllers.tvlqr.TVLQRResult
+    """
+    return replace(design, balance=design.balance.with_gain(K))
 
 
 def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRResult:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
-from dip_env.model import PendulumParams
+from dip_env.model import ChainDynamics, PendulumParams
 from dip_env.protocols import Controller, ReferenceTrajectory
 from dip_env.robustness import nominal_scenario, scenario_params
 
@@ -127,11 +127,40 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
 @lru_cache(maxsize=16)
 def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, winding,
                   initial_weights: bool = False):
-    from controllers.tvlqr import INITIAL_EXCURSIONS, bryson_weights, design_tvlqr
+    from controllers.tvlqr import (INITIAL_EXCURSIONS, bryson_weights, design_tvlqr,
+                                   with_balance_gain)
 
     Q, R = (bryson_weights(**INITIAL_EXCURSIONS, n_links=params.n_links) if initial_weights
             else (None, None))
-    return design_tvlqr(reference_trajectory(kind, tf, params, winding), dt=dt, Q=Q, R=R)
+    design = design_tvlqr(reference_trajectory(kind, tf, params, winding), dt=dt, Q=Q, R=R)
+    gain = friction_robust_balance_gain(design, params)
+    return design if gain is None else with_balance_gain(design, gain)
+
+
+def friction_robust_balance_gain(design, params: PendulumParams):
+    """The balance gain robust to friction in one joint, for the pendulum's N; or None.
+
+    :func:`controllers.lqr.damping_robust_gain` from the design's balance LQR, for the
+    joint :data:`controllers.tvlqr.FRICTION_ROBUST_JOINT_BY_LINKS` names for N; None
+    for an N without one (the DIP).
+
+    Parameters
+    ----------
+    design : controllers.tvlqr.TVLQRResult
+        Designed for ``params``.
+    params : PendulumParams
+
+    Returns
+    -------
+    ndarray, shape (2(N+1),), or None
+    """
+    from controllers.lqr import damping_robust_gain
+    from controllers.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS
+
+    joint = FRICTION_ROBUST_JOINT_BY_LINKS.get(params.n_links)
+    if joint is None:
+        return None
+    return damping_robust_gain(ChainDynamics(params), design.balance.K, design.dt, joint=joint).K
 
 
 def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | None:
@@ -197,7 +226,7 @@ def make_controller(name: str, scenario: dict) -> Controller:
         controller = load_policy_controller(DEFAULT_POLICY_DIR.parent / _POLICIES[name])
         controller.check_scenario(scenario)
         return controller
-    from controllers.tvlqr import TVLQRController
+    from controllers.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS, TVLQRController
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     tf = float(scenario["tf"])
@@ -209,7 +238,11 @@ def make_controller(name: str, scenario: dict) -> Controller:
     if name == "tvlqr-adaptive":
         from controllers.adaptive import ReplanningTVLQRController
 
-        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps)
+        # The design's balance gain is already the friction-robust one where N has one
+        # (_tvlqr_design); the re-planned designs keep it.
+        robust = params.n_links in FRICTION_ROBUST_JOINT_BY_LINKS
+        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
+                                         balance_gain=design.balance.K if robust else None)
     if name == "tvlqr-rig":
         from controllers.rig import RigController, rig_balance_settings, rig_identify_at
 

@@ -1,14 +1,18 @@
 """The adaptive TVLQR's settings for the triple pendulum (N = 3): the re-plan's cart bound and
-mesh, and a balance regulator of its own (README, "The triple pendulum" > "Tracking")."""
+mesh, a balance regulator of its own, and the balance gain robust to friction in joint 3
+(README, "The triple pendulum" > "Tracking")."""
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from controllers.adaptive import ReplanningTVLQRController
-from controllers.lqr import balance_lqr
+from controllers.lqr import DAMPING_RADIUS_BOUND, balance_lqr, damping_robust_gain, discretize
 from controllers.replan import replan_problem
 from controllers.tvlqr import bryson_weights, default_excursions, with_balance
-from dip_env.model import ChainDynamics
+from dip_env.env import DIPSwingUpEnv
+from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
 from dip_env.robustness import load_scenario, run_trial
 from dip_swingup.catalog import make_controller
 
@@ -85,3 +89,102 @@ def test_adaptive_settings_for_the_triple_are_checked(tip_adaptive):
         ReplanningTVLQRController(*args, replan_interval=0.5)
     with pytest.raises(ValueError, match="replan_interval"):
         ReplanningTVLQRController(*args, replan_interval=0.0)
+
+
+# --- the balance gain robust to friction in the top joint (controllers.lqr.damping_robust_gain)
+
+@pytest.fixture(scope="module")
+def tip_balance():
+    """The triple's balance LQR at 5 ms and its damping-robust gain for joint 3."""
+    dynamics = ChainDynamics(resolve_pendulum("tip"))
+    lqr = balance_lqr(dynamics, *bryson_weights(**default_excursions(3), n_links=3), 0.005)
+    return dynamics, lqr, damping_robust_gain(dynamics, lqr.K, 0.005, joint=3)
+
+
+def _balance_residual(params, gain, joint_friction):
+    """RMS over the last 2 of 6 s of the largest link's upright error, true-state feedback."""
+    env = DIPSwingUpEnv(pendulum=params, control_period=0.005, joint_friction=joint_friction)
+    env.reset(seed=0)
+    upright = ChainDynamics(params).upright_state
+    env.set_state(upright + np.r_[0.0, 0.01, 0.01, 0.01, 0.0, 0.0, 0.0, 0.0])
+    errors = []
+    for _ in range(1200):
+        env.step(np.array([-float(gain @ (env.state() - upright))]))
+        errors.append(upright_error(env.state()[1:4]).max())
+    return float(np.sqrt(np.mean(np.square(errors[-400:]))))
+
+
+def test_the_robust_gain_stays_stable_where_the_lqr_turns_unstable(tip_balance):
+    dynamics, lqr, robust = tip_balance
+    assert robust.joint == 3 and robust.added_damping > 0
+    assert robust.spectral_radius < DAMPING_RADIUS_BOUND <= 1.0 < robust.lqr_spectral_radius
+    for added in (0.0, 0.03, robust.added_damping):
+        params = dynamics.params
+        damping = np.array(params.joint_damping)
+        damping[2] += added
+        damped = ChainDynamics(replace(params, joint_damping=tuple(damping)))
+        A, B = damped.jacobians(damped.upright_state, 0.0)
+        Ad, Bd = discretize(A, B, 0.005)
+        radius = np.abs(np.linalg.eigvals(Ad - Bd @ robust.K.reshape(1, -1))).max()
+        assert radius <= robust.spectral_radius + 1e-12
+    # The regulator with the new gain reports its own closed loop.
+    swapped = lqr.with_gain(robust.K)
+    np.testing.assert_allclose(np.sort(np.abs(swapped.closed_loop_poles)),
+                               np.sort(np.abs(np.linalg.eigvals(lqr.Ad - lqr.Bd @ robust.K[None]))))
+    np.testing.assert_array_equal(swapped.S, lqr.S)
+
+
+def test_the_robust_gain_shrinks_the_joint_friction_cycle(tip_balance):
+    dynamics, lqr, robust = tip_balance
+    params = dynamics.params
+    assert _balance_residual(params, robust.K, 0.0) < 0.005  # it still balances
+    friction = [0.0, 0.0, 0.005]
+    lqr_cycle = _balance_residual(params, lqr.K, friction)
+    robust_cycle = _balance_residual(params, robust.K, friction)
+    assert lqr_cycle > 0.04
+    assert robust_cycle < 0.75 * lqr_cycle
+
+
+def test_bad_robust_gain_requests_are_refused(tip_balance):
+    dynamics, lqr, _ = tip_balance
+    with pytest.raises(ValueError, match="joint"):
+        damping_robust_gain(dynamics, lqr.K, 0.005, joint=4)
+    with pytest.raises(ValueError, match="joint"):
+        damping_robust_gain(dynamics, lqr.K, 0.005, joint=0)
+    with pytest.raises(ValueError, match="tops"):
+        damping_robust_gain(dynamics, lqr.K, 0.005, joint=3, tops=(0.1, 0.05))
+    with pytest.raises(ValueError, match="tops"):
+        damping_robust_gain(dynamics, lqr.K, 0.005, joint=3, tops=(0.005,))
+    with pytest.raises(ValueError, match="radius_bound"):
+        damping_robust_gain(dynamics, lqr.K, 0.005, joint=3, radius_bound=1.0)
+    with pytest.raises(ValueError, match="shape"):
+        damping_robust_gain(dynamics, lqr.K[:4], 0.005, joint=3)
+    with pytest.raises(ValueError, match="gain"):
+        lqr.with_gain(np.full(8, np.nan))
+
+
+def test_the_catalog_balances_the_triple_with_the_robust_gain_and_keeps_it_after_a_replan(
+        tip_adaptive, tip_balance):
+    scenario, controller = tip_adaptive
+    _, lqr, robust = tip_balance
+    np.testing.assert_allclose(controller.nominal.design.balance.K, robust.K, rtol=1e-9)
+    np.testing.assert_allclose(make_controller("tvlqr", scenario).design.balance.K, robust.K,
+                               rtol=1e-9)
+    run_trial(controller, scenario, seed=1000, trial=1)
+    assert controller.last_event == "replanned", controller.last_event
+    np.testing.assert_array_equal(controller._active.design.balance.K, robust.K)
+    # Without it, the re-plan balances with the identified model's LQR.
+    plain = ReplanningTVLQRController(controller.trajectory, controller.nominal.design,
+                                      delay_steps=controller.delay_steps)
+    run_trial(plain, scenario, seed=1000, trial=1)
+    assert not np.allclose(plain._active.design.balance.K, robust.K, rtol=1e-3)
+    with pytest.raises(ValueError, match="gain"):
+        ReplanningTVLQRController(controller.trajectory, controller.nominal.design,
+                                  balance_gain=np.zeros(3))
+
+
+def test_the_dip_keeps_its_lqr_balance_gain(nominal):
+    design = make_controller("tvlqr", nominal).design
+    expected = balance_lqr(ChainDynamics(), *bryson_weights(**default_excursions(2), n_links=2),
+                           design.dt)
+    np.testing.assert_allclose(design.balance.K, expected.K, rtol=1e-9)

@@ -10,8 +10,11 @@ pendulum, and cached.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass
 from functools import lru_cache
+
+import numpy as np
 
 from dip_env.model import ChainDynamics, PendulumParams
 from dip_env.protocols import Controller, ReferenceTrajectory
@@ -50,8 +53,9 @@ class ControllerInfo:
 
 #: The benchmark's controllers, in the order the README's tables list them.
 CONTROLLERS = (
-    ControllerInfo("tvlqr", "TVLQR on the optimal (indirect) swing-up, then LQR balance; "
-                   "tuned weights, delay compensation", ("encoders", "rates")),
+    ControllerInfo("tvlqr", "TVLQR on the optimal (indirect) swing-up, then LQR balance (for "
+                   "the triple, a gain robust to joint 3's friction); tuned weights, delay "
+                   "compensation", ("encoders", "rates")),
     ControllerInfo("tvlqr-initial", "tvlqr with the first, hand-picked weights",
                    ("encoders", "rates")),
     ControllerInfo("tvlqr-kf", "tvlqr reading only the encoders; rates from a Kalman filter on "
@@ -102,10 +106,25 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
         pi unless a winding is pinned.
 
     Solved once per process for each kind, t_f, pendulum and winding.
+
+    Warns
+    -----
+    UserWarning
+        When the reference's cart leaves the track: the minimum-effort problem has
+        no track constraint, and tracking such a reference ends every episode early.
     """
     params = params if params is not None else PendulumParams()
     winding = winding if isinstance(winding, str) else tuple(winding)
-    return _solved_reference(kind, float(tf), params, winding)
+    reference = _solved_reference(kind, float(tf), params, winding)
+    cart = np.asarray(reference.x)[:, 0]
+    farthest = float(cart[np.argmax(np.abs(cart))])
+    if abs(farthest) > params.track_half_length:
+        warnings.warn(
+            f"the {kind} swing-up of t_f = {float(tf):g} s (winding {winding}) moves the cart "
+            f"to {farthest:+.3f} m, off the track of +-{params.track_half_length:g} m: "
+            f"tracking it leaves the track; choose another t_f or winding "
+            f"(`dip-swingup solve --tf T --winding W` reports the cart range)", stacklevel=2)
+    return reference
 
 
 @lru_cache(maxsize=16)

@@ -22,15 +22,20 @@ import sys
 import time
 from pathlib import Path
 
-from controllers.tvlqr import bryson_weights, default_excursions, design_tvlqr
+from controllers.tvlqr import bryson_weights, default_excursions, design_tvlqr, with_balance_gain
 from dip_env.robustness import (load_scenario, nominal_scenario, run_trials, scenario_params,
-                                summarise)
-from dip_swingup.catalog import _winding, make_controller, reference_trajectory
+                                summarise, validate_scenario)
+from dip_swingup.catalog import (_winding, friction_robust_balance_gain, make_controller,
+                                 reference_trajectory)
 
 
-def build(name: str, scenario: dict, excursions: dict | None, settings: dict):
-    """The catalog's controller ``name`` with other excursions and constructor arguments."""
-    if not excursions and not settings:
+def build(name: str, scenario: dict, excursions: dict | None, settings: dict,
+          lqr_balance: bool = False):
+    """The catalog's controller ``name`` with other excursions and constructor arguments.
+
+    ``lqr_balance``: balance with the LQR's gain, not the friction-robust one of N = 3.
+    """
+    if not excursions and not settings and not lqr_balance:
         return make_controller(name, scenario)
     nominal = nominal_scenario(scenario)
     params = scenario_params(nominal)
@@ -40,6 +45,10 @@ def build(name: str, scenario: dict, excursions: dict | None, settings: dict):
     Q, R = (bryson_weights(**{**default_excursions(n), **excursions}, n_links=n) if excursions
             else (None, None))
     design = design_tvlqr(trajectory, dt=dt, Q=Q, R=R)
+    # As the catalog: the balance gain robust to friction where N has one (N = 3).
+    gain = None if lqr_balance else friction_robust_balance_gain(design, params)
+    if gain is not None:
+        design = with_balance_gain(design, gain)
     delay_steps = int(round(nominal["delay"] / dt))
     settings = dict(settings)
     if name == "tvlqr-adaptive":
@@ -48,7 +57,8 @@ def build(name: str, scenario: dict, excursions: dict | None, settings: dict):
         if "balance_excursions" in settings:  # only the changed ones need be given
             settings["balance_excursions"] = {**default_excursions(n), **(excursions or {}),
                                               **settings["balance_excursions"]}
-        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps, **settings)
+        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
+                                         **{"balance_gain": gain, **settings})
     if name == "tvlqr-rig":
         from controllers.rig import RigController
 
@@ -78,22 +88,30 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--excursions", default="{}", help="JSON: TVLQR excursions to change")
     parser.add_argument("--settings", default="{}", help="JSON: constructor arguments")
+    parser.add_argument("--tf", type=float, default=None,
+                        help="swing-up time (s) of the reference (default: the scenario's)")
+    parser.add_argument("--lqr-balance", action="store_true",
+                        help="balance with the LQR's gain instead of the friction-robust one")
     parser.add_argument("--json", default=None, help="append the result to this JSON file")
     args = parser.parse_args(argv)
     if args.seed == 0:
         parser.error("seed 0 is the benchmark's evaluation seed; tune on another")
     scenario = load_scenario(args.scenario)
+    if args.tf is not None:
+        scenario = validate_scenario({**scenario, "tf": args.tf})
     excursions, settings = json.loads(args.excursions), json.loads(args.settings)
-    controller = build(args.controller, scenario, excursions, settings)
+    controller = build(args.controller, scenario, excursions, settings, args.lqr_balance)
     start = time.perf_counter()
     results = run_trials(controller, scenario, trials=args.trials, seed=args.seed)
     stats = summarise(results)
     row = {"scenario": args.scenario, "controller": args.controller, "seed": args.seed,
+           "tf": scenario["tf"], "lqr_balance": args.lqr_balance,
            "excursions": excursions, "settings": settings, **stats,
            "terminated": sum(r.terminated for r in results),
            "failed_trials": [i for i, r in enumerate(results) if not r.success],
            "seconds": time.perf_counter() - start}
-    print(f"RESULT {args.controller} {args.scenario} seed {args.seed} excursions {excursions} "
+    print(f"RESULT {args.controller} {args.scenario} seed {args.seed} t_f {scenario['tf']:g}"
+          f"{' LQR balance' if args.lqr_balance else ''} excursions {excursions} "
           f"settings {settings}: {stats['successes']}/{stats['trials']}, residual "
           f"{stats['residual_rms_median']}, {row['terminated']} terminated", flush=True)
     if args.json:

@@ -2,15 +2,17 @@
 
 For every swing-up time of ``--tfs`` and every winding of ``--windings`` (default all
 canonical ones of the triple), the controllers of ``--controllers`` run on the
-``tip-realistic`` scenario with that t_f and winding, on *tuning* trials (run seed
-1000, disjoint from the benchmark's seed 0). The references are the catalog's
-(refined from the triple's extremal library, ``controllers/extremals/tip.npz``), so
+``tip-realistic`` scenario (or ``--scenario``) with that t_f and winding, on *tuning*
+trials (run seed ``--seed``, 1000 by default, never the benchmark's seed 0). The
+references are the catalog's (refined from the triple's extremal library, ``controllers/extremals/tip.npz``), so
 the measurement is of what ``dip-swingup robustness`` will run. Deterministic.
 
 Run::
 
     python benchmarks/tip_tracking.py --tfs 2.5,3.0 --trials 20 \\
         --json benchmarks/results/tip_tracking.json
+    python benchmarks/tip_tracking.py --scenario benchmarks/tip-family.yaml --seed 2000 \\
+        --tfs 2.5,3.0 --windings 1,1,-1 --controllers tvlqr-adaptive --trials 100
 """
 
 from __future__ import annotations
@@ -38,9 +40,12 @@ def main(argv=None) -> int:
                              "canonical)")
     parser.add_argument("--controllers", default="tvlqr,tvlqr-adaptive")
     parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=TUNING_SEED, help="run seed (not 0)")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
+    if args.seed == 0:
+        parser.error("seed 0 is the benchmark's evaluation seed; tune on another")
     base = load_scenario(args.scenario)
     n = len(base["pendulum"]["link_masses"])
     windings = (canonical_windings(n) if args.windings is None else
@@ -60,9 +65,9 @@ def main(argv=None) -> int:
                     continue
                 reference = controller_reference(name, scenario)
                 stats = summarise(run_trials(controller, scenario, trials=args.trials,
-                                             seed=TUNING_SEED, n_jobs=args.jobs))
+                                             seed=args.seed, n_jobs=args.jobs))
                 rows.append({"tf": tf, "winding": list(w), "controller": name,
-                             "J_reference": reference.cost,
+                             "seed": args.seed, "J_reference": reference.cost,
                              "max_force_reference": reference.max_force,
                              "cart_range_reference": reference.cart_range,
                              "seconds": time.perf_counter() - t0, **stats})
@@ -72,7 +77,7 @@ def main(argv=None) -> int:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(
-            {"scenario": args.scenario, "tuning_seed": TUNING_SEED, "trials": args.trials,
+            {"scenario": args.scenario, "tuning_seed": args.seed, "trials": args.trials,
              "command": "python benchmarks/tip_tracking.py " + " ".join(
                  sys.argv[1:] if argv is None else argv),
              "rows": rows}, indent=2) + "\n")

@@ -15,5 +15,7 @@ control_period: 0.005
 start_noise: 0.01
 hold_seconds: 3.0
 success_window: 2.0
-tf: 2.5
+# tip-realistic's swing-up time; 2.5 s until the robust balance gain made 3.0 s the better
+# choice (the README's lever table was measured at 2.5 s).
+tf: 3.0
 winding: [1, 1, -1]

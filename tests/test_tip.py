@@ -8,6 +8,8 @@ extremal of the triple's library (``controllers/extremals/tip.npz``, written by
 minute for N = 3 and miss the cheap extremals of some windings.
 """
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -110,3 +112,14 @@ def test_a_scenario_winding_reaches_the_reference():
     sc = validate_scenario({"name": "x", "pendulum": "tip", "winding": [1, -1, -1]})
     assert sc["winding"] == [1, -1, -1]
     assert validate_scenario({"name": "x", "pendulum": "tip"})["winding"] == "best"
+
+
+def test_a_reference_that_leaves_the_track_is_announced():
+    # The minimum-effort problem has no track constraint: at 2.8 s the cheapest (1, 1, -1)
+    # swing-up of the triple drives the cart past -1 m.
+    with pytest.warns(UserWarning, match=r"off the track of \+-1 m"):
+        reference = reference_trajectory("optimal", 2.8, TIP, (1, 1, -1))
+    assert np.abs(reference.x[:, 0]).max() > TIP.track_half_length
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        reference_trajectory("optimal", 3.0, TIP, (1, 1, -1))

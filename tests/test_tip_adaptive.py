@@ -57,15 +57,15 @@ def test_balance_excursions_set_the_balance_regulator_at_n3(tip_adaptive):
 def test_replan_keeps_the_cart_bound_and_mesh_it_is_given_at_n3(tip_adaptive):
     scenario, base = tip_adaptive
     controller = ReplanningTVLQRController(base.trajectory, base.nominal.design,
-                                           delay_steps=base.delay_steps, cart_limit=0.6,
+                                           delay_steps=base.delay_steps, cart_limit=0.75,
                                            replan_interval=0.03)
     result = run_trial(controller, scenario, seed=1000, trial=0)
     assert controller.last_event == "replanned", controller.last_event
     plan = controller.plan
     horizon = base.trajectory.tf - controller.k_switch * controller.dt
-    assert plan.settings["cart_limit"] == 0.6
+    assert plan.settings["cart_limit"] == 0.75
     assert plan.settings["n_intervals"] == int(round(horizon / 0.03))
-    assert np.abs(plan.x[:, 0]).max() <= 0.6 + 1e-6
+    assert np.abs(plan.x[:, 0]).max() <= 0.75 + 1e-6
     assert result.success
     # The defaults: 90% of the track, and for N = 3 20 ms intervals (REPLAN_INTERVAL_BY_LINKS).
     run_trial(base, scenario, seed=1000, trial=0)

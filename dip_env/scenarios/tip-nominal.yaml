@@ -5,9 +5,9 @@
 name: tip-nominal
 description: >-
   The triple pendulum with the controller's own model: no friction, measurement noise,
-  delay or model error; tip-realistic's swing-up time (2.5 s) and end state (1, 1, -1).
+  delay or model error; tip-realistic's swing-up time (3.0 s) and end state (1, 1, -1).
 pendulum: tip
-tf: 2.5
+tf: 3.0
 winding: [1, 1, -1]
 hold_seconds: 3.0
 success_window: 2.0

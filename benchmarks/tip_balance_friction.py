@@ -35,7 +35,6 @@ Run (about 30 s on one core)::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import itertools
 import json
 import sys
@@ -44,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from controllers.lqr import balance_lqr, discretize
+from controllers.lqr import balance_lqr, closed_loop_radii, damped_upright
 from controllers.tvlqr import bryson_weights, default_excursions
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
@@ -108,22 +107,6 @@ def balance_run(params, gain, *, joint_friction=0.0, dither=0.0, noise=(0.0, 0.0
             "peak_rate": float(rates[-window:].max())}
 
 
-def sampled_upright(params, added_damping) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH linearisation at the upright with ``added_damping`` (N m s/rad, per joint)."""
-    damped = dataclasses.replace(params, joint_damping=tuple(
-        np.asarray(params.joint_damping) + np.asarray(added_damping, float)))
-    dynamics = ChainDynamics(damped)
-    A, B = dynamics.jacobians(dynamics.upright_state, 0.0)
-    return discretize(A, B, DT)
-
-
-def spectral_radii(gain, systems) -> np.ndarray:
-    """Largest |eigenvalue| of A_d - B_d K for each (A_d, B_d) in ``systems``."""
-    Ads = np.array([a for a, _ in systems])
-    Bds = np.array([b for _, b in systems])
-    return np.abs(np.linalg.eigvals(Ads - Bds @ gain.reshape(1, 1, -1))).max(axis=1)
-
-
 def placement(params, gain) -> list[dict]:
     cases = {"none": 0.0, "joint 1": [0.005, 0, 0], "joint 2": [0, 0.005, 0],
              "joint 3": [0, 0, 0.005], "joints 2 and 3": [0, 0.005, 0.005],
@@ -133,29 +116,33 @@ def placement(params, gain) -> list[dict]:
 
 
 def damping(params, gain) -> list[dict]:
+    dynamics = ChainDynamics(params)
     rows = []
     for joint in range(params.n_links):
         for added in (0.0, 0.03, 0.1, 0.3, 1.0, 10.0):
             extra = np.zeros(params.n_links)
             extra[joint] = added
+            Ad, Bd = damped_upright(dynamics, extra, DT)
             rows.append({"joint": joint + 1, "added_damping": added,
-                         "spectral_radius": float(spectral_radii(gain, [sampled_upright(params, extra)])[0])})
+                         "spectral_radius": float(closed_loop_radii(gain, Ad[None], Bd[None])[0])})
     return rows
 
 
 def robust_gain(params, gain, tops=(0.05, 0.1, 0.2, 0.5, 1.0, 10.0)) -> list[dict]:
+    dynamics = ChainDynamics(params)
     scale = np.abs(gain)
     z = np.zeros_like(gain)
     rows = []
     for top in tops:
         levels3 = [0.0, *np.geomspace(0.01, top, 6)]
-        systems = [sampled_upright(params, (0.0, d2, d3))
+        systems = [damped_upright(dynamics, (0.0, d2, d3), DT)
                    for d2, d3 in itertools.product((0.0, 0.01, 0.03), levels3)]
+        family = np.array([a for a, _ in systems]), np.array([b for _, b in systems])
 
-        def largest(z):
-            return spectral_radii(gain + z * scale, systems).max()
+        def largest(z, family=family):
+            return closed_loop_radii(gain + z * scale, *family).max()
 
-        lqr_radius = float(spectral_radii(gain, systems).max())
+        lqr_radius = float(closed_loop_radii(gain, *family).max())
         for _ in range(2):
             z = minimize(largest, z, method="BFGS", options={"maxiter": 600, "gtol": 1e-12}).x
         rows.append({"top": top, "lqr_largest_radius": lqr_radius,

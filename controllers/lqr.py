@@ -34,7 +34,8 @@ from dip_env.model import ChainDynamics, wrap_angle_error
 
 __all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR",
            "actuated_balance_lqr", "ActuatedBalanceLQR", "damping_robust_gain",
-           "DampingRobustGain", "DAMPING_TOPS", "DAMPING_RADIUS_BOUND"]
+           "DampingRobustGain", "DAMPING_TOPS", "DAMPING_RADIUS_BOUND", "damped_upright",
+           "closed_loop_radii"]
 
 
 def discretize(A, B, dt):
@@ -383,24 +384,54 @@ class DampingRobustGain:
     lqr_spectral_radius: float
 
 
-def _damped_systems(dynamics: ChainDynamics, joint: int, top: float, dt: float):
-    """Sampled upright linearisations with 0 and ``_FAMILY_LEVELS`` added dampings up to top."""
+def damped_upright(dynamics: ChainDynamics, added_damping, dt: float):
+    """The sampled (zero-order-hold) upright linearisation with more joint damping.
+
+    Parameters
+    ----------
+    dynamics : ChainDynamics
+    added_damping : sequence of float, length N
+        Viscous damping (N m s/rad) added to each joint's ``joint_damping``.
+    dt : float
+        Sample period (s).
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+    Bd : ndarray, shape (n, 1)
+    """
     params = dynamics.params
-    levels = [0.0, *np.geomspace(_SMALLEST_ADDED_DAMPING, top, _FAMILY_LEVELS)]
-    Ads, Bds = [], []
-    for added in levels:
-        damping = np.array(params.joint_damping, float)
-        damping[joint - 1] += added
-        damped = ChainDynamics(replace(params, joint_damping=tuple(damping)))
-        A, B = damped.jacobians(damped.upright_state, 0.0)
-        Ad, Bd = discretize(A, B, dt)
-        Ads.append(Ad)
-        Bds.append(Bd)
-    return np.array(Ads), np.array(Bds)
+    damping = np.asarray(params.joint_damping, float) + np.asarray(added_damping, float)
+    damped = ChainDynamics(replace(params, joint_damping=tuple(damping)))
+    A, B = damped.jacobians(damped.upright_state, 0.0)
+    return discretize(A, B, dt)
 
 
-def _largest_radius(K, Ads, Bds) -> float:
-    return float(np.abs(np.linalg.eigvals(Ads - Bds @ K.reshape(1, 1, -1))).max())
+def closed_loop_radii(K, Ads, Bds) -> np.ndarray:
+    """Spectral radius of ``Ad - Bd K`` for each system of a stack.
+
+    Parameters
+    ----------
+    K : ndarray, shape (n,)
+    Ads : ndarray, shape (M, n, n)
+    Bds : ndarray, shape (M, n, 1)
+
+    Returns
+    -------
+    ndarray, shape (M,)
+    """
+    K = np.asarray(K, float)
+    return np.abs(np.linalg.eigvals(Ads - Bds @ K.reshape(1, 1, -1))).max(axis=1)
+
+
+def _joint_family(dynamics: ChainDynamics, joint: int, top: float, dt: float):
+    """Stacked ``damped_upright`` with 0 and ``_FAMILY_LEVELS`` added dampings up to top in joint."""
+    systems = []
+    for added in [0.0, *np.geomspace(_SMALLEST_ADDED_DAMPING, top, _FAMILY_LEVELS)]:
+        extra = np.zeros(dynamics.params.n_links)
+        extra[joint - 1] = added
+        systems.append(damped_upright(dynamics, extra, dt))
+    return np.array([a for a, _ in systems]), np.array([b for _, b in systems])
 
 
 def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
@@ -463,12 +494,12 @@ def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
         raise ValueError(f"radius_bound must lie in (0, 1), got {radius_bound}")
     scale = np.abs(K)
     z = np.zeros_like(K)
-    best_K, best_top, best_radius = K.copy(), 0.0, None
+    best = None  # (gain, top, radius, family) of the last top that met the bound
     for top in tops:
-        Ads, Bds = _damped_systems(dynamics, int(joint), top, dt)
+        family = _joint_family(dynamics, int(joint), top, dt)
 
-        def largest(z, Ads=Ads, Bds=Bds):
-            return _largest_radius(K + z * scale, Ads, Bds)
+        def largest(z, family=family):
+            return float(closed_loop_radii(K + z * scale, *family).max())
 
         # Two rounds: BFGS on this non-smooth maximum often stops early the first time.
         for _ in range(2):
@@ -476,9 +507,9 @@ def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
         radius = largest(z)
         if radius >= radius_bound:
             break
-        best_K, best_top, best_radius = K + z * scale, top, radius
-    Ads, Bds = _damped_systems(dynamics, int(joint), best_top or tops[0], dt)
-    return DampingRobustGain(
-        K=best_K, joint=int(joint), added_damping=best_top,
-        spectral_radius=best_radius if best_radius is not None else _largest_radius(K, Ads, Bds),
-        lqr_spectral_radius=_largest_radius(K, Ads, Bds))
+        best = (K + z * scale, top, radius, family)
+    if best is None:  # the first top failed (``family`` is its): the LQR's gain stays
+        best = (K.copy(), 0.0, float(closed_loop_radii(K, *family).max()), family)
+    gain, top, radius, family = best
+    return DampingRobustGain(K=gain, joint=int(joint), added_damping=top, spectral_radius=radius,
+                             lqr_spectral_radius=float(closed_loop_radii(K, *family).max()))

@@ -12,7 +12,7 @@ and of ``hard`` with +-20% parameters, it counts successes of
   cart friction (also on ``hard`` with 3 N of cart friction);
 
 for several identification times, with the lead fixed at
-:data:`controllers.adaptive.LEAD`. Plain ``tvlqr`` on the same trials is the baseline.
+:data:`controllers.tracking.adaptive.LEAD`. Plain ``tvlqr`` on the same trials is the baseline.
 Writes nothing; prints one line per setting.
 
 Run: ``python benchmarks/ablate_adaptive.py [--trials 100] [--jobs 2]``
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import argparse
 
-from controllers.adaptive import LEAD, ReplanningTVLQRController
+from controllers.tracking.adaptive import LEAD, ReplanningTVLQRController
 from dip_swingup.catalog import make_controller
 from dip_env.robustness import load_scenario, run_trial, trial_scales, validate_scenario
 

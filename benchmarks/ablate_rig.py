@@ -9,7 +9,7 @@ median over trials).
 
 Run: ``python benchmarks/ablate_rig.py [--trials 100] [--jobs 2] [--json FILE]``
 (about 0.3 s per trial and core). ``--variant 'name:key=value,...'`` adds a variant
-with other :class:`controllers.rig.RigController` arguments (values are Python
+with other :class:`controllers.tracking.rig.RigController` arguments (values are Python
 literals), for tuning; ``--only`` runs just the named variants.
 """
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.tvlqr import DEFAULT_EXCURSIONS
+from controllers.tracking.tvlqr import DEFAULT_EXCURSIONS
 from dip_env.model import upright_error
 from dip_env.robustness import load_scenario, run_trial, validate_scenario, wilson_interval
 
@@ -33,7 +33,7 @@ SCENARIOS = ("lab", "harsh")
 #: Variants: name -> (catalog controller, RigController keyword arguments to override).
 VARIANTS = {
     "tvlqr-rig": ("tvlqr-rig", {}),
-    # The balance after t_f (controllers.rig.RIG_BALANCE), one part at a time, then all.
+    # The balance after t_f (controllers.tracking.rig.RIG_BALANCE), one part at a time, then all.
     "plain balance (the tvlqr-rig before RIG_BALANCE)": (
         "tvlqr-rig", {"balance_actuator": False, "balance_filter_lag": False,
                       "balance_excursions": None, "balance_accel_std": None,
@@ -83,7 +83,7 @@ def _controller(name, overrides, scenario):
 
     controller = make_controller(name, scenario)
     if overrides:
-        from controllers.rig import RigController
+        from controllers.tracking.rig import RigController
 
         kwargs = {**controller.settings(), **overrides}
         controller = RigController(controller.trajectory, controller.design, **kwargs)

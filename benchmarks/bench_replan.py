@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 
-from controllers.adaptive import LEAD
+from controllers.tracking.adaptive import LEAD
 from dip_swingup.catalog import make_controller
-from controllers.swingup import solve
+from controllers.optimal.swingup import solve
 from dip_env.robustness import load_scenario, run_trial, validate_scenario
 
 

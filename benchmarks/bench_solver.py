@@ -47,11 +47,12 @@ import time
 
 import numpy as np
 
-from controllers._bvp import JIT_BUILD_SECONDS, JIT_SOURCE, SolverDidNotConverge
-from controllers.direct import solve_direct
-from controllers.indirect import solve_indirect
-from controllers.inversion import solve_inversion
-from controllers.swingup import solve
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.indirect import solve_indirect
+from controllers.optimal.inversion import solve_inversion
+from controllers.optimal.swingup import solve
 from dip_env.model import PendulumParams
 
 TF = 2.2
@@ -75,8 +76,8 @@ def _interleaved(variants, repeats):
 _FRESH = """
 import json, sys, time
 t0 = time.perf_counter()
-from controllers.swingup import solve
-from controllers._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
+from controllers.optimal.swingup import solve
+from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
 imported = time.perf_counter() - t0
 cpu0 = time.process_time()
 r = solve(float(sys.argv[1]))

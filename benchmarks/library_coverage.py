@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 import warnings
 
-from controllers.library import shipped_library
-from controllers.swingup import solve
+from controllers.optimal.library import shipped_library
+from controllers.optimal.swingup import solve
 
 
 def main(argv=None):

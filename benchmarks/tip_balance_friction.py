@@ -3,7 +3,7 @@
 ``tvlqr-adaptive`` holds the triple after t_f with a median residual of about 0.05 rad,
 half the 0.1 rad success bound, and most of the balance failures on ``tip-realistic`` are
 excursions past that bound. This script isolates the cause on the balance alone: the
-catalog's N = 3 balance LQR (``controllers.tvlqr.TIP_EXCURSIONS``, 5 ms period) fed the
+catalog's N = 3 balance LQR (``controllers.tracking.tvlqr.TIP_EXCURSIONS``, 5 ms period) fed the
 *true* state of the nominal triple in MuJoCo, started 0.01 rad off upright on every link,
 for 8 s; the residual is the RMS over the last 2 s of the largest link's upright error,
 as the benchmark measures it. Four measurements:
@@ -43,8 +43,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from controllers.lqr import balance_lqr, closed_loop_radii, damped_upright
-from controllers.tvlqr import bryson_weights, default_excursions
+from controllers.tracking.lqr import balance_lqr, closed_loop_radii, damped_upright
+from controllers.tracking.tvlqr import bryson_weights, default_excursions
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
 

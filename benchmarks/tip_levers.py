@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from controllers.tvlqr import bryson_weights, default_excursions, design_tvlqr, with_balance_gain
+from controllers.tracking.tvlqr import bryson_weights, default_excursions, design_tvlqr, with_balance_gain
 from dip_env.robustness import (load_scenario, nominal_scenario, run_trials, scenario_params,
                                 summarise, validate_scenario)
 from dip_swingup.catalog import (_winding, friction_robust_balance_gain, make_controller,
@@ -52,7 +52,7 @@ def build(name: str, scenario: dict, excursions: dict | None, settings: dict,
     delay_steps = int(round(nominal["delay"] / dt))
     settings = dict(settings)
     if name == "tvlqr-adaptive":
-        from controllers.adaptive import ReplanningTVLQRController
+        from controllers.tracking.adaptive import ReplanningTVLQRController
 
         if "balance_excursions" in settings:  # only the changed ones need be given
             settings["balance_excursions"] = {**default_excursions(n), **(excursions or {}),
@@ -60,15 +60,15 @@ def build(name: str, scenario: dict, excursions: dict | None, settings: dict,
         return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
                                          **{"balance_gain": gain, **settings})
     if name == "tvlqr-rig":
-        from controllers.rig import RigController
+        from controllers.tracking.rig import RigController
 
         pos, quant = nominal["position_noise"], nominal["quantization"]
         return RigController(trajectory, design, delay_steps=delay_steps,
                              force_lag=nominal["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
                              quantization=[quant[0]] + [quant[1]] * n, **settings)
     if name == "tvlqr-kf":
-        from controllers.estimator import PositionKalmanEstimator
-        from controllers.tvlqr import TVLQRController
+        from controllers.estimation.kalman import PositionKalmanEstimator
+        from controllers.tracking.tvlqr import TVLQRController
 
         controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
         pos, quant = nominal["position_noise"], nominal["quantization"]

@@ -2,7 +2,7 @@
 
 The indirect solver does not converge for the triple below about 1.95 s, so
 ``solve(tf, tip)`` finds no extremal there and the library
-(``controllers/extremals/tip.npz``) starts at 2.0 s. The direct method does
+(``controllers/optimal/extremals/tip.npz``) starts at 2.0 s. The direct method does
 converge: for every winding, starting from the library's shortest extremal,
 Hermite-Simpson collocation (``--intervals`` intervals) continues downwards in
 steps of ``--step`` s, each solve seeded from the previous one (squeezed in
@@ -28,11 +28,11 @@ import warnings
 
 import numpy as np
 
-from controllers._bvp import SolverDidNotConverge
-from controllers.direct import solve_direct
-from controllers.indirect import solve_indirect
-from controllers.library import shipped_library
-from controllers.winding import format_winding
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.indirect import solve_indirect
+from controllers.optimal.library import shipped_library
+from controllers.optimal.winding import format_winding
 from dip_env.model import pendulum_record, resolve_pendulum
 
 

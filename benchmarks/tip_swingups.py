@@ -1,7 +1,7 @@
 """The triple pendulum's minimum-effort swing-ups: J*(t_f) per winding, cross-checked.
 
 For the shipped ``tip`` pendulum, every canonical winding of the upright end state
-(:func:`controllers.winding.canonical_windings`: (1,1,1), (1,1,-1), (1,-1,1),
+(:func:`controllers.optimal.winding.canonical_windings`: (1,1,1), (1,1,-1), (1,-1,1),
 (1,-1,-1); their mirror images cost the same) and every swing-up time of ``--tfs``:
 
 1. at the anchor time ``--anchor``, the package's pipeline as a user calls it:
@@ -32,7 +32,7 @@ force limit and track, the shortest time on the grid at which some winding's
 optimum stays within both, and the envelope J*(t_f) over windings.
 
 The extremals found are also written as an extremal library
-(:class:`controllers.library.ExtremalLibrary`) for the triple, which
+(:class:`controllers.optimal.library.ExtremalLibrary`) for the triple, which
 :mod:`dip_swingup.catalog` refines its tracking references from.
 
 Run (about 20 minutes of CPU time)::
@@ -40,7 +40,7 @@ Run (about 20 minutes of CPU time)::
     python benchmarks/tip_swingups.py --jobs 2 \\
         --json benchmarks/results/tip_swingups.json \\
         --plot docs/swingup/tip_effort_curve.png \\
-        --library controllers/extremals/tip.npz
+        --library controllers/optimal/extremals/tip.npz
 
 ``--resume`` keeps the entries of an earlier run (its JSON and library) and solves
 only the times and windings they lack, continuing from the stored extremals of the
@@ -63,13 +63,13 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers._bvp import SolverDidNotConverge
-from controllers.direct import solve_direct
-from controllers.library import FORMAT_NAME, FORMAT_VERSION, SAMPLES, ExtremalLibrary
-from controllers.plots import plot_effort_curve
-from controllers.swingup import solve
-from controllers.trajectory import Trajectory
-from controllers.winding import canonical_windings, format_winding
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.library import FORMAT_NAME, FORMAT_VERSION, SAMPLES, ExtremalLibrary
+from controllers.optimal.plots import plot_effort_curve
+from controllers.optimal.swingup import solve
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import canonical_windings, format_winding
 from dip_env.model import PendulumParams
 from dip_env.model.pendulums import load_pendulum
 

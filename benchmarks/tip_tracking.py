@@ -4,7 +4,7 @@ For every swing-up time of ``--tfs`` and every winding of ``--windings`` (defaul
 canonical ones of the triple), the controllers of ``--controllers`` run on the
 ``tip-realistic`` scenario (or ``--scenario``) with that t_f and winding, on *tuning*
 trials (run seed ``--seed``, 1000 by default, never the benchmark's seed 0). The
-references are the catalog's (refined from the triple's extremal library, ``controllers/extremals/tip.npz``), so
+references are the catalog's (refined from the triple's extremal library, ``controllers/optimal/extremals/tip.npz``), so
 the measurement is of what ``dip-swingup robustness`` will run. Deterministic.
 
 Run::
@@ -23,8 +23,8 @@ import sys
 import time
 from pathlib import Path
 
-from controllers._bvp import SolverDidNotConverge
-from controllers.winding import canonical_windings, format_winding
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.winding import canonical_windings, format_winding
 from dip_env.robustness import load_scenario, run_trials, summarise, validate_scenario
 from dip_swingup.catalog import controller_reference, make_controller
 

@@ -7,7 +7,7 @@ scenario (default ``hard``) over *tuning* trials (run seed 1000, disjoint from t
 benchmark's seed 0), stopping early when it is clearly worse than a coin flip. A count over 32 trials is noisy (a binomial
 standard deviation of about 2), so the best ``--finalists`` are scored again on
 ``--final-trials`` trials, and the best of those becomes
-:data:`controllers.tvlqr.DEFAULT_EXCURSIONS`. Deterministic for a given ``--seed``.
+:data:`controllers.tracking.tvlqr.DEFAULT_EXCURSIONS`. Deterministic for a given ``--seed``.
 
 Run: ``python benchmarks/tune_tvlqr_weights.py --winding paper [--candidates 70] [--trials 32]
 [--finalists 6] [--final-trials 120] [--seed 2] [--json benchmarks/results/tvlqr_weights.json]``
@@ -19,7 +19,7 @@ pendulum, swing-up time or end state of the reference (default: the scenario's);
 ``--controller tvlqr-adaptive`` scores the adaptive controller (its nominal and its
 re-planned TVLQR both with the candidate weights); ``--around F`` draws every
 excursion within a factor F of the pendulum's default
-(:func:`controllers.tvlqr.default_excursions`) instead of the wide ranges;
+(:func:`controllers.tracking.tvlqr.default_excursions`) instead of the wide ranges;
 ``--jobs`` runs the trials in parallel; ``--evaluate`` scores only the defaults on
 ``--final-trials`` trials.
 """
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from dip_swingup.catalog import reference_trajectory
-from controllers.tvlqr import TVLQRController, bryson_weights, default_excursions, design_tvlqr
+from controllers.tracking.tvlqr import TVLQRController, bryson_weights, default_excursions, design_tvlqr
 from dip_env.robustness import (load_scenario, run_trial, run_trials, scenario_params,
                                 with_pendulum)
 
@@ -47,7 +47,7 @@ def score(trajectory, scenario, excursions, trials, early_stop=True, controller=
     Q, R = bryson_weights(**excursions, n_links=trajectory.params.n_links)
     delay_steps = int(round(scenario["delay"] / scenario["control_period"]))
     if controller == "tvlqr-adaptive":
-        from controllers.adaptive import ReplanningTVLQRController
+        from controllers.tracking.adaptive import ReplanningTVLQRController
 
         # Its nominal TVLQR and the one it designs after the re-plan share these weights.
         design = design_tvlqr(trajectory, dt=scenario["control_period"], Q=Q, R=R)

@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import os
 
-from controllers.direct import solve_direct
-from controllers.swingup import solve_windings
-from controllers.winding import format_winding
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.swingup import solve_windings
+from controllers.optimal.winding import format_winding
 
 
 def main(argv=None):

@@ -1,15 +1,12 @@
-"""Swing-up controllers of the cart-pendulum, each in its own module.
+"""Swing-up controllers of the cart-pendulum, one subpackage per kind of method.
 
-* :mod:`controllers.inversion`: Graichen's inversion-based feedforward (the initial guess);
-* :mod:`controllers.indirect`, :mod:`controllers.swingup`: the Pontryagin (indirect) minimum-effort
-  swing-up and the pipeline that finds the best extremal;
-* :mod:`controllers.direct`: the direct Hermite-Simpson transcription used as the cross-check;
-* :mod:`controllers.trajectory`: the trajectory result and its file format;
-* :mod:`controllers.lqr`, :mod:`controllers.tvlqr`, :mod:`controllers.estimator`: balance LQR,
-  time-varying LQR tracking and the position-only Kalman filter;
-* :mod:`controllers.identification`, :mod:`controllers.replan`, :mod:`controllers.adaptive`:
-  identification of the lumped parameters, re-planning, and the adaptive TVLQR;
-* :mod:`controllers.rl`: the Stable-Baselines3 baseline (optional ``rl`` extra).
+* :mod:`controllers.optimal`: the minimum-effort swing-up (inversion-based guess, indirect and
+  direct solvers, windings, the extremal library, re-planning, trajectories);
+* :mod:`controllers.estimation`: Kalman filtering and identification from encoder readings;
+* :mod:`controllers.tracking`: balance LQR, time-varying LQR tracking, the adaptive re-planning
+  TVLQR and the encoder-only rig controller;
+* :mod:`controllers.rl`: the Stable-Baselines3 baseline (optional ``rl`` extra);
+* :mod:`controllers.errors`: the public exceptions.
 
 The package builds on :mod:`dip_env.model` only; the benchmark's catalog of controllers by
 name and the command line sit above it, in :mod:`dip_swingup`.

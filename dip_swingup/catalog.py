@@ -20,8 +20,13 @@ from dip_env.model import ChainDynamics, PendulumParams
 from dip_env.protocols import Controller, ReferenceTrajectory
 from dip_env.robustness import nominal_scenario, scenario_params
 
-__all__ = ["CONTROLLER_NAMES", "CONTROLLERS", "ControllerInfo", "make_controller",
-           "reference_trajectory", "controller_reference"]
+__all__ = ["CONTROLLER_NAMES", "CONTROLLERS", "ControllerInfo", "ControllerUnavailable",
+           "make_controller", "reference_trajectory", "controller_reference"]
+
+
+class ControllerUnavailable(RuntimeError):
+    """A controller that cannot be built for a scenario; the message says why (no swing-up
+    found at the scenario's t_f, a policy trained for another pendulum, a missing extra)."""
 
 
 @dataclass(frozen=True)
@@ -96,7 +101,7 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
     params : PendulumParams, optional
         The pendulum (default: the paper's DIP).
     winding : "paper", "best" or sequence of odd int
-        The end state (:mod:`controllers.winding`). ``"paper"``: what the paper's
+        The end state (:mod:`controllers.optimal.winding`). ``"paper"``: what the paper's
         method finds, every link ending at pi, solved from the cold starts
         (the inversion-based guess and the shape guesses) without the shipped
         library of extremals. ``"best"``: the cheapest swing-up over the
@@ -130,12 +135,12 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
 @lru_cache(maxsize=16)
 def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
     if kind == "inversion":
-        from controllers.inversion import solve_inversion
+        from controllers.optimal.inversion import solve_inversion
 
         return solve_inversion(tf, params,
                                winding=None if winding in ("best", "paper") else winding)
     if kind == "optimal":
-        from controllers.swingup import solve
+        from controllers.optimal.swingup import solve
 
         if winding == "paper":
             return solve(tf, params, winding=(1,) * params.n_links, library=False)
@@ -146,7 +151,7 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
 @lru_cache(maxsize=16)
 def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, winding,
                   initial_weights: bool = False):
-    from controllers.tvlqr import (INITIAL_EXCURSIONS, bryson_weights, design_tvlqr,
+    from controllers.tracking.tvlqr import (INITIAL_EXCURSIONS, bryson_weights, design_tvlqr,
                                    with_balance_gain)
 
     Q, R = (bryson_weights(**INITIAL_EXCURSIONS, n_links=params.n_links) if initial_weights
@@ -159,13 +164,13 @@ def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, windi
 def friction_robust_balance_gain(design, params: PendulumParams):
     """The balance gain robust to friction in one joint, for the pendulum's N; or None.
 
-    :func:`controllers.lqr.damping_robust_gain` from the design's balance LQR, for the
-    joint :data:`controllers.tvlqr.FRICTION_ROBUST_JOINT_BY_LINKS` names for N; None
+    :func:`controllers.tracking.lqr.damping_robust_gain` from the design's balance LQR, for the
+    joint :data:`controllers.tracking.tvlqr.FRICTION_ROBUST_JOINT_BY_LINKS` names for N; None
     for an N without one (the DIP).
 
     Parameters
     ----------
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
         Designed for ``params``.
     params : PendulumParams
 
@@ -173,8 +178,8 @@ def friction_robust_balance_gain(design, params: PendulumParams):
     -------
     ndarray, shape (2(N+1),), or None
     """
-    from controllers.lqr import damping_robust_gain
-    from controllers.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS
+    from controllers.tracking.lqr import damping_robust_gain
+    from controllers.tracking.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS
 
     joint = FRICTION_ROBUST_JOINT_BY_LINKS.get(params.n_links)
     if joint is None:
@@ -229,7 +234,7 @@ def make_controller(name: str, scenario: dict) -> Controller:
     ImportError
         For ``rl``/``rl-lab`` without the ``rl`` extra (the message says what to
         install).
-    controllers._bvp.SolverDidNotConverge
+    controllers.optimal._bvp.SolverDidNotConverge
         When no swing-up is found for the scenario's t_f.
     """
     if name not in CONTROLLER_NAMES:
@@ -245,7 +250,7 @@ def make_controller(name: str, scenario: dict) -> Controller:
         controller = load_policy_controller(DEFAULT_POLICY_DIR.parent / _POLICIES[name])
         controller.check_scenario(scenario)
         return controller
-    from controllers.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS, TVLQRController
+    from controllers.tracking.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS, TVLQRController
 
     kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     tf = float(scenario["tf"])
@@ -255,7 +260,7 @@ def make_controller(name: str, scenario: dict) -> Controller:
     if name == "feedforward":
         return TVLQRController(trajectory, design=design, feedback=False)
     if name == "tvlqr-adaptive":
-        from controllers.adaptive import ReplanningTVLQRController
+        from controllers.tracking.adaptive import ReplanningTVLQRController
 
         # The design's balance gain is already the friction-robust one where N has one
         # (_tvlqr_design); the re-planned designs keep it.
@@ -263,7 +268,7 @@ def make_controller(name: str, scenario: dict) -> Controller:
         return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
                                          balance_gain=design.balance.K if robust else None)
     if name == "tvlqr-rig":
-        from controllers.rig import RigController, rig_balance_settings, rig_identify_at
+        from controllers.tracking.rig import RigController, rig_balance_settings, rig_identify_at
 
         n = params.n_links
         pos, quant = scenario["position_noise"], scenario["quantization"]
@@ -274,7 +279,7 @@ def make_controller(name: str, scenario: dict) -> Controller:
                              **rig_balance_settings(n))
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     if name == "tvlqr-kf":
-        from controllers.estimator import PositionKalmanEstimator
+        from controllers.estimation.kalman import PositionKalmanEstimator
 
         pos_std = [scenario["position_noise"][0]] + [scenario["position_noise"][1]] * trajectory.params.n_links
         quant = [scenario["quantization"][0]] + [scenario["quantization"][1]] * trajectory.params.n_links

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from controllers.adaptive import ReplanningTVLQRController
+from controllers.tracking.adaptive import ReplanningTVLQRController
 from dip_swingup.catalog import make_controller
-from controllers.identification import identify_lumped
-from controllers.replan import replan, shifted_guess
+from controllers.estimation.identification import identify_lumped
+from controllers.optimal.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
 from dip_env.robustness import load_scenario, run_trial, trial_pulse, validate_scenario
 

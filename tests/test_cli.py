@@ -75,7 +75,7 @@ def test_eval_rl_refuses_the_committed_policy_on_another_pendulum_in_one_line(ca
 
 
 def test_a_swing_up_that_cannot_be_solved_is_one_line_in_robustness(monkeypatch, capsys):
-    from controllers._bvp import SolverDidNotConverge
+    from controllers.errors import SolverDidNotConverge
     from dip_swingup import catalog
 
     def unsolvable(kind, tf, params=None, winding="best"):
@@ -116,7 +116,7 @@ def test_merge_refuses_a_file_with_an_older_summary_schema(tmp_path, capsys):
 def test_drawing_a_figure_leaves_the_callers_backend_alone(tmp_path, optimal):
     import matplotlib
 
-    from controllers.plots import plot_effort_curve
+    from controllers.optimal.plots import plot_effort_curve
     from dip_env.plots import plot_tracking
 
     before = matplotlib.get_backend()

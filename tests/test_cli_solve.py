@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from controllers.trajectory import Trajectory
+from controllers.optimal.trajectory import Trajectory
 from dip_swingup.cli import main
 
 

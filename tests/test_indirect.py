@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from controllers._bvp import SolverDidNotConverge
-from controllers.direct import solve_direct
-from controllers.indirect import IndirectProblem, fit_costate, solve_indirect
-from controllers.inversion import solve_inversion
-from controllers.swingup import DELAY_FROM_TF, delayed, solve
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.indirect import IndirectProblem, fit_costate, solve_indirect
+from controllers.optimal.inversion import solve_inversion
+from controllers.optimal.swingup import DELAY_FROM_TF, delayed, solve
 from dip_env.model import ChainDynamics
 
 TF = 2.2
@@ -164,7 +164,7 @@ def test_fit_costate_rejects_bad_times(optimum, problem):
 
 
 def test_jit_falls_back_to_the_uncompiled_function(monkeypatch, problem):
-    import controllers._bvp as bvp
+    import controllers.optimal._bvp as bvp
 
     monkeypatch.setattr(bvp.shutil, "which", lambda _name: None)
     assert bvp.jit_compiled(problem._rhs) is problem._rhs
@@ -176,7 +176,7 @@ def test_jit_falls_back_to_the_uncompiled_function(monkeypatch, problem):
 def test_jit_compiled_function_agrees_with_casadi(problem):
     import shutil
 
-    import controllers._bvp as bvp
+    import controllers.optimal._bvp as bvp
 
     if shutil.which("gcc") is None:
         pytest.skip("no C compiler")
@@ -192,7 +192,7 @@ def test_compiled_functions_are_kept_between_processes(tmp_path, monkeypatch, pr
     # would) loads the same file instead of compiling again.
     import shutil
 
-    import controllers._bvp as bvp
+    import controllers.optimal._bvp as bvp
 
     if shutil.which("gcc") is None:
         pytest.skip("no C compiler")
@@ -210,7 +210,7 @@ def test_compiled_functions_are_kept_between_processes(tmp_path, monkeypatch, pr
 
 def test_batch_evaluator_matches_casadi(problem):
     # Dense and sparse outputs, and the fallback for a call it does not handle.
-    from controllers._bvp import BatchEvaluator
+    from controllers.optimal._bvp import BatchEvaluator
 
     z = np.random.default_rng(1).normal(size=(2 * problem.n_state, 9))
     for fn in (problem._rhs, problem._rhs_jac_nz, problem._rhs_jac):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from controllers.inversion import InversionProblem, cart_basis, solve_inversion
+from controllers.optimal.inversion import InversionProblem, cart_basis, solve_inversion
 from dip_env.model import ChainDynamics, PendulumParams
 
 #: The paper's Section 4 claims at t_f = 2.2 s (compared against, never used as input).

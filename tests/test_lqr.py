@@ -4,9 +4,9 @@ import control
 import numpy as np
 import pytest
 
-from controllers.lqr import actuated_balance_lqr, balance_lqr, discretize, finite_horizon_dlqr
+from controllers.tracking.lqr import actuated_balance_lqr, balance_lqr, discretize, finite_horizon_dlqr
 from dip_env.model import wrap_angle_error
-from controllers.tvlqr import default_weights
+from controllers.tracking.tvlqr import default_weights
 from dip_env.model import ChainDynamics
 
 DT = 0.01

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from controllers.rig import (BALANCE_DELAY_AFTER, BALANCE_DELAY_MISMATCH, IDENTIFY_AT, LEAD,
+from controllers.tracking.rig import (BALANCE_DELAY_AFTER, BALANCE_DELAY_MISMATCH, IDENTIFY_AT, LEAD,
                              PUSH_DURATION, RIG_IDENTIFY_AT, DisturbanceKalmanEstimator,
                              RigController, actuator_forces, balance_delay_from_residuals,
                              identified_latency, rig_identify_at, smoothed_states, with_balance)
-from controllers.tvlqr import design_tvlqr
+from controllers.tracking.tvlqr import design_tvlqr
 from dip_env.model import ChainDynamics, upright_error
 from dip_env.observation import observation_from_state
 from dip_env.protocols import DeclaresBackgroundWork, ReportsDiagnostics

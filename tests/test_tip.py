@@ -3,7 +3,7 @@ solved swing-up, and TVLQR swinging it up in MuJoCo.
 
 The swing-up is the tracking reference of the ``tip-nominal`` and ``tip-realistic``
 scenarios (their t_f and winding), as the catalog solves it: a refinement by the indirect solver of the stored
-extremal of the triple's library (``controllers/extremals/tip.npz``, written by
+extremal of the triple's library (``controllers/optimal/extremals/tip.npz``, written by
 ``benchmarks/tip_swingups.py``), about a second, where the cold starts take half a
 minute for N = 3 and miss the cheap extremals of some windings.
 """
@@ -13,9 +13,9 @@ import warnings
 import numpy as np
 import pytest
 
-from controllers.direct import solve_direct
-from controllers.indirect import IndirectProblem
-from controllers.winding import end_state
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.indirect import IndirectProblem
+from controllers.optimal.winding import end_state
 from dip_env.model import ChainDynamics
 from dip_env.model.pendulums import load_pendulum
 from dip_env.robustness import load_scenario, run_trial, validate_scenario

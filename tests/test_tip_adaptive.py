@@ -7,10 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controllers.adaptive import ReplanningTVLQRController
-from controllers.lqr import DAMPING_RADIUS_BOUND, balance_lqr, damping_robust_gain, discretize
-from controllers.replan import replan_problem
-from controllers.tvlqr import bryson_weights, default_excursions, with_balance
+from controllers.tracking.adaptive import ReplanningTVLQRController
+from controllers.tracking.lqr import DAMPING_RADIUS_BOUND, balance_lqr, damping_robust_gain, discretize
+from controllers.optimal.replan import replan_problem
+from controllers.tracking.tvlqr import bryson_weights, default_excursions, with_balance
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
 from dip_env.robustness import load_scenario, run_trial
@@ -27,7 +27,7 @@ def tip_adaptive():
 
 
 def test_with_balance_is_shared_by_the_rig_and_the_adaptive_controller():
-    from controllers import rig, tvlqr
+    from controllers.tracking import rig, tvlqr
 
     assert rig.with_balance is tvlqr.with_balance
 
@@ -91,7 +91,7 @@ def test_adaptive_settings_for_the_triple_are_checked(tip_adaptive):
         ReplanningTVLQRController(*args, replan_interval=0.0)
 
 
-# --- the balance gain robust to friction in the top joint (controllers.lqr.damping_robust_gain)
+# --- the balance gain robust to friction in the top joint (controllers.tracking.lqr.damping_robust_gain)
 
 @pytest.fixture(scope="module")
 def tip_balance():

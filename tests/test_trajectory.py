@@ -6,7 +6,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from controllers.trajectory import Trajectory, TrajectoryFileError
+from controllers.errors import TrajectoryFileError
+from controllers.optimal.trajectory import Trajectory
 from dip_env.model import ChainDynamics, PendulumParams
 
 

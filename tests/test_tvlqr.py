@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from controllers.estimator import PositionKalmanEstimator
-from controllers.tvlqr import TVLQRController, bryson_weights, design_tvlqr
+from controllers.estimation.kalman import PositionKalmanEstimator
+from controllers.tracking.tvlqr import TVLQRController, bryson_weights, design_tvlqr
 from dip_env.model import upright_error
 from dip_env.observation import observation_from_state, state_from_observation
 from dip_env.robustness import load_scenario, run_trial, validate_scenario
@@ -118,7 +118,7 @@ def test_a_design_refuses_the_settings_it_already_fixes(optimal):
 
 @pytest.mark.parametrize("name", ["tvlqr", "tvlqr-kf", "feedforward", "tvlqr-adaptive"])
 def test_catalog_controllers_keep_the_contracts(name):
-    from controllers.estimator import Estimator
+    from controllers.estimation.kalman import Estimator
     from dip_env.protocols import Controller, ReferenceTrajectory
     from dip_swingup.catalog import controller_reference
 

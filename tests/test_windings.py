@@ -5,12 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from controllers._bvp import SolverDidNotConverge
-from controllers.direct import solve_direct
-from controllers.library import DESCENT_TOLERANCE, ExtremalLibrary, shipped_library
-from controllers.swingup import BOUND_SLACK, _library_for, solve, sweep
-from controllers.trajectory import Trajectory
-from controllers.winding import (canonical_windings, check_winding, end_state, mirrored,
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.library import ExtremalLibrary, shipped_library
+from controllers.optimal.library_build import DESCENT_TOLERANCE
+from controllers.optimal.swingup import BOUND_SLACK, _library_for, solve, sweep
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import (canonical_windings, check_winding, end_state, mirrored,
                                  parse_winding, winding_of)
 from dip_env.model import ChainDynamics, PendulumParams
 
@@ -101,6 +102,8 @@ def test_library_is_monotone_and_every_entry_a_checked_minimum(library):
         assert np.all(np.diff(library.cost[idx]) <= 1e-9 * library.cost[idx][:-1])
     assert np.all(library.max_residual <= 1e-6)
     assert np.all(library.direct_cost >= library.cost * (1 - DESCENT_TOLERANCE))
+    # The file records the command that built it, under the module's name at the time
+    # (now controllers.optimal.library_build).
     assert "python -m controllers.library" in library.metadata["command"]
 
 

@@ -46,7 +46,7 @@ success_window: 2.0
 # (1, -1, -1) in 21, 10 and 9, and with (1, 1, -1) in 36 at 2.5 s and 33 at 3.0 s (tvlqr:
 # 13 and 23); the optimum of (1, -1, 1) leaves the track. The cheapest extremal is not
 # the most robust one. Once the balance gain was made robust to joint 3's friction
-# (controllers.lqr.damping_robust_gain), 3.0 s did better than 2.5 s on 400 tuning
+# (controllers.tracking.lqr.damping_robust_gain), 3.0 s did better than 2.5 s on 400 tuning
 # trials: 94 and 98 of 100 against 88 and 94 here (run seeds 1000, 3000), 91 and 91
 # against 94 and 83 on benchmarks/tip-family.yaml (seeds 2000, 4000), with 3 trials
 # leaving the track against 20; and 2.9 and 3.1 s gave 95 and 93 (seed 1000), so 3.0 s

@@ -3,7 +3,7 @@
 On a rig the driver reports encoder counts; the rates it offers are backward
 differences of quantised, noisy positions (0.6 rad/s of quantisation noise for a
 2048-count encoder at 5 ms). :class:`RigController` never reads them. It builds
-on the adaptive controller (:mod:`controllers.adaptive`) and changes what it is fed
+on the adaptive controller (:mod:`controllers.tracking.adaptive`) and changes what it is fed
 and what it plans with:
 
 1. **Estimation.** Feedback uses the estimate of a Kalman filter on the
@@ -14,7 +14,7 @@ and what it plans with:
 2. **Identification from a smoother.** Identification is offline on a window, so
    it can look ahead: the recorded encoder positions are smoothed and
    differentiated by a centred Savitzky-Golay filter (:func:`smoothed_states`)
-   before :func:`controllers.identification.identify_lumped`, which also fits one
+   before :func:`controllers.estimation.identification.identify_lumped`, which also fits one
    push on the cart of unknown force and start (``push_duration``).
 3. **The actuator in the model.** The forces that identification and prediction
    use are the commands delayed by the delay and passed through the motor's
@@ -27,7 +27,7 @@ and what it plans with:
    and the remainder re-planned (cart within ``cart_limit``) and tracked by a new
    TVLQR.
 5. **A balance designed with the motor** (:data:`RIG_BALANCE`, for N = 2). After
-   t_f the regulator is :func:`controllers.lqr.actuated_balance_lqr`, designed on
+   t_f the regulator is :func:`controllers.tracking.lqr.actuated_balance_lqr`, designed on
    the model with the assumed delay and lag, with the link rates weighted; the
    filter is told the lagged force each command puts on the cart and trusts the
    upright linearisation more.
@@ -57,13 +57,13 @@ from scipy.signal import savgol_filter
 from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle, wrap_angle_error
 from dip_env.observation import observation_from_state, state_from_observation
 
-from ._bvp import SolverDidNotConverge
-from .estimator import encoder_noise
-from .identification import identify_lumped, momentum_regressor
-from .replan import replan, replan_problem
-from .trajectory import Trajectory
-from .lqr import actuated_balance_lqr
-from .tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_weights,
+from controllers.errors import SolverDidNotConverge
+from controllers.estimation.kalman import encoder_noise
+from controllers.estimation.identification import identify_lumped, momentum_regressor
+from controllers.optimal.replan import replan, replan_problem
+from controllers.optimal.trajectory import Trajectory
+from controllers.tracking.lqr import actuated_balance_lqr
+from controllers.tracking.tvlqr import (DEFAULT_EXCURSIONS, TVLQRController, TVLQRResult, bryson_weights,
                     design_tvlqr, with_balance)
 
 __all__ = ["smoothed_states", "actuator_forces", "dither_command", "DisturbanceKalmanEstimator",
@@ -312,14 +312,14 @@ class DisturbanceKalmanEstimator:
 
     with G the effect of an acceleration held over one period (dt^2/2 on the angle,
     dt on its rate), and the measurement y_k = C e_k + v_k of the N+1 positions. It
-    extends :class:`controllers.estimator.PositionKalmanEstimator` by d and a, with
-    the same interface (:class:`controllers.estimator.Estimator`). With a, the
+    extends :class:`controllers.estimation.kalman.PositionKalmanEstimator` by d and a, with
+    the same interface (:class:`controllers.estimation.kalman.Estimator`). With a, the
     filter can trust the model more (a small ``accel_std``, so less encoder noise
     in the rates) and still not be biased by a slowly wrong model.
 
     Parameters
     ----------
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
         Supplies Ad[k], Bd[k] along the reference and the balance linearisation.
     position_std : float or array_like, shape (N+1,)
         Encoder noise standard deviation (m, rad).
@@ -560,9 +560,9 @@ class RigController:
 
     Parameters
     ----------
-    trajectory : controllers.trajectory.Trajectory
+    trajectory : controllers.optimal.trajectory.Trajectory
         The nominal optimal swing-up.
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
         TVLQR along it (its dt is the control period).
     delay_steps : int
         Assumed actuation delay in control periods.
@@ -618,26 +618,26 @@ class RigController:
     Q, R : optional
         Weights of the re-planned TVLQRs (default those of ``design``).
     balance_excursions : dict, optional
-        Bryson excursions (:func:`controllers.tvlqr.bryson_weights` keywords) of
+        Bryson excursions (:func:`controllers.tracking.tvlqr.bryson_weights` keywords) of
         another balance regulator after t_f; default that of ``design``.
     identification : dict, optional
-        Keyword arguments of :func:`controllers.identification.identify_lumped`.
+        Keyword arguments of :func:`controllers.estimation.identification.identify_lumped`.
     push_duration : float, optional
         Identification also fits one push on the cart of this duration (s), of
         unknown force and start (``pulse_duration`` of
-        :func:`controllers.identification.identify_lumped`); None for none. A push
+        :func:`controllers.estimation.identification.identify_lumped`); None for none. A push
         inside the record otherwise puts the identified masses up to 25% off. The
         default is the families' 50 ms; on tuning trials it also takes out a
         100 ms push (README, ``tvlqr-rig``, change 8).
     balance_actuator : bool
-        After t_f, balance with :func:`controllers.lqr.actuated_balance_lqr`: the
+        After t_f, balance with :func:`controllers.tracking.lqr.actuated_balance_lqr`: the
         regulator designed on the model with the assumed delay and motor lag (its
         state holds the commands in flight and the lagged force), instead of the
         plain balance gain behind a prediction that treats the lag as more delay.
     balance_command_rate : float, optional
         With ``balance_actuator``, the Bryson excursion (N/s) of the command's rate
         in the balance regulator's cost (``command_rate`` of
-        :func:`controllers.lqr.actuated_balance_lqr`); None for none.
+        :func:`controllers.tracking.lqr.actuated_balance_lqr`); None for none.
     balance_filter_lag : bool
         After t_f, tell the filter the force each command puts on the cart through
         the assumed delay and lag (its mean over each period), instead of the

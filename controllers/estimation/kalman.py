@@ -16,14 +16,14 @@ import numpy as np
 
 from dip_env.model import wrap_angle
 
-from ._batched import matvec_rows
+from controllers._batched import matvec_rows
 
 __all__ = ["Estimator", "PositionKalmanEstimator", "encoder_noise"]
 
 
 @runtime_checkable
 class Estimator(Protocol):
-    """What :class:`controllers.tvlqr.TVLQRController` asks of a state estimator.
+    """What :class:`controllers.tracking.tvlqr.TVLQRController` asks of a state estimator.
 
     Every control step k the controller calls, in this order:
 
@@ -84,7 +84,7 @@ class PositionKalmanEstimator:
 
     Parameters
     ----------
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
         Supplies Ad[k], Bd[k] along the reference and the balance linearisation.
     position_std : float or array_like, shape (N+1,)
         Encoder noise standard deviation (m for the cart, rad for the angles).

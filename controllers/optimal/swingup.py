@@ -2,13 +2,13 @@
 
 :func:`solve` returns, for one swing-up time, the indirect (Pontryagin)
 extremal of lowest effort over the windings of the upright end state
-(:mod:`controllers.winding`; ``winding="best"`` by default, or one pinned)
+(:mod:`controllers.optimal.winding`; ``winding="best"`` by default, or one pinned)
 and over several starts; :func:`sweep` does so over a range of times, each
 winding continuing from its previous optimum.
 
 The swing-up has many local minima, so which extremal a start reaches decides
 the answer. For the shipped pendulum the ``"library"`` start comes first:
-extremals stored for a grid of t_f (:mod:`controllers.library`, found offline
+extremals stored for a grid of t_f (:mod:`controllers.optimal.library`, found offline
 by a multi-start search and continuation, each checked to be a minimum),
 rescaled to the asked t_f and refined by the indirect solver in tens of
 milliseconds. Its result is accepted when it costs no more than the cheapest
@@ -23,7 +23,7 @@ linearised dynamics backwards). A coarse Hermite-Simpson solution (100
 intervals by default) started from any guess gives states and, through its
 defect multipliers, costates close enough for every indirect solver. scipy's
 ``solve_bvp`` needs it: from the inversion trajectory with least-squares
-costates (:func:`controllers.indirect.fit_costate`) it does not converge at
+costates (:func:`controllers.optimal.indirect.fit_costate`) it does not converge at
 t_f = 2.2 s. The package's Gauss-Legendre collocation solver (the default)
 does converge from there, to the same extremal, so ``direct_seed=False``
 skips the direct step for the inversion start (the fast path below) and
@@ -62,13 +62,14 @@ import numpy as np
 
 from dip_env.model import PendulumParams
 
-from ._bvp import SolverDidNotConverge, check_tf
-from .direct import solve_direct
-from .indirect import solve_indirect
-from .inversion import link_rise, solve_inversion
-from .library import refine_intervals, shipped_library
-from .trajectory import Trajectory
-from .winding import (canonical, canonical_windings, check_winding, format_winding, mirrored,
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal._bvp import check_tf
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.indirect import solve_indirect
+from controllers.optimal.inversion import link_rise, solve_inversion
+from controllers.optimal.library import refine_intervals, shipped_library
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import (canonical, canonical_windings, check_winding, format_winding, mirrored,
                       paper_winding, parse_winding)
 
 __all__ = ["solve", "solve_windings", "sweep", "report", "shape_guess", "delayed",
@@ -103,7 +104,7 @@ DIRECT_FALLBACK_INTERVALS = 200
 def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
                 n_nodes: int = 81, winding=None) -> Trajectory:
     """A smooth, model-independent guess trajectory (cart at rest, u = 0), with the link
-    angles of :func:`controllers.inversion.link_rise` of the given ``kind``, ending
+    angles of :func:`controllers.optimal.inversion.link_rise` of the given ``kind``, ending
     upright in ``winding`` (default (1, ..., 1)).
 
     Returns
@@ -452,10 +453,10 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
           direct_seed: bool = True, library=True) -> Trajectory:
     """The minimum-effort swing-up for time ``tf``: best indirect extremal over windings and starts.
 
-    For every winding of the end state (``winding``, see :mod:`controllers.winding`):
+    For every winding of the end state (``winding``, see :mod:`controllers.optimal.winding`):
 
     * ``"library"`` (first): the shipped extremals of that winding nearest
-      ``tf`` (:mod:`controllers.library`, built offline by a multi-start search
+      ``tf`` (:mod:`controllers.optimal.library`, built offline by a multi-start search
       and continuation for the shipped pendulum), rescaled in time and refined
       by the indirect solver. When that converges to at most the effort of the
       cheapest stored extremal of a shorter time (feasible at ``tf`` after
@@ -471,7 +472,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
 
     With ``direct_seed=False`` the indirect solver first starts from every
     cold guess itself, with least-squares costates
-    (:func:`controllers.indirect.fit_costate`); only the starts for which that
+    (:func:`controllers.optimal.indirect.fit_costate`); only the starts for which that
     fails go through the direct method as above, and the lowest-J extremal of
     all is kept. ``solve(tf, winding=(1, 1), starts=("inversion",),
     direct_seed=False)`` is the paper's fast path.

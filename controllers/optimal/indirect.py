@@ -27,7 +27,7 @@ exactly the L2 projection of u_g onto {-B' Phi lambda_0}, i.e. this fit, so
 the initial (x_g, lambda) is one Newton-like step from the guess towards the
 optimum and consistent with it. The collocation solver converges from it at
 t_f = 2.2 s (scipy's solve_bvp does not: it needs the direct seed, see
-:mod:`controllers.swingup`).
+:mod:`controllers.optimal.swingup`).
 """
 
 from __future__ import annotations
@@ -41,11 +41,12 @@ from scipy.integrate import solve_bvp
 
 from dip_env.model import ChainDynamics, PendulumParams
 
-from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_tf,
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal._bvp import (BatchEvaluator, batch_jacobian, check_tf,
                    effort_quadrature, jit_compiled)
-from ._collocation import GaussCollocation
-from .trajectory import Trajectory
-from .winding import check_winding, end_state, paper_winding, winding_of
+from controllers.optimal._collocation import GaussCollocation
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import check_winding, end_state, paper_winding, winding_of
 
 __all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_costate",
            "SOLVERS", "COLLOCATION_STAGES"]
@@ -302,7 +303,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
 
     ``"collocation"`` (default)
         Gauss-Legendre collocation with ``stages`` points per interval
-        (:class:`controllers._collocation.GaussCollocation`): damped Newton with
+        (:class:`controllers.optimal._collocation.GaussCollocation`): damped Newton with
         the exact CasADi Jacobian, collocation unknowns eliminated interval by
         interval, mesh refinement by splitting the intervals above ``tol``.
         Starts on ``n_intervals`` uniform intervals.
@@ -333,7 +334,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
     start : str, optional
         Label of the start, stored in ``extra["start"]``.
     winding : sequence of odd int, optional
-        The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`); default
+        The end state th_i(t_f) = pi w_i (:mod:`controllers.optimal.winding`); default
         the winding the guess ends in.
     solver : {"collocation", "scipy"}
     n_intervals : int, optional

@@ -114,7 +114,7 @@ def mirrored(trajectory):
     The costate changes sign with the state. ``extra["winding"]`` is mirrored
     if present.
     """
-    from .trajectory import Trajectory
+    from controllers.optimal.trajectory import Trajectory
 
     extra = dict(trajectory.extra)
     if "winding" in extra:

@@ -25,10 +25,11 @@ import numpy as np
 
 from dip_env.model import ChainDynamics, PendulumParams
 
-from ._bvp import SolverDidNotConverge, check_tf
-from ._hermite_simpson import HermiteSimpsonMesh
-from .trajectory import Trajectory
-from .winding import check_winding, end_state, paper_winding, winding_of
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal._bvp import check_tf
+from controllers.optimal._hermite_simpson import HermiteSimpsonMesh
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import check_winding, end_state, paper_winding, winding_of
 
 __all__ = ["DirectCollocation", "solve_direct"]
 
@@ -95,7 +96,7 @@ class DirectCollocation:
         start : str, optional
             Label stored in ``extra["start"]``.
         winding : sequence of odd int, optional
-            The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`);
+            The end state th_i(t_f) = pi w_i (:mod:`controllers.optimal.winding`);
             default the winding the guess ends in, or (1, ..., 1) without one.
 
         Returns

@@ -1,14 +1,6 @@
-"""A shipped library of minimum-effort extremals over t_f, for the shipped pendulum.
+"""The offline search that builds an extremal library (:mod:`controllers.optimal.library`).
 
-The indirect method converges only from close guesses, and the swing-up has
-many local minima (for the paper's end state at t_f = 2.2 s alone: 74.16,
-57.09, 113.1, ... N^2 s). Finding the cheapest is a global search that takes
-minutes; refining a stored extremal of a nearby t_f takes tens of
-milliseconds. So the search runs offline, here, and :func:`controllers.swingup.solve`
-starts from its results (the ``"library"`` start) whenever the model is the
-one the library was built for.
-
-The build, per canonical winding (:mod:`controllers.winding`) and every t_f of
+The build, per canonical winding (:mod:`controllers.optimal.winding`) and every t_f of
 a grid:
 
 1. multi-start: the direct method (Hermite-Simpson, ``SEARCH_INTERVALS``
@@ -19,7 +11,7 @@ a grid:
 2. continuation sweeps up, down and up the grid: the neighbour's extremal,
    rescaled in time, refined by the indirect solver and (more robust) by the
    direct method then the indirect one, and (upwards) the neighbour started
-   late (:func:`controllers.swingup.delayed`: waiting while hanging is free)
+   late (:func:`controllers.optimal.swingup.delayed`: waiting while hanging is free)
    through the direct method, each kept where cheaper; where these converge
    J*(t_f) cannot rise along the grid;
 3. the check that each is a minimum, not only a stationary point: a direct
@@ -29,24 +21,16 @@ a grid:
 ``--improve FILE`` runs steps 2 and 3 only, from the extremals of FILE;
 ``--resample FILE`` only stores FILE's extremals with ``SAMPLES`` samples.
 
-File format: a NumPy ``.npz`` with ``tf`` (E,), ``winding`` (E, N) int,
-``cost`` (E,), ``direct_cost`` (E,) (the check of step 3), ``max_residual``
-(E,), and the extremals sampled at ``SAMPLES`` equally spaced times each:
-``x`` and ``costate`` (E, SAMPLES, 2(N+1)), ``u`` (E, SAMPLES) as float32 (a
-starting guess needs no more), plus ``metadata``: JSON with the format name and
-version, the model (``PendulumParams.to_dict()``), the build settings and the
-command that rebuilt it.
-
 Rebuild (the search on the 0.1 s grid takes about 40 minutes on 2 cores; the DIP's
 shipped file then had the 0.05 s points in between added, in about 4 minutes)::
 
-    python -m controllers.library --out controllers/extremals/dip.npz --jobs 2
-    python -m controllers.library --densify controllers/extremals/dip.npz --step 0.05 \
-        --out controllers/extremals/dip.npz
+    python -m controllers.optimal.library_build --out controllers/optimal/extremals/dip.npz --jobs 2
+    python -m controllers.optimal.library_build --densify controllers/optimal/extremals/dip.npz --step 0.05 \
+        --out controllers/optimal/extremals/dip.npz
 
 ``--densify FILE`` adds the times of the grid FILE does not hold, each solved from
 FILE's own extremals (:func:`densified`): the shipped grid is dense enough that
-:func:`controllers.swingup.solve` stretches a stored extremal by at most 0.025 s,
+:func:`controllers.optimal.swingup.solve` stretches a stored extremal by at most 0.025 s,
 which its indirect solver takes in one go.
 """
 
@@ -54,35 +38,29 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
-import os
 import sys
 import time
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
 from dip_env.model import PendulumParams
 
-from ._bvp import SolverDidNotConverge
-from .trajectory import Trajectory
-from .winding import canonical_windings, check_winding, format_winding
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.library import (FORMAT_NAME, FORMAT_VERSION, REFINE_INTERVALS, SAMPLES,
+                                         SHIPPED_PATH, ExtremalLibrary, refine_intervals)
+from controllers.optimal.direct import solve_direct
+from controllers.optimal.indirect import solve_indirect
+from controllers.optimal.inversion import solve_inversion
+from controllers.optimal.swingup import SHAPE_STARTS, delayed, shape_guess, solve
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import canonical_windings, check_winding, format_winding
 
-__all__ = ["ExtremalLibrary", "LibraryFileError", "shipped_library", "build_library", "densified",
-           "search_guesses", "SHIPPED_PATH", "DEFAULT_GRID", "SAMPLES"]
+__all__ = ["build_library", "densified", "resampled", "search_guesses", "DEFAULT_GRID"]
 
-FORMAT_NAME = "dip-swingup-extremal-library"
-FORMAT_VERSION = 1
-#: The DIP's shipped library; the libraries of other pendulums sit beside it.
-SHIPPED_PATH = Path(__file__).resolve().parent / "extremals" / "dip.npz"
 #: Swing-up times (s) of the shipped library.
 DEFAULT_GRID = tuple(np.round(np.arange(1.5, 6.0 + 1e-9, 0.1), 10))
-#: Samples stored per extremal: 40 per second at the longest t_f of the grid (with 20 per
-#: second the indirect solver does not converge from a 6 s extremal's samples).
-SAMPLES = 241
-#: Direct intervals of the multi-start search and of the refinement and minimum check.
-SEARCH_INTERVALS, REFINE_INTERVALS = 80, 200
+#: Direct intervals of the multi-start search.
+SEARCH_INTERVALS = 80
 #: Sine perturbations of the search: amplitudes (rad) and multiples of pi / t_f.
 SINE_AMPLITUDES, SINE_HARMONICS = (-2.0, -1.0, 0.0, 1.0, 2.0), (1, 2)
 #: Distinct direct optima of the search refined per t_f, cheapest first.
@@ -91,164 +69,11 @@ REFINED_PER_TF = 3
 DESCENT_TOLERANCE = 1e-4
 
 
-class LibraryFileError(ValueError):
-    """A library file that cannot be read or does not hold a valid library."""
-
-
-class ExtremalLibrary:
-    """Stored extremals J*(t_f) per winding for one model.
-
-    Parameters
-    ----------
-    arrays : dict of ndarray
-        As in the file format (module docstring).
-    metadata : dict
-        Its ``params`` key is ``PendulumParams.to_dict()``.
-    """
-
-    def __init__(self, arrays: dict, metadata: dict):
-        self.metadata = dict(metadata)
-        self.params = PendulumParams.from_dict(self.metadata["params"])
-        self.tf = np.asarray(arrays["tf"], float)
-        self.winding = np.asarray(arrays["winding"], int).reshape(self.tf.size, -1)
-        self.cost = np.asarray(arrays["cost"], float)
-        self.direct_cost = np.asarray(arrays["direct_cost"], float)
-        self.max_residual = np.asarray(arrays["max_residual"], float)
-        self.x = np.asarray(arrays["x"])
-        self.costate = np.asarray(arrays["costate"])
-        self.u = np.asarray(arrays["u"])
-        n, e = self.params.n_state, self.tf.size
-        if (self.winding.shape != (e, self.params.n_links) or self.cost.shape != (e,)
-                or self.x.shape[::2] != (e, n) or self.costate.shape != self.x.shape
-                or self.u.shape != self.x.shape[:2]):
-            raise LibraryFileError("library arrays have inconsistent shapes")
-
-    # --- queries ----------------------------------------------------------------------
-    def applies_to(self, params: PendulumParams) -> bool:
-        """Whether the library was built for this model."""
-        return params == self.params
-
-    @property
-    def windings(self) -> list:
-        """The windings stored, as tuples, in first-appearance order."""
-        return list(dict.fromkeys(tuple(int(v) for v in w) for w in self.winding))
-
-    def indices(self, winding) -> np.ndarray:
-        """Entries of one winding, by increasing t_f."""
-        w = np.asarray(check_winding(winding, self.params.n_links))
-        idx = np.flatnonzero(np.all(self.winding == w[None, :], axis=1))
-        return idx[np.argsort(self.tf[idx])]
-
-    def neighbours(self, tf: float, winding) -> list:
-        """The entries of ``winding`` nearest ``tf`` from below and from above (0-2 indices,
-        nearest first)."""
-        idx = self.indices(winding)
-        below = idx[self.tf[idx] <= tf + 1e-12]
-        above = idx[self.tf[idx] >= tf - 1e-12]
-        out = []
-        if below.size:
-            out.append(int(below[-1]))
-        if above.size and int(above[0]) not in out:
-            out.append(int(above[0]))
-        return sorted(out, key=lambda i: abs(self.tf[i] - tf))
-
-    def bound(self, tf: float, winding=None):
-        """The cheapest stored extremal for a swing-up time <= ``tf`` (of one winding, or of
-        any): waiting while hanging first makes it feasible at ``tf`` for the same effort.
-
-        Returns
-        -------
-        (cost, index), or (inf, None) if the library has none that short.
-        """
-        idx = np.arange(self.tf.size) if winding is None else self.indices(winding)
-        idx = idx[self.tf[idx] <= tf + 1e-12]
-        if not idx.size:
-            return float("inf"), None
-        best = int(idx[np.argmin(self.cost[idx])])
-        return float(self.cost[best]), best
-
-    def trajectory(self, index: int) -> Trajectory:
-        """Entry ``index`` as a Trajectory (``method="indirect"``, from the stored samples)."""
-        from .indirect import _problem
-
-        tf = float(self.tf[index])
-        t = np.linspace(0.0, tf, self.x.shape[1])
-        x = self.x[index].astype(float)
-        lam = self.costate[index].astype(float)
-        zp = _problem(self.params).rhs(np.vstack([x.T, lam.T]))
-        n = self.params.n_state
-        w = [int(v) for v in self.winding[index]]
-        return Trajectory(t=t, x=x, u=self.u[index].astype(float), costate=lam,
-                          x_dot=zp[:n].T, costate_dot=zp[n:].T, params=self.params, tf=tf,
-                          cost=float(self.cost[index]),
-                          max_residual=float(self.max_residual[index]), method="indirect",
-                          settings={"library": True},
-                          extra={"winding": w, "start": "library", "library_tf": tf})
-
-    # --- files ------------------------------------------------------------------------
-    @classmethod
-    def load(cls, path) -> "ExtremalLibrary":
-        """Read a library file (see the module docstring).
-
-        Raises
-        ------
-        FileNotFoundError, LibraryFileError
-        """
-        path = os.fspath(path)
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"no extremal library at {path}")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-            meta = json.loads(str(arrays.pop("metadata")))
-        except (OSError, ValueError, KeyError, EOFError) as exc:
-            raise LibraryFileError(f"{path}: not a readable extremal library: {exc}") from exc
-        if meta.get("format") != FORMAT_NAME or meta.get("format_version") != FORMAT_VERSION:
-            raise LibraryFileError(f"{path}: not a {FORMAT_NAME} file of version "
-                                   f"{FORMAT_VERSION}")
-        try:
-            return cls(arrays, meta)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise LibraryFileError(f"{path}: invalid contents: {exc}") from exc
-
-    def save(self, path) -> str:
-        """Write the library to ``path`` (compressed NPZ); returns the path."""
-        path = os.fspath(path)
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as fh:
-            np.savez_compressed(fh, tf=self.tf, winding=self.winding, cost=self.cost,
-                                direct_cost=self.direct_cost, max_residual=self.max_residual,
-                                x=self.x.astype(np.float32),
-                                costate=self.costate.astype(np.float32),
-                                u=self.u.astype(np.float32),
-                                metadata=np.array(json.dumps(self.metadata)))
-        return path
-
-
-@lru_cache(maxsize=1)
-def _shipped_libraries() -> tuple:
-    return tuple(ExtremalLibrary.load(path) for path in sorted(SHIPPED_PATH.parent.glob("*.npz")))
-
-
-def shipped_library(params: PendulumParams | None = None) -> ExtremalLibrary | None:
-    """The library shipped for a pendulum (``controllers/extremals/*.npz``), or None.
-
-    Parameters
-    ----------
-    params : PendulumParams, optional
-        The pendulum (default: the paper's DIP). A library applies only to the exact
-        model it was built for (:meth:`ExtremalLibrary.applies_to`).
-    """
-    params = PendulumParams() if params is None else params
-    return next((lib for lib in _shipped_libraries() if lib.applies_to(params)), None)
-
-
-# --- building ---------------------------------------------------------------------------
 def search_guesses(tf: float, params: PendulumParams, winding) -> list:
     """The guesses of the multi-start search for one t_f and winding.
 
     The pipeline's own (inversion-based when it converges, the shape guesses of
-    :func:`controllers.swingup.shape_guess`), then th_i(t) = pi w_i (1 - cos(w t)) / 2
+    :func:`controllers.optimal.swingup.shape_guess`), then th_i(t) = pi w_i (1 - cos(w t)) / 2
     + a_i sin(k w t), w = pi / t_f, cart at rest, u = 0, for every combination of
     amplitudes a_i in ``SINE_AMPLITUDES`` on the first and the last link and k in
     ``SINE_HARMONICS``.
@@ -257,9 +82,6 @@ def search_guesses(tf: float, params: PendulumParams, winding) -> list:
     -------
     list of (label, Trajectory)
     """
-    from .inversion import solve_inversion
-    from .swingup import SHAPE_STARTS, shape_guess
-
     n = params.n_links
     out = []
     try:
@@ -287,19 +109,9 @@ def search_guesses(tf: float, params: PendulumParams, winding) -> list:
     return out
 
 
-def refine_intervals(tf: float) -> int:
-    """Direct intervals of the refinement and the minimum check: ``REFINE_INTERVALS``, or
-    80 per second of t_f if more (a long swing-up ends with a slow creep near the
-    upright that a coarser mesh leaves too rough for the indirect solver)."""
-    return max(REFINE_INTERVALS, int(round(80 * tf)))
-
-
 def _refine(guess, tf, winding, tol, n_intervals=None):
     """The direct method from ``guess`` (rescaled to ``tf``; on ``n_intervals``, default
     :func:`refine_intervals`), then the indirect TPBVP; None if either fails."""
-    from .direct import solve_direct
-    from .indirect import solve_indirect
-
     n_intervals = refine_intervals(tf) if n_intervals is None else int(n_intervals)
     try:
         direct = solve_direct(tf, guess.params, guess=guess, n_intervals=n_intervals,
@@ -310,7 +122,6 @@ def _refine(guess, tf, winding, tol, n_intervals=None):
 
 
 def _indirect(guess, tf, winding, tol):
-    from .indirect import solve_indirect
 
     try:
         return solve_indirect(guess, tf=tf, tol=tol, winding=winding)
@@ -325,8 +136,6 @@ def _say(log, winding, text):
 
 def _search(params, winding, grid, tol, log):
     """Step 1: the multi-start search at every t_f; {tf: extremal}."""
-    from .direct import solve_direct
-
     best = {}
     for tf in grid:
         optima = []
@@ -356,8 +165,6 @@ def _keep(best, tf, cand, how):
 
 def _continue_and_check(params, winding, grid, tol, log, best):
     """Steps 2 and 3 from the extremals ``best`` ({tf: Trajectory}); the library rows."""
-    from .swingup import delayed
-
     for sweep in ("up", "down", "up"):
         order = list(grid) if sweep == "up" else list(grid)[::-1]
         for prev, tf in zip(order[:-1], order[1:]):
@@ -386,8 +193,6 @@ def _checked_row(params, winding, tf, tr, tol, log, samples=SAMPLES):
     """Step 3 for one extremal, and its library row: a direct solve on
     :func:`refine_intervals` intervals seeded from it; a descent is refined by the
     indirect solver and taken."""
-    from .direct import solve_direct
-
     K = refine_intervals(tf)
     check = solve_direct(tf, params, guess=tr, n_intervals=K, winding=winding)
     if check.cost < tr.cost * (1 - DESCENT_TOLERANCE):
@@ -425,7 +230,7 @@ def densified(lib: ExtremalLibrary, times, *, tol: float = 1e-6, log: bool = Tru
               command: str = "") -> ExtremalLibrary:
     """``lib`` with extremals added at ``times`` (s) for every stored winding.
 
-    Each new extremal is what :func:`controllers.swingup.solve` finds from the
+    Each new extremal is what :func:`controllers.optimal.swingup.solve` finds from the
     library itself (its ``"library"`` start: both stored neighbours refined, the
     direct method and the neighbour below started late as fallbacks), checked by
     step 3. Then, per winding up the merged grid, an entry that costs more than
@@ -437,8 +242,6 @@ def densified(lib: ExtremalLibrary, times, *, tol: float = 1e-6, log: bool = Tru
     SolverDidNotConverge
         If a new time cannot be solved from the library.
     """
-    from .swingup import solve
-
     t0 = time.perf_counter()
     params = lib.params
     rows = _library_rows(lib)
@@ -541,7 +344,7 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
     grid : sequence of float
         Increasing swing-up times (s).
     windings : sequence of winding, optional
-        Default :func:`controllers.winding.canonical_windings` (every |w_i| = 1).
+        Default :func:`controllers.optimal.winding.canonical_windings` (every |w_i| = 1).
     tol : float
         Indirect tolerance.
     jobs : int
@@ -592,7 +395,7 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
 
 
 def main(argv=None) -> int:
-    """``python -m controllers.library``: rebuild the library file."""
+    """``python -m controllers.optimal.library_build``: build or rebuild a library file."""
     parser = argparse.ArgumentParser(description="Build the extremal library (offline search).")
     parser.add_argument("--out", default=str(SHIPPED_PATH), help="output .npz")
     parser.add_argument("--tf-min", type=float, default=DEFAULT_GRID[0])
@@ -614,11 +417,11 @@ def main(argv=None) -> int:
     windings = None
     if args.windings:
         windings = [tuple(int(v) for v in w.split(",")) for w in args.windings.split(";")]
-    command = "python -m controllers.library " + " ".join(argv if argv is not None
+    command = "python -m controllers.optimal.library " + " ".join(argv if argv is not None
                                                           else sys.argv[1:])
     if args.resample:
         lib = resampled(ExtremalLibrary.load(args.resample),
-                        command="python -m controllers.library " + " ".join(
+                        command="python -m controllers.optimal.library " + " ".join(
                             argv if argv is not None else sys.argv[1:]))
         print(f"{lib.save(args.out)}: {lib.tf.size} extremals, {lib.x.shape[1]} samples each")
         return 0

@@ -15,7 +15,7 @@ internal dynamics, rows 1..N of D q'' + b + h = 0 with x'' given (Eq. (26)),
 
 a 2N-dimensional ODE with 4N boundary conditions (hanging at rest at t = 0,
 upright at rest at t = t_f): a BVP with 2N unknown parameters, solved by
-Gauss-Legendre collocation (:mod:`controllers._collocation`, the default) or
+Gauss-Legendre collocation (:mod:`controllers.optimal._collocation`, the default) or
 scipy's ``solve_bvp``, both with exact CasADi Jacobians. The cart force
 realising the motion comes from row 0 of the full dynamics, cart mass included.
 
@@ -42,11 +42,12 @@ from scipy.interpolate import CubicSpline
 
 from dip_env.model import PendulumParams, symbolic_terms
 
-from ._bvp import (BatchEvaluator, SolverDidNotConverge, batch_jacobian, check_tf,
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal._bvp import (BatchEvaluator, batch_jacobian, check_tf,
                    effort_quadrature, jit_compiled)
-from ._collocation import GaussCollocation
-from .trajectory import Trajectory
-from .winding import check_winding, paper_winding, winding_of
+from controllers.optimal._collocation import GaussCollocation
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import check_winding, paper_winding, winding_of
 
 __all__ = ["InversionProblem", "solve_inversion", "cart_basis", "link_rise", "GUESS_KINDS",
            "SOLVERS"]
@@ -93,7 +94,7 @@ def link_rise(t, tf: float, n_links: int, kind: str = "monotone", winding=None):
         N.
     kind : {"monotone", "preswing", "counterswing"}
     winding : sequence of odd int, optional
-        End angles th_i(tf) = pi w_i (:mod:`controllers.winding`).
+        End angles th_i(tf) = pi w_i (:mod:`controllers.optimal.winding`).
 
     Returns
     -------
@@ -358,11 +359,11 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
     continuation_step : float
         Largest t_f step (s) of the continuation.
     solver : {"collocation", "scipy"}
-        Gauss-Legendre collocation (:mod:`controllers._collocation`, 7 points
+        Gauss-Legendre collocation (:mod:`controllers.optimal._collocation`, 7 points
         per interval, the default) or scipy's ``solve_bvp`` with the exact
         Jacobians; both bound the same relative RMS residual by ``tol``.
     winding : sequence of odd int, optional
-        The end state th_i(t_f) = pi w_i (:mod:`controllers.winding`); default
+        The end state th_i(t_f) = pi w_i (:mod:`controllers.optimal.winding`); default
         (1, ..., 1), the paper's; with ``guess``, the guess's.
 
     Returns

@@ -29,9 +29,9 @@ from dip_env.model import ChainDynamics, PendulumParams, wrap_angle_error
 from dip_env.observation import state_from_observation
 from dip_env.protocols import ReferenceTrajectory
 
-from ._batched import dot_rows, matvec_rows
-from .estimator import Estimator
-from .lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
+from controllers._batched import dot_rows, matvec_rows
+from controllers.estimation.kalman import Estimator
+from controllers.tracking.lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
 
 __all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights",
            "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "TIP_EXCURSIONS",
@@ -199,7 +199,7 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
 
     Parameters
     ----------
-    trajectory : controllers.trajectory.Trajectory
+    trajectory : controllers.optimal.trajectory.Trajectory
         Reference with ``state(t)`` -> (k, n), ``control(t)`` -> (k,), ``tf`` and ``params``.
     dt : float
         Control period (s); t_f must be a whole number of periods (to 1e-9 s).
@@ -245,7 +245,7 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
 
 
 #: The joint whose Coulomb friction the balance gain is made robust to
-#: (:func:`controllers.lqr.damping_robust_gain`), by number of links, where it was
+#: (:func:`controllers.tracking.lqr.damping_robust_gain`), by number of links, where it was
 #: measured. For the triple, joint 3's friction alone holds the LQR's balance in a
 #: 0.06 rad cycle, joint 1's and joint 2's in 0.004 and 0.011 rad
 #: (``benchmarks/tip_balance_friction.py``). The DIP has none: its rig controller breaks
@@ -261,13 +261,13 @@ def with_balance_gain(design: TVLQRResult, K) -> TVLQRResult:
 
     Parameters
     ----------
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
     K : ndarray, shape (2(N+1),)
         Balance gain (u = -K (x - x_eq)).
 
     Returns
     -------
-    controllers.tvlqr.TVLQRResult
+    controllers.tracking.tvlqr.TVLQRResult
     """
     return replace(design, balance=design.balance.with_gain(K))
 
@@ -280,7 +280,7 @@ def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRRes
 
     Parameters
     ----------
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
     dynamics : ChainDynamics
         The model the balance regulator is designed for.
     Q : ndarray, shape (2(N+1), 2(N+1))
@@ -290,7 +290,7 @@ def with_balance(design: TVLQRResult, dynamics: ChainDynamics, Q, R) -> TVLQRRes
 
     Returns
     -------
-    controllers.tvlqr.TVLQRResult
+    controllers.tracking.tvlqr.TVLQRResult
     """
     balance = balance_lqr(dynamics, Q, R, design.dt)
     K, S = finite_horizon_dlqr(design.Ad, design.Bd, design.Q * design.dt,
@@ -317,11 +317,11 @@ class TVLQRController:
         commands still in flight, and uses the gain and feedforward of that step.
     feedback : bool
         False gives the feedforward alone (for comparison; no balance either).
-    estimator : controllers.estimator.Estimator, optional
+    estimator : controllers.estimation.kalman.Estimator, optional
         Estimates the tracking error from the measured one: each step the
         controller calls ``update(k, measured_error) -> error estimate`` and then
         ``command(k_apply, du)`` with the force deviation it sent; see
-        :mod:`controllers.estimator`. Default: the measured state is used as is.
+        :mod:`controllers.estimation.kalman`. Default: the measured state is used as is.
     design : TVLQRResult, optional
         A design made earlier by :func:`design_tvlqr` (to share one between
         controllers). It fixes dt, Q and R, so passing any of those with it is

@@ -33,14 +33,12 @@ from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from dip_env.model import PendulumParams
 
-__all__ = ["Trajectory", "TrajectoryFileError", "FORMAT_NAME", "FORMAT_VERSION"]
+from controllers.errors import TrajectoryFileError
+
+__all__ = ["Trajectory", "FORMAT_NAME", "FORMAT_VERSION"]
 
 FORMAT_NAME = "dip-swingup-trajectory"
 FORMAT_VERSION = 1
-
-
-class TrajectoryFileError(ValueError):
-    """A trajectory file that cannot be read: corrupt, truncated, incomplete or inconsistent."""
 
 
 def _to_jsonable(value):

@@ -1,6 +1,6 @@
 """Re-planning the rest of a swing-up from a measured state for an identified model.
 
-The same minimum-effort problem as :mod:`controllers.direct`, min int 0.5 u^2 dt,
+The same minimum-effort problem as :mod:`controllers.optimal.direct`, min int 0.5 u^2 dt,
 but from an arbitrary state x0 to the upright over a horizon T, with the model's
 lumped parameters theta (:func:`dip_env.model.lumped_parameters`) as NLP
 parameters, so one NLP, built once per mesh, serves every identified model.
@@ -21,10 +21,10 @@ import numpy as np
 from dip_env.model import (PendulumParams, accelerations_from_terms, lumped_parameter_names,
                            lumped_parameters, lumped_terms)
 
-from ._bvp import SolverDidNotConverge
-from ._hermite_simpson import HermiteSimpsonMesh
-from .trajectory import Trajectory
-from .winding import check_winding, end_state, winding_of
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal._hermite_simpson import HermiteSimpsonMesh
+from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.winding import check_winding, end_state, winding_of
 
 __all__ = ["ReplanProblem", "replan", "replan_problem", "shifted_guess"]
 
@@ -92,7 +92,7 @@ class ReplanProblem:
         force_limit : float
             |u| bound (N).
         winding : sequence of odd int, optional
-            The upright to end in, th_i(T) = pi w_i (:mod:`controllers.winding`);
+            The upright to end in, th_i(T) = pi w_i (:mod:`controllers.optimal.winding`);
             default the one the guess ends in (that of the reference being re-planned).
 
         Returns

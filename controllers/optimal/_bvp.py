@@ -13,7 +13,7 @@ import time
 import casadi as ca
 import numpy as np
 
-__all__ = ["SolverDidNotConverge", "effort_quadrature", "batch_jacobian", "check_tf",
+__all__ = ["effort_quadrature", "batch_jacobian", "check_tf",
            "jit_compiled", "jit_cache_directory", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS",
            "JIT_SOURCE", "BatchEvaluator"]
 
@@ -117,35 +117,6 @@ def jit_compiled(fn: ca.Function) -> ca.Function:
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
 _GL_NODES = 0.5 * (_GL_NODES + 1.0)
 _GL_WEIGHTS = 0.5 * _GL_WEIGHTS
-
-
-class SolverDidNotConverge(RuntimeError):
-    """A swing-up solver failed; the attributes say how far it got.
-
-    Attributes
-    ----------
-    tf : float
-        Swing-up time (s) of the failed problem.
-    max_residual : float
-        Largest residual reached (the solver's own measure; NaN if unknown).
-    mesh_size : int
-        Number of mesh nodes at the end.
-    solver_message : str
-        The underlying solver's message.
-    method : str
-        Which solver failed.
-    """
-
-    def __init__(self, method: str, tf: float, max_residual: float, mesh_size: int,
-                 solver_message: str):
-        self.method = method
-        self.tf = float(tf)
-        self.max_residual = float(max_residual)
-        self.mesh_size = int(mesh_size)
-        self.solver_message = str(solver_message)
-        super().__init__(f"{method} solver did not converge for tf={self.tf:g} s: "
-                         f"{self.solver_message} (max residual {self.max_residual:.3g}, "
-                         f"{self.mesh_size} mesh nodes)")
 
 
 def check_tf(tf) -> float:

@@ -1,6 +1,6 @@
 """Gauss-Legendre collocation for two-point boundary value problems, solved by damped Newton.
 
-The fast engine behind :mod:`controllers.indirect` and :mod:`controllers.inversion`
+The fast engine behind :mod:`controllers.optimal.indirect` and :mod:`controllers.optimal.inversion`
 (scipy's ``solve_bvp`` stays available there as the cross-check). It solves
 
     y'(t) = F(t, y, p),      A y(0) + B y(T) + P p = c,

@@ -8,13 +8,13 @@ the track and the force on pulling the pendulum onto it. This controller
 1. tracks the nominal reference with TVLQR up to ``identify_at``, recording
    the states it sees and the forces it applied;
 2. estimates the lumped parameters from that record
-   (:func:`controllers.identification.identify_lumped`, with the nominal model
+   (:func:`controllers.estimation.identification.identify_lumped`, with the nominal model
    as the prior and the reference's states as instrumental variables);
 3. predicts, with the identified model and the running controller, the state at
    ``switch_at`` = ``identify_at`` + ``lead``; ``lead`` is the time the
    computation may take on a real rig (the prediction is what makes that honest);
 4. re-plans the minimum-effort remainder from that state to the upright at t_f
-   for the identified model (:func:`controllers.replan.replan`, cart kept inside
+   for the identified model (:func:`controllers.optimal.replan.replan`, cart kept inside
    90% of the track, force within the actuator limit), designs a new TVLQR
    along it with the identified model, and switches to it at ``switch_at``;
    the balance LQR after t_f is the identified model's too;
@@ -36,10 +36,10 @@ import numpy as np
 from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle_error
 from dip_env.observation import observation_from_state, state_from_observation
 
-from ._bvp import SolverDidNotConverge
-from .identification import momentum_regressor, identify_lumped
-from .replan import replan, replan_problem, shifted_guess
-from .tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance, with_balance_gain
+from controllers.errors import SolverDidNotConverge
+from controllers.estimation.identification import momentum_regressor, identify_lumped
+from controllers.optimal.replan import replan, replan_problem, shifted_guess
+from controllers.tracking.tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance, with_balance_gain
 
 __all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD", "REPLAN_INTERVAL_BY_LINKS"]
 
@@ -51,7 +51,7 @@ IDENTIFY_AT = 0.5
 LEAD = 0.15
 
 #: Default collocation interval (s) of the re-plan by number of links; any other N takes
-#: :func:`controllers.replan.replan_problem`'s 10 ms. For the triple, 20 ms: on tuning
+#: :func:`controllers.optimal.replan.replan_problem`'s 10 ms. For the triple, 20 ms: on tuning
 #: trials of ``tip-realistic`` (run seed 1000, 100 trials) 10, 20 and 30 ms all succeed in
 #: 89, failing on the same trials, and on 100 of the tuning family
 #: ``benchmarks/tip-family.yaml`` (seed 2000) 10 ms succeeds in 60, 20 ms in 63; the
@@ -66,9 +66,9 @@ class ReplanningTVLQRController:
 
     Parameters
     ----------
-    trajectory : controllers.trajectory.Trajectory
+    trajectory : controllers.optimal.trajectory.Trajectory
         The nominal optimal swing-up.
-    design : controllers.tvlqr.TVLQRResult
+    design : controllers.tracking.tvlqr.TVLQRResult
         TVLQR along it (its dt is the control period).
     delay_steps : int
         Known actuation delay in control periods.
@@ -79,37 +79,37 @@ class ReplanningTVLQRController:
     Q, R : optional
         Weights of the new TVLQR (default: those of ``design``).
     identification : dict, optional
-        Keyword arguments of :func:`controllers.identification.identify_lumped`.
+        Keyword arguments of :func:`controllers.estimation.identification.identify_lumped`.
     friction_compensation : bool
         Add the identified cart Coulomb friction after the switch (default True).
     friction_smoothing : float
         v_s (m/s) of the compensation F_c tanh(x' / v_s).
     cart_limit : float, optional
         |x| bound (m) of the re-planned cart path; default 90% of the track
-        (:func:`controllers.replan.replan`).
+        (:func:`controllers.optimal.replan.replan`).
     replan_interval : float, optional
         Length (s) of the re-planning mesh's collocation intervals; default
         :data:`REPLAN_INTERVAL_BY_LINKS` for the pendulum's N, else that of
-        :func:`controllers.replan.replan_problem` (10 ms). A coarser mesh solves
+        :func:`controllers.optimal.replan.replan_problem` (10 ms). A coarser mesh solves
         faster, to fit the re-plan into ``lead``.
     balance_excursions : dict, optional
-        Bryson excursions (:func:`controllers.tvlqr.bryson_weights` keywords) of the
+        Bryson excursions (:func:`controllers.tracking.tvlqr.bryson_weights` keywords) of the
         balance regulator after t_f, for the nominal and the re-planned TVLQR (whose
-        gains then lead into it, :func:`controllers.tvlqr.with_balance`); default
+        gains then lead into it, :func:`controllers.tracking.tvlqr.with_balance`); default
         that of ``design`` (its Q and R).
     balance_gain : ndarray, shape (2(N+1),), optional
         Gain of the balance regulator after t_f, for the nominal and every re-planned
-        TVLQR (:func:`controllers.tvlqr.with_balance_gain`), e.g. the nominal model's
-        :func:`controllers.lqr.damping_robust_gain`; default that of the balance LQR
+        TVLQR (:func:`controllers.tracking.tvlqr.with_balance_gain`), e.g. the nominal model's
+        :func:`controllers.tracking.lqr.damping_robust_gain`; default that of the balance LQR
         (of the identified model, after a re-plan).
 
     Attributes
     ----------
     last_event : str
         What happened at the last re-plan ("replanned", or why not).
-    plan : controllers.trajectory.Trajectory or None
+    plan : controllers.optimal.trajectory.Trajectory or None
         The re-planned remainder of the current episode.
-    identified : controllers.identification.IdentificationResult or None
+    identified : controllers.estimation.identification.IdentificationResult or None
     replan_seconds : float
         Wall time (s) that identification, prediction, re-planning and the new
         TVLQR design took in this episode (NaN before ``identify_at``); on a real

@@ -1,0 +1,46 @@
+"""The public exceptions of :mod:`controllers`, in one place to import them from.
+
+Each says what went wrong in terms of the user's request: a solver that did not converge
+(with how far it got), or a trajectory or library file that cannot be read.
+"""
+
+from __future__ import annotations
+
+__all__ = ["SolverDidNotConverge", "TrajectoryFileError", "LibraryFileError"]
+
+
+class SolverDidNotConverge(RuntimeError):
+    """A swing-up solver failed; the attributes say how far it got.
+
+    Attributes
+    ----------
+    tf : float
+        Swing-up time (s) of the failed problem.
+    max_residual : float
+        Largest residual reached (the solver's own measure; NaN if unknown).
+    mesh_size : int
+        Number of mesh nodes at the end.
+    solver_message : str
+        The underlying solver's message.
+    method : str
+        Which solver failed.
+    """
+
+    def __init__(self, method: str, tf: float, max_residual: float, mesh_size: int,
+                 solver_message: str):
+        self.method = method
+        self.tf = float(tf)
+        self.max_residual = float(max_residual)
+        self.mesh_size = int(mesh_size)
+        self.solver_message = str(solver_message)
+        super().__init__(f"{method} solver did not converge for tf={self.tf:g} s: "
+                         f"{self.solver_message} (max residual {self.max_residual:.3g}, "
+                         f"{self.mesh_size} mesh nodes)")
+
+
+class TrajectoryFileError(ValueError):
+    """A trajectory file that cannot be read: corrupt, truncated, incomplete or inconsistent."""
+
+
+class LibraryFileError(ValueError):
+    """A library file that cannot be read or does not hold a valid library."""

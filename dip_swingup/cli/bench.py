@@ -1,0 +1,233 @@
+"""``dip-swingup track`` and ``dip-swingup robustness``: one tracked episode, and the seeded benchmark."""
+
+from __future__ import annotations
+
+import json
+
+from dip_swingup.cli._common import (PENDULUM_HELP, REFERENCE_WINDING_HELP, fail,
+                                     with_options, write_json)
+
+
+def _add_track_parser(sub):
+    p = sub.add_parser("track", help="solve the swing-up, track it in MuJoCo with TVLQR, summarise")
+    p.add_argument("--scenario", default="nominal",
+                   help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
+    p.add_argument("--pendulum", metavar="NAME|FILE",
+                   help=PENDULUM_HELP + " (default: the scenario's)")
+    p.add_argument("--winding", metavar="best|W1,W2,..", help=REFERENCE_WINDING_HELP)
+    p.add_argument("--controller", default="tvlqr",
+                   help="a name from `dip-swingup controllers` (default tvlqr)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--video", metavar="MP4", help="write a video of the episode")
+    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write reference-vs-actual plots here")
+    return p
+
+
+def _run_track(args) -> int:
+    import time
+
+    from controllers.errors import SolverDidNotConverge
+    from dip_env.protocols import ReportsDiagnostics
+    from dip_env.robustness import load_scenario, run_trial
+    from dip_swingup.catalog import controller_reference, make_controller
+
+    start = time.perf_counter()
+    try:
+        scenario = with_options(load_scenario(args.scenario), args)
+        controller = make_controller(args.controller, scenario)
+        reference = controller_reference(args.controller, scenario)
+    except (SolverDidNotConverge, ValueError, ImportError) as exc:
+        return fail("track", exc)
+    design_seconds = time.perf_counter() - start
+    record, frames = [], ([] if args.video else None)
+    result = run_trial(controller, scenario, args.seed, 0, record=record, frames=frames)
+    summary = {
+        "scenario": scenario["name"],
+        "pendulum": scenario["pendulum"]["name"],
+        "winding": scenario["winding"],
+        "controller": args.controller,
+        "seed": args.seed,
+        "success": result.success,
+        "terminated": result.terminated,
+        "final_angle_error_rad": result.final_angle_error,
+        "J_applied": result.effort,
+        "max_force": result.max_force,
+        "swing_up_time": result.swing_up_time,
+        "residual_rms_rad": result.residual_rms,
+        "solve_and_design_seconds": design_seconds,
+    }
+    if reference is not None:
+        summary["J_reference"] = reference.cost
+        summary["reference_method"] = reference.method
+    if isinstance(controller, ReportsDiagnostics):
+        summary["diagnostics"] = controller.diagnostics()
+    print(f"{args.controller} on '{scenario['name']}' with pendulum "
+          f"'{scenario['pendulum']['name']}' (seed {args.seed}): "
+          f"{'SUCCESS' if result.success else 'FAILURE'}")
+    print(f"  final angle error {result.final_angle_error:.2e} rad, residual "
+          f"{result.residual_rms:.2e} rad, "
+          f"J of applied force {result.effort:.2f} N^2 s"
+          + (f" (reference {reference.cost:.2f})" if reference is not None else "")
+          + f", peak force {result.max_force:.1f} N")
+    diagnostics = summary.get("diagnostics", {})
+    if "switch_time" in diagnostics:
+        took = diagnostics["replan_seconds"]
+        print(f"  at {diagnostics['switch_time']:.2f} s: {diagnostics['event']}"
+              + (f" (identification and re-plan took {took:.3f} s)" if took is not None else ""))
+    if args.json:
+        write_json(args.json, summary)
+    if args.plots and reference is not None:
+        from pathlib import Path
+
+        from dip_env.plots import plot_tracking
+
+        from controllers.tracking.adaptive import ReplanningTVLQRController
+
+        replan = None
+        if isinstance(controller, ReplanningTVLQRController) and controller.plan is not None:
+            replan = (diagnostics["switch_time"], controller.plan)
+        out = Path(args.plots) / f"track_{scenario['name']}_{args.controller}.png"
+        plot_tracking(record, reference, out,
+                      title=f"{args.controller} on {scenario['name']} (seed {args.seed})",
+                      replan=replan)
+        print(f"  plot: {out}")
+    if args.video:
+        from dip_env.video import write_mp4
+
+        write_mp4(frames, args.video, fps=50)
+        print(f"  video: {args.video}")
+    return 0
+
+
+# --- robustness -----------------------------------------------------------------------
+def _add_robustness_parser(sub):
+    p = sub.add_parser("robustness", help="seeded success rates under model error and disturbances")
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--scenario", help="scenario name or file (default: realistic)")
+    what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
+    p.add_argument("--pendulum", metavar="NAME|FILE",
+                   help=PENDULUM_HELP + " (default: the scenario's; for --criteria, dip)")
+    p.add_argument("--winding", metavar="best|W1,W2,..", help=REFERENCE_WINDING_HELP)
+    p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
+    p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
+                   help="comma-separated controller names")
+    p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    p.add_argument("--jobs", type=int, default=2,
+                   help="parallel workers on this machine (joblib loky; default 2)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run the trials on a Dask distributed cluster instead (the 'cluster' "
+                        "extra); the results are those of a local run")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--merge", metavar="FILE",
+                   help="add the controllers of an earlier result file of the same run "
+                        "(scenario or criteria, seed, trials) to this one")
+    p.add_argument("--plots", metavar="DIR", help="write the success-rate plot here (sweeps)")
+    return p
+
+
+def _run_robustness(args) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from controllers.errors import SolverDidNotConverge
+    from dip_env.batch import run_many
+    from dip_env.robustness import (TIMED_RUNS, check_results_schema, criteria_for,
+                                    criterion_scenarios, load_scenario, merge_results,
+                                    scenario_params, summarise, summarise_timing, time_controller)
+    from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
+
+    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in names if c not in CONTROLLER_NAMES]
+    if bad or not names:
+        return fail("robustness", f"unknown controllers {bad}; known: {list(CONTROLLER_NAMES)}")
+    if args.trials < 1:
+        return fail("robustness", "--trials must be at least 1")
+    earlier = None
+    try:
+        if args.criteria:
+            base = with_options(load_scenario("nominal"), args)
+            crit = (list(criteria_for(scenario_params(base).n_links)) if args.criteria == "all"
+                    else [c.strip() for c in args.criteria.split(",") if c.strip()])
+            plan = {c: criterion_scenarios(c, base) for c in crit}
+        else:
+            scenario = with_options(load_scenario(args.scenario or "realistic"), args)
+        if args.merge:
+            try:
+                earlier = json.loads(Path(args.merge).read_text())
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"cannot read --merge file: {exc}") from exc
+            check_results_schema(earlier, f"--merge file {args.merge}")
+
+        # Every controller is built before the first trial runs, so that a missing extra or
+        # a swing-up that cannot be solved stops the command at once; then every
+        # (controller, scenario) pair goes to the workers at once, under one progress bar.
+        if not args.criteria:
+            pairs = [(name, None, scenario) for name in names]
+        else:
+            pairs = [(name, (crit, level), sc) for crit, levels in plan.items()
+                     for name in names for level, sc in levels]
+        jobs = [(make_controller(name, sc), sc) for name, _, sc in pairs]
+        with tqdm(total=len(jobs) * args.trials, unit="run",
+                  desc=scenario["name"] if not args.criteria else "sweep") as bar:
+            if args.scheduler:
+                from dip_env.cluster import run_many_on_cluster
+
+                results = run_many_on_cluster(jobs, trials=args.trials, seed=args.seed,
+                                              scheduler=args.scheduler, progress=bar.update)
+            else:
+                results = run_many(jobs, trials=args.trials, seed=args.seed, n_jobs=args.jobs,
+                                   progress=bar.update)
+        if not args.criteria:
+            out = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
+                   "winding": scenario["winding"], "seed": args.seed, "controllers": {}}
+            for (name, _, _), (controller, _), res in zip(pairs, jobs, results):
+                # Timed here, alone, whatever ran the trials (batches, workers, a cluster).
+                timing = time_controller(controller, scenario, seed=args.seed,
+                                         runs=min(TIMED_RUNS, args.trials))
+                out["controllers"][name] = {
+                    **summarise(res), **summarise_timing(timing, scenario["control_period"])}
+        else:
+            out = {"pendulum": base["pendulum"]["name"], "winding": base["winding"],
+                   "seed": args.seed,
+                   "trials": args.trials,
+                   "criteria": {crit: {"levels": [lvl for lvl, _ in levels],
+                                       "controllers": {name: [] for name in names}}
+                                for crit, levels in plan.items()}}
+            for (name, (crit, _), _), res in zip(pairs, results):
+                out["criteria"][crit]["controllers"][name].append(summarise(res))
+        if earlier is not None:
+            try:
+                out = merge_results(earlier, out)
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ValueError(f"cannot merge {args.merge}: {exc}") from exc
+    except (SolverDidNotConverge, ValueError, ImportError, ConnectionError) as exc:
+        return fail("robustness", exc)
+
+    if "controllers" in out:
+        for name, st in out["controllers"].items():
+            residual = st["residual_rms_median"]
+            background = (f", background {st['background_ms_max']:.0f} ms of "
+                          f"{st['background_lead_ms']:.0f} ms lead"
+                          if st["background_ms_max"] is not None else "")
+            print(f"{name:>16}: {st['successes']}/{st['trials']} = {st['success_rate']:.3f} "
+                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}], residual "
+                  + (f"{residual:.4f} rad" if residual is not None else "-")
+                  + f", act() p50 {st['act_ms_p50']:.3f} ms, p99 {st['act_ms_p99']:.3f} ms"
+                  + background)
+    else:
+        for crit, entry in out["criteria"].items():
+            print(crit)
+            for name, stats in entry["controllers"].items():
+                rates = " ".join(f"{s['success_rate']:.2f}" for s in stats)
+                print(f"  {name:>16}: levels {entry['levels']} -> {rates}")
+        if args.plots:
+            from dip_env.plots import plot_robustness
+
+            path = Path(args.plots) / "robustness.png"
+            plot_robustness(out, path)
+            print(f"plot: {path}")
+    if args.json:
+        write_json(args.json, out)
+    return 0

@@ -1,7 +1,7 @@
 """The indirect (Pontryagin) solution of the minimum-effort swing-up (the paper's Sections 2-3).
 
 Minimise J = int_0^tf 0.5 u^2 dt subject to x' = f(x, u), hanging at rest at
-t = 0 and upright at rest at t = t_f. With H = 0.5 u^2 + lambda' f(x, u):
+t = 0 and upright at rest at t = t_f. With H = 0.5 u^2 + lambda' f(x, u)::
 
     dH/du = 0            ->  u* = -B(x)' lambda,     B = df/du = [0; D^-1 e_0]
                              (the paper's Eqs. (14), (24));

@@ -347,7 +347,7 @@ def solve_inversion(tf: float, params: PendulumParams | None = None, *, tol: flo
         The model (default: the paper's DIP).
     tol : float
         Bound on every mesh interval's relative RMS residual of the dense
-        solution, (y' - F) / (1 + |F|), the measure both solvers use (scipy's
+        solution, ``(y' - F) / (1 + |F|)``, the measure both solvers use (scipy's
         ``solve_bvp`` defines it); boundary conditions are met to 1e-10.
     max_nodes : int
         Mesh size limit per solve.

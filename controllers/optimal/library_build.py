@@ -344,7 +344,7 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
     grid : sequence of float
         Increasing swing-up times (s).
     windings : sequence of winding, optional
-        Default :func:`controllers.optimal.winding.canonical_windings` (every |w_i| = 1).
+        Default :func:`controllers.optimal.winding.canonical_windings` (every ``|w_i| = 1``).
     tol : float
         Indirect tolerance.
     jobs : int

@@ -118,8 +118,8 @@ def plot_effort_curve(tfs, costs, path, inversion_costs=None, winners=None, per_
         A label per point (e.g. the winning start or winding).
     per_winding : dict, optional
         {label: costs of shape (m,)}, one thin curve each.
-    points : sequence of (tf, J, label), optional
-        Single points to mark, e.g. the paper's value.
+    points : sequence of tuple, optional
+        Single points to mark as (tf, J, label), e.g. the paper's value.
 
     Returns
     -------

@@ -88,9 +88,9 @@ class ReplanProblem:
         guess : callable
             ``guess(t) -> (x of shape (k, 2(N+1)), u of shape (k,))`` on [0, T].
         cart_limit : float
-            |x| bound on the cart over the plan (m).
+            ``|x|`` bound on the cart over the plan (m).
         force_limit : float
-            |u| bound (N).
+            ``|u|`` bound (N).
         winding : sequence of odd int, optional
             The upright to end in, th_i(T) = pi w_i (:mod:`controllers.optimal.winding`);
             default the one the guess ends in (that of the reference being re-planned).

@@ -197,7 +197,7 @@ class Trajectory:
 
     @property
     def max_force(self) -> float:
-        """Largest |u| over the dense trajectory (N)."""
+        """Largest ``|u|`` over the dense trajectory (N)."""
         return float(np.max(np.abs(self.control(np.linspace(0.0, self.tf, 2001)))))
 
     def __repr__(self):

@@ -57,9 +57,9 @@ def canonical(winding) -> tuple:
 
 
 def canonical_windings(n_links: int, max_turn: int = 1) -> list:
-    """One winding of every mirror pair with every |w_i| <= ``max_turn`` (odd), w_1 > 0.
+    """One winding of every mirror pair with every ``|w_i| <= max_turn`` (odd), w_1 > 0.
 
-    Ordered by sum |w_i|, then with the paper's (1, ..., 1) first: for N = 2 and
+    Ordered by ``sum |w_i|``, then with the paper's (1, ..., 1) first: for N = 2 and
     ``max_turn=1``, [(1, 1), (1, -1)].
     """
     if int(max_turn) != max_turn or max_turn < 1 or max_turn % 2 == 0:

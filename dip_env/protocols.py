@@ -27,9 +27,13 @@ class Controller(Protocol):
     the cart force (N) to hold over the next period.
     """
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Prepare for a new episode."""
+        ...
 
-    def act(self, t: float, observation: np.ndarray) -> float: ...
+    def act(self, t: float, observation: np.ndarray) -> float:
+        """The cart force (N) for time ``t`` (s) and an observation of shape (3N+2,)."""
+        ...
 
 
 @runtime_checkable
@@ -47,9 +51,13 @@ class BatchController(Protocol):
     receiving its last observation; its force is ignored.
     """
 
-    def reset_batch(self, n_trials: int) -> None: ...
+    def reset_batch(self, n_trials: int) -> None:
+        """Prepare for ``n_trials`` episodes run together."""
+        ...
 
-    def act_batch(self, t: float, observations: np.ndarray) -> np.ndarray: ...
+    def act_batch(self, t: float, observations: np.ndarray) -> np.ndarray:
+        """The cart forces (N), shape (B,), for time ``t`` (s) and observations (B, 3N+2)."""
+        ...
 
 
 @runtime_checkable
@@ -60,7 +68,9 @@ class ReportsDiagnostics(Protocol):
     for "did not happen"), e.g. the event and timing of an adaptive re-plan.
     """
 
-    def diagnostics(self) -> dict[str, Any]: ...
+    def diagnostics(self) -> dict[str, Any]:
+        """What the controller did during the last episode, as strict JSON."""
+        ...
 
 
 @runtime_checkable

@@ -37,11 +37,17 @@ class Estimator(Protocol):
     ``reset()`` is called at the start of every episode.
     """
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Start a new episode."""
+        ...
 
-    def update(self, k: int, measured_error: np.ndarray) -> np.ndarray: ...
+    def update(self, k: int, measured_error: np.ndarray) -> np.ndarray:
+        """The estimate of the tracking error at step ``k``, shape (2(N+1),)."""
+        ...
 
-    def command(self, k: int, du: float) -> None: ...
+    def command(self, k: int, du: float) -> None:
+        """The force deviation ``du`` (N) sent, acting on the cart from step ``k``."""
+        ...
 
 
 def encoder_noise(position_std, quantization, accel_std, n_positions: int):

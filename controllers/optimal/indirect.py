@@ -154,6 +154,7 @@ class IndirectProblem:
         return np.concatenate([za[:n] - self.start, zb[:n] - self.end_state(winding)])
 
     def bc_jacobian(self):
+        """d(bc)/dza and d(bc)/dzb, each shape (2n, 2n) (constant: the conditions are linear)."""
         n = self.n_state
         dza = np.zeros((2 * n, 2 * n))
         dzb = np.zeros((2 * n, 2 * n))

@@ -36,6 +36,7 @@ _COMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``dip-swingup`` argument parser, one subcommand per entry of the command groups."""
     parser = argparse.ArgumentParser(
         prog="dip-swingup",
         description="Optimal swing-up of a double inverted pendulum on a cart.")
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run ``dip-swingup`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     args = build_parser().parse_args(argv)
     _, run = _COMMANDS[args.command]
     try:

@@ -1,19 +1,20 @@
 """The rig controller: its smoother, actuator model, disturbance filter, and closed loop."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from controllers.tracking.rig import (BALANCE_DELAY_AFTER, BALANCE_DELAY_MISMATCH, IDENTIFY_AT, LEAD,
-                             PUSH_DURATION, RIG_IDENTIFY_AT, DisturbanceKalmanEstimator,
-                             RigController, actuator_forces, balance_delay_from_residuals,
-                             identified_latency, rig_identify_at, smoothed_states, with_balance)
-from controllers.tracking.tvlqr import design_tvlqr
-from dip_env.model import ChainDynamics, upright_error
+from controllers.estimation.disturbance import DisturbanceKalmanEstimator
+from controllers.estimation.latency import balance_delay_from_residuals, identified_latency
+from controllers.estimation.smoothing import smoothed_states
+from controllers.tracking.rig import RigController, RigSettings, actuator_forces
+from controllers.tracking.tvlqr import design_tvlqr, with_balance
+from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
 from dip_env.observation import observation_from_state
 from dip_env.protocols import DeclaresBackgroundWork, ReportsDiagnostics
-from dip_env.robustness import load_scenario, run_trial, trial_pulse, trial_scenario, validate_scenario
+from dip_env.bench import load_scenario, run_trial, trial_pulse, trial_scenario, validate_scenario
 from dip_swingup.catalog import CONTROLLERS, make_controller
 
 
@@ -113,18 +114,17 @@ def test_the_filter_finds_a_constant_cart_force_from_positions(design):
     assert np.abs(e[1:3]).max() < 5e-3  # the compensated loop holds the links upright
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"smoother": "kalman"}, "smoother"),
-    ({"estimator": False}, "disturbance_compensation"),
-    ({"cart_limit": 1.2}, "cart_limit"),
-    ({"identify_at": (0.5, 0.6)}, "previous switch"),
-    ({"force_lag": -0.01}, "force_lag"),
-    ({"push_duration": 0.0}, "push_duration"),
-    ({"push_duration": float("nan")}, "push_duration"),
+@pytest.mark.parametrize("changes, rig, match", [
+    ({"replan": {"cart_limit": 1.2}}, {}, "cart_limit"),
+    ({"replan": {"identify_at": (0.5, 0.6)}}, {}, "previous switch"),
+    ({"replan": {"lead": 0.001}}, {}, "lead"),
+    ({}, {"force_lag": -0.01}, "force_lag"),
+    ({}, {"delay_steps": 1.5}, "delay_steps"),
 ])
-def test_rig_controller_refuses_bad_settings(optimal, design, kwargs, match):
+def test_rig_controller_refuses_settings_that_do_not_fit_the_swing_or_rig(optimal, design,
+                                                                          changes, rig, match):
     with pytest.raises(ValueError, match=match):
-        RigController(optimal, design, **kwargs)
+        RigController(optimal, design, RigSettings().replaced(changes), **rig)
 
 
 @pytest.fixture(scope="module")
@@ -165,11 +165,12 @@ def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
     result = run_trial(rig, lab, 1000, 19, record=record)
     assert result.success
     d = rig.diagnostics()
-    # The DIP's rig controller re-plans twice (RIG_IDENTIFY_AT), each switch a lead later.
-    assert d["events"] == ["replanned", "replanned"]
+    # The DIP's rig controller re-plans twice (its rig.yaml), each switch a lead later.
+    replan = rig.settings.replan
+    assert len(replan.identify_at) == 2 and d["events"] == ["replanned", "replanned"]
     # Both, and the balance's delay identification after the catch, were timed.
     assert len(d["replan_seconds"]) == 3 and min(d["replan_seconds"]) > 0
-    assert d["switch_times"] == pytest.approx([t + LEAD for t in RIG_IDENTIFY_AT[2]])
+    assert d["switch_times"] == pytest.approx([t + replan.lead for t in replan.identify_at])
     json.dumps(d, allow_nan=False)
     # After the swing-up the balance holds well inside the success tolerance.
     states = np.array([x for _, x, _ in record])
@@ -178,10 +179,13 @@ def test_a_lab_trial_that_the_adaptive_controller_loses(lab):
 
 
 def test_the_default_replans_fit_the_swing():
-    assert rig_identify_at(2, 2.2, 0.005) == RIG_IDENTIFY_AT[2]
-    # A swing too short for the second switch keeps the first; other N keep the single one.
-    assert rig_identify_at(2, 1.3, 0.005) == (RIG_IDENTIFY_AT[2][0],)
-    assert rig_identify_at(3, 2.5, 0.005) == IDENTIFY_AT
+    dip, tip = resolve_pendulum("dip"), resolve_pendulum("tip")
+    assert RigSettings.for_pendulum(dip, tf=2.2, dt=0.005).replan.identify_at == (0.5, 1.1)
+    # A swing too short for the second switch keeps the first; the triple keeps the single one.
+    assert RigSettings.for_pendulum(dip, tf=1.3, dt=0.005).replan.identify_at == (0.5,)
+    assert RigSettings.for_pendulum(tip, tf=2.5, dt=0.005).replan.identify_at == (0.5,)
+    # None fits: the first is kept, and the controller refuses it.
+    assert RigSettings.for_pendulum(dip, tf=0.7, dt=0.005).replan.identify_at == (0.5,)
 
 
 def test_a_push_in_the_identification_record_is_taken_out():
@@ -189,13 +193,14 @@ def test_a_push_in_the_identification_record_is_taken_out():
     lab = validate_scenario(load_scenario("lab"))
     early = validate_scenario({**lab, "name": "lab-early-push", "pulse_window": [0.2, 0.45]})
     force, start, _ = trial_pulse(trial_scenario(early, 1000, 35), 1000, 35)
-    assert start < IDENTIFY_AT[0] - 0.05
+    first = RigSettings().replan.identify_at
+    assert start < first[0] - 0.05
     shipped = make_controller("tvlqr-rig", lab)
-    assert shipped.settings()["push_duration"] == PUSH_DURATION
+    assert shipped.settings.replan.push_duration == 0.05
     # One re-plan, from the record with the push in it (the second one would dilute it).
-    once = {**shipped.settings(), "identify_at": IDENTIFY_AT}
-    rig = RigController(shipped.trajectory, shipped.design, **once)
-    blind = RigController(shipped.trajectory, shipped.design, **{**once, "push_duration": None})
+    once = shipped.settings.replaced({"replan": {"identify_at": first}})
+    rig = shipped.with_settings(once)
+    blind = shipped.with_settings(once.replaced({"replan": {"push_duration": None}}))
     assert run_trial(rig, early, 1000, 35).success
     assert not run_trial(blind, early, 1000, 35).success
     [(found, found_start, _)] = rig.diagnostics()["pushes"]
@@ -213,8 +218,8 @@ def test_the_catalog_filter_takes_its_noise_from_the_rigs_encoders():
     q = np.array([0.00125, 0.0046, 0.0046])
     assert np.allclose(np.diag(est._V), pos ** 2 + q ** 2 / 12, rtol=1e-12)
     # The DIP's tuned balance: designed with the delay and lag, a quieter filter after t_f.
-    s = rig.settings()
-    assert s["balance_actuator"] and s["balance_filter_lag"] and s["balance_accel_std"] == 5.0
+    s = rig.settings.balance
+    assert s.actuator and s.filter_lag and s.accel_std == 5.0
     bal = rig._plan.actuated
     assert bal.delay_steps == 2 and bal.lag == pytest.approx(0.0115)
     assert np.trace(est._W_balance[:6, :6]) < np.trace(est._W[:6, :6])
@@ -225,12 +230,11 @@ def test_the_balance_settings_leave_the_swing_alone_and_hold_the_upright():
     scenario = validate_scenario({"tf": 2.2, "control_period": 0.005, "delay": 0.01,
                                   "force_lag": 0.01, "winding": "paper"})
     plain = make_controller("tvlqr-rig", scenario)
-    settings = {**plain.settings(), "balance_friction": 0.5}
-    plain = RigController(plain.trajectory, plain.design,
-                          **{**settings, "balance_actuator": False, "balance_filter_lag": False,
-                             "balance_delay": None,
-                             "balance_accel_std": None, "balance_friction": 0.0})
-    tuned = RigController(plain.trajectory, plain.design, **settings)
+    settings = plain.settings.replaced({"balance": {"friction": 0.5}})
+    tuned = plain.with_settings(settings)
+    plain = plain.with_settings(settings.replaced(
+        {"balance": {"actuator": False, "filter_lag": False, "delay": None, "accel_std": None,
+                     "friction": 0.0}}))
     assert tuned._plan.actuated is not None and plain._plan.actuated is None
     records = []
     for controller in (plain, tuned):
@@ -241,8 +245,8 @@ def test_the_balance_settings_leave_the_swing_alone_and_hold_the_upright():
     forces = np.array([[f for *_, f in r] for r in records])
     assert np.array_equal(forces[0, :swing], forces[1, :swing])
     assert not np.allclose(forces[0, swing + 5:], forces[1, swing + 5:])
-    with pytest.raises(ValueError, match="balance_actuator"):
-        RigController(plain.trajectory, plain.design, balance_friction=1.0)
+    with pytest.raises(ValueError, match="friction needs BalanceSettings.actuator"):
+        replace(RigSettings().balance, friction=1.0)
 
 
 def _upright_scenario(**knobs):
@@ -257,9 +261,10 @@ def test_the_dither_moves_the_cart_as_its_amplitude_would_directly_and_only_afte
     base = make_controller("tvlqr-rig", scenario)
     # Without the filter nothing the controller is told feeds back: the observations alone
     # set the tracking command, so the difference is the dither itself.
-    settings = {**base.settings(), "estimator": False, "disturbance_compensation": False}
-    quiet = RigController(base.trajectory, base.design, **{**settings, "balance_dither": 0.0})
-    dithered = RigController(base.trajectory, base.design, **{**settings, "balance_dither": 8.0})
+    settings = base.settings.replaced({"estimation": {"filter": False,
+                                                      "disturbance_compensation": False}})
+    quiet = base.with_settings(settings.replaced({"dither": {"amplitude": 0.0}}))
+    dithered = base.with_settings(settings.replaced({"dither": {"amplitude": 8.0}}))
     rng = np.random.default_rng(3)
     dt, steps = 0.005, int(round(3.0 / 0.005))
     diff = []
@@ -291,24 +296,13 @@ def test_the_dither_ends_the_joint_friction_limit_cycle():
     hundredths of a radian; the shipped dither brings it below a hundredth."""
     scenario = _upright_scenario(joint_friction=0.009, winding="best")
     shipped = make_controller("tvlqr-rig", scenario)
-    assert shipped.settings()["balance_dither"] == 10.0
-    undithered = RigController(shipped.trajectory, shipped.design,
-                               **{**shipped.settings(), "balance_dither": 0.0})
+    assert shipped.settings.dither.amplitude == 10.0
+    undithered = shipped.with_settings(shipped.settings.replaced({"dither": {"amplitude": 0.0}}))
     cycle = run_trial(undithered, scenario, 1000, 0)
     still = run_trial(shipped, scenario, 1000, 0)
     assert still.success
     assert cycle.residual_rms > 0.02
     assert still.residual_rms < 0.01
-
-
-@pytest.mark.parametrize("kwargs, match", [({"balance_dither": -1.0}, "balance_dither"),
-                                           ({"balance_dither": float("nan")}, "balance_dither"),
-                                           ({"dither_period": 3}, "even"),
-                                           ({"dither_period": 0}, "even")])
-def test_the_dither_refuses_bad_settings(kwargs, match):
-    base = make_controller("tvlqr-rig", _upright_scenario())
-    with pytest.raises(ValueError, match=match):
-        RigController(base.trajectory, base.design, **{**base.settings(), **kwargs})
 
 
 def test_the_identified_latency_is_the_vertex_of_the_residuals_parabola():
@@ -324,29 +318,20 @@ def test_the_balance_shortens_its_delay_and_lengthens_it_only_for_a_gross_mismat
         return {d: 0.05 + 0.01 * (d - centre) ** 2 for d in tried}
     assumed = 3
     # The assumed delay, or up to a period longer: kept (None).
-    assert balance_delay_from_residuals(parabola(3.4), assumed) is None
-    assert balance_delay_from_residuals(parabola(3.9), assumed) is None
+    assert balance_delay_from_residuals(parabola(3.4), assumed, mismatch=2) is None
+    assert balance_delay_from_residuals(parabola(3.9), assumed, mismatch=2) is None
     # Shorter: the identified delay.
-    assert balance_delay_from_residuals(parabola(2.2), assumed) == 2
-    assert balance_delay_from_residuals(parabola(1.2), assumed) == 1
-    assert balance_delay_from_residuals(parabola(-0.4), assumed) == 0
+    assert balance_delay_from_residuals(parabola(2.2), assumed, mismatch=2) == 2
+    assert balance_delay_from_residuals(parabola(1.2), assumed, mismatch=2) == 1
+    assert balance_delay_from_residuals(parabola(-0.4), assumed, mismatch=2) == 0
     # Two or more periods longer: a period short of it (an over-estimate destabilises more).
-    longer = assumed + BALANCE_DELAY_MISMATCH
-    assert balance_delay_from_residuals(parabola(longer + 0.1), assumed) == longer - 1
+    mismatch = RigSettings().balance.delay_mismatch
+    longer = assumed + mismatch
+    assert balance_delay_from_residuals(parabola(longer + 0.1), assumed, mismatch=mismatch) \
+        == longer - 1
+    assert balance_delay_from_residuals(parabola(longer + 0.1), assumed, mismatch=3) is None
     # Still falling at the longest delay tried: not a delay error, so kept.
-    assert balance_delay_from_residuals(parabola(9.0), assumed) is None
-
-
-@pytest.mark.parametrize("kwargs, match", [({"balance_delay": "measured"}, "balance_delay"),
-                                           ({"balance_delay": -1}, "balance_delay"),
-                                           ({"balance_delay": 1.5}, "balance_delay"),
-                                           ({"balance_delay": True}, "balance_delay"),
-                                           ({"balance_delay_after": -0.1}, "balance_delay_after"),
-                                           ({"balance_actuator": False}, "balance_actuator")])
-def test_the_balance_delay_refuses_bad_settings(kwargs, match):
-    base = make_controller("tvlqr-rig", _upright_scenario())
-    with pytest.raises(ValueError, match=match):
-        RigController(base.trajectory, base.design, **{**base.settings(), **kwargs})
+    assert balance_delay_from_residuals(parabola(9.0), assumed, mismatch=mismatch) is None
 
 
 def test_a_delay_assumed_two_periods_too_long_is_identified_after_the_catch():
@@ -354,9 +339,8 @@ def test_a_delay_assumed_two_periods_too_long_is_identified_after_the_catch():
     the delay it balances with fixed, the balance fails; identified, it switches to none."""
     lab = validate_scenario(load_scenario("lab"))
     shipped = make_controller("tvlqr-rig", validate_scenario({**lab, "delay": 0.01}))
-    assert shipped.delay_steps == 2 and shipped.settings()["balance_delay"] == "identified"
-    fixed = RigController(shipped.trajectory, shipped.design,
-                          **{**shipped.settings(), "balance_delay": None})
+    assert shipped.delay_steps == 2 and shipped.settings.balance.delay == "identified"
+    fixed = shipped.with_settings(shipped.settings.replaced({"balance": {"delay": None}}))
     no_delay = validate_scenario({**lab, "name": "lab-no-delay", "delay": 0.0})
     assert not run_trial(fixed, no_delay, 1000, 0).success
     assert fixed.diagnostics()["balance_delay"] == 2 and fixed.delay_residuals is None
@@ -367,6 +351,7 @@ def test_a_delay_assumed_two_periods_too_long_is_identified_after_the_catch():
     assert sorted(residuals) == list(range(0, 2 + 3 + 1))
     assert min(residuals, key=residuals.get) == 0
     # One more background computation, a lead before its switch.
-    assert len(d["replan_seconds"]) == len(RIG_IDENTIFY_AT[2]) + 1
+    assert len(d["replan_seconds"]) == len(shipped.settings.replan.identify_at) + 1
     json.dumps(d, allow_nan=False)
-    assert BALANCE_DELAY_AFTER + LEAD < lab["hold_seconds"] - lab["success_window"]
+    after = shipped.settings.balance.delay_after + shipped.settings.replan.lead
+    assert after < lab["hold_seconds"] - lab["success_window"]

@@ -11,8 +11,8 @@ and of ``hard`` with +-20% parameters, it counts successes of
 * ``no-friction``: as shipped but without the compensation of the identified
   cart friction (also on ``hard`` with 3 N of cart friction);
 
-for several identification times, with the lead fixed at
-:data:`controllers.tracking.adaptive.LEAD`. Plain ``tvlqr`` on the same trials is the baseline.
+for several identification times, with the lead fixed at the shipped
+:attr:`controllers.tracking.adaptive.AdaptiveSettings.replan_lead`. Plain ``tvlqr`` on the same trials is the baseline.
 Writes nothing; prints one line per setting.
 
 Run: ``python benchmarks/ablate_adaptive.py [--trials 100] [--jobs 2]``
@@ -22,10 +22,11 @@ Run: ``python benchmarks/ablate_adaptive.py [--trials 100] [--jobs 2]``
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
-from controllers.tracking.adaptive import LEAD, ReplanningTVLQRController
+from controllers.tracking.adaptive import ReplanningTVLQRController
 from dip_swingup.catalog import make_controller
-from dip_env.robustness import load_scenario, run_trial, trial_scales, validate_scenario
+from dip_env.bench import load_scenario, run_trial, trial_scales, validate_scenario
 
 SEED = 1000
 
@@ -52,7 +53,8 @@ def _successes(scenario, model, identify_at, trials):
     else:
         shipped = make_controller("tvlqr-adaptive", scenario)
         controller = _Variant(shipped.trajectory, shipped.nominal.design,
-                              delay_steps=shipped.delay_steps, identify_at=identify_at, lead=LEAD,
+                              delay_steps=shipped.delay_steps,
+                              settings=replace(shipped.settings, identify_at=identify_at),
                               model="identified" if model == "no-friction" else model,
                               scenario=scenario, friction_compensation=model != "no-friction")
     count = 0
@@ -82,7 +84,8 @@ def main(argv=None):
     jobs += [(wide, "true", t) for t in (0.5, 1.0)]
     counts = Parallel(n_jobs=args.jobs, backend="loky")(
         delayed(_successes)(sc, model, t, args.trials) for sc, model, t in jobs)
-    print(f"successes of {args.trials} tuning trials (run seed {SEED}), lead {LEAD} s")
+    lead = make_controller("tvlqr-adaptive", hard).settings.replan_lead
+    print(f"successes of {args.trials} tuning trials (run seed {SEED}), lead {lead} s")
     for (sc, model, t), k in zip(jobs, counts):
         when = "" if t is None else f", identify at {t:.1f} s"
         print(f"  {sc['name']:12s} {model:12s}{when:22s} {k}/{args.trials}")

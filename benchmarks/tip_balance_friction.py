@@ -3,7 +3,7 @@
 ``tvlqr-adaptive`` holds the triple after t_f with a median residual of about 0.05 rad,
 half the 0.1 rad success bound, and most of the balance failures on ``tip-realistic`` are
 excursions past that bound. This script isolates the cause on the balance alone: the
-catalog's N = 3 balance LQR (``controllers.tracking.tvlqr.TIP_EXCURSIONS``, 5 ms period) fed the
+catalog's N = 3 balance LQR (``controllers/tuned/tip/tvlqr.yaml``, 5 ms period) fed the
 *true* state of the nominal triple in MuJoCo, started 0.01 rad off upright on every link,
 for 8 s; the residual is the RMS over the last 2 s of the largest link's upright error,
 as the benchmark measures it. Four measurements:
@@ -44,7 +44,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from controllers.tracking.lqr import balance_lqr, closed_loop_radii, damped_upright
-from controllers.tracking.tvlqr import bryson_weights, default_excursions
+from controllers.tracking.tvlqr import TVLQRSettings
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
 
@@ -58,7 +58,7 @@ NOISE_SEEDS = 3
 
 def balance_gain(params) -> np.ndarray:
     """The catalog's N = 3 balance LQR gain, shape (8,)."""
-    Q, R = bryson_weights(**default_excursions(params.n_links), n_links=params.n_links)
+    Q, R = TVLQRSettings.for_pendulum(params).weights(params.n_links)
     return balance_lqr(ChainDynamics(params), Q, R, DT).K
 
 

@@ -6,8 +6,9 @@ log-uniformly from wide ranges; each candidate is scored by its success count on
 scenario (default ``hard``) over *tuning* trials (run seed 1000, disjoint from the
 benchmark's seed 0), stopping early when it is clearly worse than a coin flip. A count over 32 trials is noisy (a binomial
 standard deviation of about 2), so the best ``--finalists`` are scored again on
-``--final-trials`` trials, and the best of those becomes
-:data:`controllers.tracking.tvlqr.DEFAULT_EXCURSIONS`. Deterministic for a given ``--seed``.
+``--final-trials`` trials, and the best of those became the DIP's excursions
+(``controllers/tuned/dip/tvlqr.yaml``, read as :class:`controllers.tracking.tvlqr.TVLQRSettings`).
+Deterministic for a given ``--seed``.
 
 Run: ``python benchmarks/tune_tvlqr_weights.py --winding paper [--candidates 70] [--trials 32]
 [--finalists 6] [--final-trials 120] [--seed 2] [--json benchmarks/results/tvlqr_weights.json]``
@@ -18,8 +19,8 @@ Run: ``python benchmarks/tune_tvlqr_weights.py --winding paper [--candidates 70]
 pendulum, swing-up time or end state of the reference (default: the scenario's);
 ``--controller tvlqr-adaptive`` scores the adaptive controller (its nominal and its
 re-planned TVLQR both with the candidate weights); ``--around F`` draws every
-excursion within a factor F of the pendulum's default
-(:func:`controllers.tracking.tvlqr.default_excursions`) instead of the wide ranges;
+excursion within a factor F of the pendulum's tuned ones
+(:meth:`controllers.tracking.tvlqr.TVLQRSettings.for_pendulum`) instead of the wide ranges;
 ``--jobs`` runs the trials in parallel; ``--evaluate`` scores only the defaults on
 ``--final-trials`` trials.
 """
@@ -33,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from dip_swingup.catalog import reference_trajectory
-from controllers.tracking.tvlqr import TVLQRController, bryson_weights, default_excursions, design_tvlqr
-from dip_env.robustness import (load_scenario, run_trial, run_trials, scenario_params,
+from controllers.tracking.tvlqr import TVLQRController, TVLQRSettings, bryson_weights, design_tvlqr
+from dip_env.bench import (load_scenario, run_trial, run_trials, scenario_params,
                                 with_pendulum)
 
 RANGES = {"e_x": (0.05, 0.6), "e_th": (0.01, 0.3), "e_xd": (0.2, 3.0), "e_thd": (0.3, 20.0),
@@ -107,7 +108,7 @@ def main(argv=None):
                "tf": scenario["tf"], "winding": winding, "tuning_seed": TUNING_SEED,
                "J_reference": trajectory.cost}
     setting["controller"] = args.controller
-    defaults = default_excursions(trajectory.params.n_links)
+    defaults = TVLQRSettings.for_pendulum(trajectory.params).excursions
     ranges = (RANGES if args.around is None else
               {k: (defaults[k] / args.around, defaults[k] * args.around) for k in RANGES})
     if args.evaluate:

@@ -1,15 +1,17 @@
 """Lumped parameters, their identification, re-planning, and the adaptive TVLQR."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from controllers.tracking.adaptive import ReplanningTVLQRController
+from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
 from dip_swingup.catalog import make_controller
 from controllers.estimation.identification import identify_lumped
 from controllers.optimal.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
-from dip_env.robustness import load_scenario, run_trial, trial_pulse, validate_scenario
+from dip_env.bench import load_scenario, run_trial, trial_pulse, validate_scenario
 
 NOMINAL = PendulumParams()
 
@@ -171,8 +173,8 @@ def test_identified_cart_friction_is_compensated(nominal):
     without = ReplanningTVLQRController(shipped.trajectory, shipped.nominal.design,
                                         friction_compensation=False)
     assert with_comp.success and not run_trial(without, sc, seed=0, trial=0).success
-    with pytest.raises(ValueError, match="friction_smoothing"):
-        ReplanningTVLQRController(shipped.trajectory, shipped.nominal.design, friction_smoothing=0.0)
+    with pytest.raises(ValueError, match="AdaptiveSettings.friction_smoothing"):
+        AdaptiveSettings(friction_smoothing=0.0)
 
 
 def test_adaptive_tvlqr_is_deterministic_and_resets():
@@ -186,10 +188,27 @@ def test_adaptive_tvlqr_is_deterministic_and_resets():
 
 def test_adaptive_settings_are_checked(optimal, nominal):
     design = make_controller("tvlqr-adaptive", nominal).nominal.design
+    # Too late for this t_f: only the controller knows the swing's length.
     with pytest.raises(ValueError, match="identify_at"):
-        ReplanningTVLQRController(optimal, design, identify_at=2.15, lead=0.1)
-    with pytest.raises(ValueError, match="identify_at"):
-        ReplanningTVLQRController(optimal, design, identify_at=0.0)
+        ReplanningTVLQRController(optimal, design,
+                                  settings=AdaptiveSettings(identify_at=2.15, replan_lead=0.1))
+    for field, bad in (("identify_at", 0.0), ("replan_lead", -0.1), ("replan_interval", 0.0),
+                       ("friction_smoothing", float("nan")), ("identify_at", True),
+                       ("replan_lead", "0.15")):
+        with pytest.raises(ValueError, match=f"AdaptiveSettings.{field}"):
+            AdaptiveSettings(**{field: bad})
+    with pytest.raises(TypeError, match="AdaptiveSettings"):
+        ReplanningTVLQRController(optimal, design, settings={"identify_at": 0.5})
+
+
+def test_adaptive_settings_are_loaded_per_pendulum_and_can_be_replaced(nominal):
+    shipped = make_controller("tvlqr-adaptive", nominal)
+    assert shipped.settings == AdaptiveSettings.for_pendulum(shipped.params) == AdaptiveSettings()
+    assert shipped.background_lead == pytest.approx(shipped.settings.replan_lead)
+    later = ReplanningTVLQRController(shipped.trajectory, shipped.nominal.design,
+                                      settings=replace(shipped.settings, identify_at=0.6,
+                                                       replan_lead=0.2))
+    assert (later.k_identify, later.k_switch) == (round(0.6 / later.dt), round(0.8 / later.dt))
 
 
 def test_track_cli_reports_the_replan(tmp_path, capsys):

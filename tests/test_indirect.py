@@ -7,7 +7,7 @@ from controllers.errors import SolverDidNotConverge
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import IndirectProblem, fit_costate, solve_indirect
 from controllers.optimal.inversion import solve_inversion
-from controllers.optimal.swingup import DELAY_FROM_TF, delayed, solve
+from controllers.optimal.swingup import SwingupSettings, delayed, solve
 from dip_env.model import ChainDynamics
 
 TF = 2.2
@@ -149,7 +149,7 @@ def test_unknown_solver_rejected(optimum):
 def test_standalone_solve_is_not_worse_than_a_delayed_shorter_swing_up():
     # Waiting while hanging is free, so J*(3.0) <= J*(2.5): the "delayed" start
     # must give solve() that on its own.
-    short = solve(DELAY_FROM_TF, winding=(1, 1), library=False)
+    short = solve(SwingupSettings().delay_from_tf, winding=(1, 1), library=False)
     long = solve(3.0, winding=(1, 1), library=False)
     assert long.cost <= short.cost * (1 + 1e-9)
     assert long.extra["starts"]["delayed"]["J_direct"] > 0

@@ -6,7 +6,7 @@ import pytest
 
 from controllers.tracking.lqr import actuated_balance_lqr, balance_lqr, discretize, finite_horizon_dlqr
 from dip_env.model import wrap_angle_error
-from controllers.tracking.tvlqr import default_weights
+from controllers.tracking.tvlqr import TVLQRSettings
 from dip_env.model import ChainDynamics
 
 DT = 0.01
@@ -22,7 +22,7 @@ def upright():
 def test_long_horizon_recursion_converges_to_dlqr(upright):
     _, A, B = upright
     Ad, Bd = discretize(A, B, DT)
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     Qd, Rd = Q * DT, np.array([[R * DT]])
     steps = 3000
     K, S = finite_horizon_dlqr(np.repeat(Ad[None], steps, 0), np.repeat(Bd[None], steps, 0),
@@ -36,7 +36,7 @@ def test_long_horizon_recursion_converges_to_dlqr(upright):
 
 def test_discrete_lqr_matches_continuous_lqr_as_dt_shrinks(upright):
     _, A, B = upright
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     K_c, _, _ = control.lqr(A, B.reshape(-1, 1), Q, R)
     gaps = []
     for dt in (1e-4, 1e-5):
@@ -51,7 +51,7 @@ def test_discrete_lqr_matches_continuous_lqr_as_dt_shrinks(upright):
 def test_closed_loop_cost_equals_quadratic_form(upright):
     """As dm_control's lqr_test: the realised cost of the linear loop is x0' S x0."""
     dyn, _, _ = upright
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     bal = balance_lqr(dyn, Q, R, DT)
     rng = np.random.default_rng(0)
     e = rng.normal(scale=0.02, size=dyn.n_state)
@@ -68,7 +68,7 @@ def test_closed_loop_cost_equals_quadratic_form(upright):
 def test_balance_lqr_stabilises_the_nonlinear_model_near_upright(upright):
     """Near the upright the nonlinear closed loop follows the designed linear one and decays."""
     dyn, _, _ = upright
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     bal = balance_lqr(dyn, Q, R, DT)
     from scipy.integrate import solve_ivp
 
@@ -93,7 +93,7 @@ def test_wrap_angle_error_wraps_only_angles():
 
 def test_actuated_balance_without_delay_or_lag_is_the_plain_balance(upright):
     dyn, _, _ = upright
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     plain = balance_lqr(dyn, Q, R, 0.005)
     actuated = actuated_balance_lqr(dyn, Q, R, 0.005)
     assert actuated.K.shape == plain.K.shape and not actuated.memory
@@ -105,7 +105,7 @@ def test_actuated_balance_without_delay_or_lag_is_the_plain_balance(upright):
 
 def test_actuated_balance_state_holds_the_commands_in_flight_and_the_lag(upright):
     dyn, _, _ = upright
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     bal = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=2, lag=0.0115)
     assert bal.K.shape == (6 + 1 + 2,) and bal.n_lag == 1
     assert np.abs(bal.closed_loop_poles).max() < 1
@@ -127,7 +127,7 @@ def test_actuated_balance_state_holds_the_commands_in_flight_and_the_lag(upright
 
 def test_a_command_rate_cost_lowers_the_gains_and_vanishes_when_loose(upright):
     dyn, _, _ = upright
-    Q, R = default_weights()
+    Q, R = TVLQRSettings().weights(2)
     free = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=1, lag=0.005)
     loose = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=1, lag=0.005, command_rate=1e7)
     tight = actuated_balance_lqr(dyn, Q, R, 0.005, delay_steps=1, lag=0.005, command_rate=300.0)

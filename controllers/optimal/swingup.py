@@ -39,9 +39,9 @@ distinct direct optima -> indirect):
 ``"monotone"``, ``"preswing"``, ``"counterswing"``
     Smooth shape guesses, see :func:`shape_guess`.
 ``"delayed"``
-    For t_f > ``DELAY_FROM_TF`` (2.5 s): the optimum for 2.5 s (solved with the
-    other cold starts), started late by t_f - 2.5 s (:func:`delayed`). Waiting
-    while hanging is free, so J*(t_f) <= J*(2.5).
+    For t_f > :attr:`SwingupSettings.delay_from_tf` (2.5 s): the optimum for 2.5 s
+    (solved with the other cold starts), started late by t_f - 2.5 s (:func:`delayed`).
+    Waiting while hanging is free, so J*(t_f) <= J*(2.5).
 ``"continuation"``
     A given solution for a shorter time, started late (:func:`delayed`: free
     waiting while hanging), or for a longer time, squeezed; used by :func:`sweep`.
@@ -51,12 +51,17 @@ distinct direct optima -> indirect):
 starts=("inversion",), direct_seed=False)``: the paper's end state and start
 only, straight into the indirect solver (74.1595 N^2 s at t_f = 2.2 s, the
 extremal the paper reports; the library holds a cheaper one for that end state).
+
+The pipeline's tuned numbers (the delayed start's time, the library start's mesh, Newton
+iterations and fallback) are a :class:`SwingupSettings`, loaded per pendulum from
+``controllers/tuned/<pendulum>/swingup.yaml`` (:mod:`controllers.tuning`).
 """
 
 from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -69,12 +74,13 @@ from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import link_rise, solve_inversion
 from controllers.optimal.library import refine_intervals, shipped_library
 from controllers.optimal.trajectory import Trajectory
-from controllers.optimal.winding import (canonical, canonical_windings, check_winding, format_winding, mirrored,
-                      paper_winding, parse_winding)
+from controllers.optimal.winding import (canonical, canonical_windings, check_winding,
+                                         format_winding, mirrored, paper_winding, parse_winding)
+from controllers.tuning import load_settings
 
 __all__ = ["solve", "solve_windings", "sweep", "report", "shape_guess", "delayed",
            "windings_to_solve", "SHAPE_STARTS", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
-           "KNOWN_STARTS", "DELAY_FROM_TF"]
+           "KNOWN_STARTS", "SwingupSettings", "library_intervals"]
 
 #: Shape guesses: the offset added to every link's monotone rise, per link.
 SHAPE_STARTS = ("monotone", "preswing", "counterswing")
@@ -89,16 +95,54 @@ SWEEP_STARTS = ("library", "inversion") + SHAPE_STARTS
 BOUND_SLACK = 1e-7
 #: Every start :func:`solve` knows.
 KNOWN_STARTS = DEFAULT_STARTS + ("continuation",)
-#: The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
-DELAY_FROM_TF = 2.5
-#: Initial intervals per second of t_f of the indirect solve from a stored extremal: the
-#: converged meshes of the DIP's library have 32-42 per second.
-LIBRARY_INTERVALS_PER_SECOND = 34
-#: Newton iterations per mesh of the indirect solve from a stored extremal: from a guess
-#: this close it converges in a few or not at all, and a failure should cost little.
-LIBRARY_NEWTON_ITERATIONS = 20
-#: Direct intervals of the library start's fallback (then :func:`refine_intervals`).
-DIRECT_FALLBACK_INTERVALS = 200
+
+
+@dataclass(frozen=True)
+class SwingupSettings:
+    """The tuned numbers of the swing-up pipeline.
+
+    The defaults are the DIP's, for a pendulum nobody tuned; :meth:`for_pendulum` loads the
+    values tuned for a pendulum (``controllers/tuned/<pendulum>/swingup.yaml``, whose ``why``
+    says how they were chosen).
+
+    Attributes
+    ----------
+    delay_from_tf : float
+        The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
+    library_intervals_per_second : float
+        Initial intervals per second of t_f of the indirect solve from a stored extremal
+        (:func:`library_intervals`).
+    library_newton_iterations : int
+        Newton iterations per mesh of the indirect solve from a stored extremal: from a
+        guess this close it converges in a few or not at all, and a failure should cost
+        little.
+    direct_fallback_intervals : int
+        Direct intervals of the library start's fallback (then
+        :func:`controllers.optimal.library.refine_intervals`).
+    """
+
+    delay_from_tf: float = 2.5
+    library_intervals_per_second: float = 34
+    library_newton_iterations: int = 20
+    direct_fallback_intervals: int = 200
+
+    def __post_init__(self):
+        for name in ("delay_from_tf", "library_intervals_per_second"):
+            value = getattr(self, name)
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not np.isfinite(value) or value <= 0):
+                raise ValueError(f"SwingupSettings.{name} must be a positive number, "
+                                 f"got {value!r}")
+        for name in ("library_newton_iterations", "direct_fallback_intervals"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"SwingupSettings.{name} must be a positive integer, "
+                                 f"got {value!r}")
+
+    @classmethod
+    def for_pendulum(cls, params: PendulumParams) -> "SwingupSettings":
+        """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
+        return load_settings(cls, params, "swingup")
 
 
 def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
@@ -154,9 +198,10 @@ class _NotApplicable(Exception):
 def _guess_for(tf, params, start, seed, winding, solve_kwargs):
     """The guess trajectory of one cold start, and the inversion-based trajectory if it is one."""
     if start == "delayed":
-        if tf <= DELAY_FROM_TF:
-            raise _NotApplicable(f"only for tf > {DELAY_FROM_TF:g} s")
-        short = _solve_winding(DELAY_FROM_TF, params, winding,
+        delay_from = solve_kwargs["settings"].delay_from_tf
+        if tf <= delay_from:
+            raise _NotApplicable(f"only for tf > {delay_from:g} s")
+        short = _solve_winding(delay_from, params, winding,
                                [s for s in COLD_STARTS if s != "delayed"], None, **solve_kwargs)
         return delayed(short, tf), None
     if start == "inversion":
@@ -178,7 +223,7 @@ def _library_for(params, use_library):
     return lib if lib is not None and lib.applies_to(params) else None
 
 
-def _from_library(tf, lib, winding, tol, max_nodes, outcomes):
+def _from_library(tf, lib, winding, tol, max_nodes, outcomes, settings):
     """The "library" start: the stored extremals of ``winding`` nearest ``tf`` (the nearer
     first, the other if that fails), rescaled in time and refined by the indirect
     solver. If none converges to at most the cheapest stored extremal of a shorter
@@ -193,8 +238,9 @@ def _from_library(tf, lib, winding, tol, max_nodes, outcomes):
     for i in neighbours:
         try:
             found.append(solve_indirect(lib.trajectory(i), tf=tf, tol=tol, max_nodes=max_nodes,
-                                        n_intervals=library_intervals(tf),
-                                        max_iter=LIBRARY_NEWTON_ITERATIONS, start="library",
+                                        n_intervals=library_intervals(tf, settings),
+                                        max_iter=settings.library_newton_iterations,
+                                        start="library",
                                         winding=winding))
             notes.append(f"from t_f = {lib.tf[i]:g}: J = {found[-1].cost:.6g}")
             if found[-1].cost <= bound * (1 + BOUND_SLACK):
@@ -211,12 +257,13 @@ def _from_library(tf, lib, winding, tol, max_nodes, outcomes):
             # The direct method converges from where the indirect solver does not; its
             # 200-interval solution is close enough for the indirect solver at every t_f
             # of the library, and a finer mesh is the last resort.
-            for n_intervals in sorted({DIRECT_FALLBACK_INTERVALS, refine_intervals(tf)}):
+            for n_intervals in sorted({settings.direct_fallback_intervals,
+                                       refine_intervals(tf)}):
                 try:
                     direct = solve_direct(tf, lib.params, guess=guess, n_intervals=n_intervals,
                                           start="library", winding=winding)
                     found.append(solve_indirect(direct, tol=tol, max_nodes=max_nodes,
-                                                n_intervals=library_intervals(tf),
+                                                n_intervals=library_intervals(tf, settings),
                                                 start="library", winding=winding))
                     notes.append(f"direct ({n_intervals} intervals) from {label}: "
                                  f"J = {found[-1].cost:.6g}")
@@ -235,22 +282,25 @@ def _from_library(tf, lib, winding, tol, max_nodes, outcomes):
     return best
 
 
-def library_intervals(tf: float) -> int:
+def library_intervals(tf: float, settings: SwingupSettings | None = None) -> int:
     """Initial uniform intervals of the indirect solve from a stored extremal: about as
-    many as its converged mesh has (``LIBRARY_INTERVALS_PER_SECOND`` per second of t_f).
+    many as its converged mesh has (``settings.library_intervals_per_second`` per second
+    of t_f; default :class:`SwingupSettings`' defaults), at least 20.
 
     A coarser start (the default one per 0.11 s) costs 2-3 times the Newton
     iterations from a guess this close, and mesh refinements on top.
     """
-    return max(20, int(np.ceil(LIBRARY_INTERVALS_PER_SECOND * tf)))
+    settings = settings if settings is not None else SwingupSettings()
+    return max(20, int(np.ceil(settings.library_intervals_per_second * tf)))
 
 
-def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,
+def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_intervals=100,
                    refine_intervals=200, tol=1e-6, max_nodes=5000, direct_seed=True,
                    library=True):
     """The lowest-effort extremal found for one canonical winding (see :func:`solve`)."""
     solve_kwargs = dict(coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
-                        tol=tol, max_nodes=max_nodes, direct_seed=direct_seed, library=library)
+                        tol=tol, max_nodes=max_nodes, direct_seed=direct_seed, library=library,
+                        settings=settings)
     t0 = time.perf_counter()
     outcomes, candidates, inversion, last_error = {}, [], None, None
     extremals = []  # indirect solutions started from the guesses (direct_seed=False)
@@ -261,7 +311,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, coarse_intervals=100,
             outcomes["library"] = ("skipped: no library for this model" if library
                                    else "skipped: library=False")
         else:
-            best = _from_library(tf, lib, winding, tol, max_nodes, outcomes)
+            best = _from_library(tf, lib, winding, tol, max_nodes, outcomes, settings)
             bound = outcomes["library"]["bound"]
             if best is not None and (bound is None or best.cost <= bound * (1 + BOUND_SLACK)):
                 for start in starts:
@@ -381,7 +431,8 @@ def windings_to_solve(winding, n_links: int) -> list:
 def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="best",
                    starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
                    refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
-                   direct_seed: bool = True, library=True):
+                   direct_seed: bool = True, library=True,
+                   settings: SwingupSettings | None = None):
     """:func:`solve` that also returns the extremal of every winding tried.
 
     ``seed`` may be one Trajectory (used for its own winding) or a dict
@@ -396,6 +447,9 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
     """
     tf = check_tf(tf)
     params = params if params is not None else PendulumParams()
+    settings = settings if settings is not None else SwingupSettings.for_pendulum(params)
+    if not isinstance(settings, SwingupSettings):
+        raise TypeError(f"settings must be a SwingupSettings, got {type(settings).__name__}")
     starts = list(starts)
     unknown = [s for s in starts if s not in KNOWN_STARTS]
     if unknown:
@@ -420,7 +474,7 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
         if s is None and seeds.get(tuple(-v for v in w_solve)) is not None:
             s = mirrored(seeds[tuple(-v for v in w_solve)])
         try:
-            tr = _solve_winding(tf, params, w_solve, starts, s,
+            tr = _solve_winding(tf, params, w_solve, starts, s, settings=settings,
                                 coarse_intervals=coarse_intervals,
                                 refine_intervals=refine_intervals, tol=tol, max_nodes=max_nodes,
                                 direct_seed=direct_seed, library=library)
@@ -450,7 +504,8 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
 def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
           starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
           refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
-          direct_seed: bool = True, library=True) -> Trajectory:
+          direct_seed: bool = True, library=True,
+          settings: SwingupSettings | None = None) -> Trajectory:
     """The minimum-effort swing-up for time ``tf``: best indirect extremal over windings and starts.
 
     For every winding of the end state (``winding``, see :mod:`controllers.optimal.winding`):
@@ -506,6 +561,9 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
         it from the guesses themselves (see above).
     library : bool or ExtremalLibrary
         Use the shipped library (default), none, or the one given.
+    settings : SwingupSettings, optional
+        The pipeline's tuned numbers; default :meth:`SwingupSettings.for_pendulum` of
+        ``params``.
 
     Returns
     -------
@@ -530,7 +588,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
     return solve_windings(tf, params, winding=winding, starts=starts, seed=seed,
                           coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
                           tol=tol, max_nodes=max_nodes, direct_seed=direct_seed,
-                          library=library)[0]
+                          library=library, settings=settings)[0]
 
 
 def sweep(tfs, params: PendulumParams | None = None, *, winding="best", starts=SWEEP_STARTS,

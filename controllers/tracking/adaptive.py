@@ -11,7 +11,7 @@ the track and the force on pulling the pendulum onto it. This controller
    (:func:`controllers.estimation.identification.identify_lumped`, with the nominal model
    as the prior and the reference's states as instrumental variables);
 3. predicts, with the identified model and the running controller, the state at
-   ``switch_at`` = ``identify_at`` + ``lead``; ``lead`` is the time the
+   ``switch_at`` = ``identify_at`` + ``replan_lead``; ``replan_lead`` is the time the
    computation may take on a real rig (the prediction is what makes that honest);
 4. re-plans the minimum-effort remainder from that state to the upright at t_f
    for the identified model (:func:`controllers.optimal.replan.replan`, cart kept inside
@@ -30,35 +30,69 @@ the controller keeps the nominal TVLQR and records why in ``last_event``.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle_error
+from dip_env.model import ChainDynamics, PendulumParams, params_from_lumped, wrap_angle_error
 from dip_env.observation import observation_from_state, state_from_observation
 
 from controllers.errors import SolverDidNotConverge
 from controllers.estimation.identification import momentum_regressor, identify_lumped
 from controllers.optimal.replan import replan, replan_problem, shifted_guess
-from controllers.tracking.tvlqr import TVLQRController, bryson_weights, design_tvlqr, with_balance, with_balance_gain
+from controllers.tracking.tvlqr import (TVLQRController, bryson_weights, design_tvlqr, with_balance,
+                                       with_balance_gain)
+from controllers.tuning import load_settings
 
-__all__ = ["ReplanningTVLQRController", "IDENTIFY_AT", "LEAD", "REPLAN_INTERVAL_BY_LINKS"]
+__all__ = ["ReplanningTVLQRController", "AdaptiveSettings"]
 
-#: Default time of the identification and the time allowed for the computation (s). The
-#: identification time was chosen on tuning trials (run seed 1000) of ``hard`` and of ``hard``
-#: with +-20% parameters by ``benchmarks/ablate_adaptive.py``: 100/100 on both at 0.5 s,
-#: 90-98/100 on the latter at 0.3, 0.4, 0.6 and 0.7 s.
-IDENTIFY_AT = 0.5
-LEAD = 0.15
 
-#: Default collocation interval (s) of the re-plan by number of links; any other N takes
-#: :func:`controllers.optimal.replan.replan_problem`'s 10 ms. For the triple, 20 ms: on tuning
-#: trials of ``tip-realistic`` (run seed 1000, 100 trials) 10, 20 and 30 ms all succeed in
-#: 89, failing on the same trials, and on 100 of the tuning family
-#: ``benchmarks/tip-family.yaml`` (seed 2000) 10 ms succeeds in 60, 20 ms in 63; the
-#: coarser mesh takes a third less time (at a load of 8-9 on this 2-core machine, median
-#: 2.5 s at 10 ms, 1.7 s at 20 ms, 1.4 s at 30 ms over 8 trials), though not yet inside
-#: ``LEAD`` (README, "The triple pendulum" > "Tracking").
-REPLAN_INTERVAL_BY_LINKS = {3: 0.02}
+@dataclass(frozen=True)
+class AdaptiveSettings:
+    """The tuned times and mesh of :class:`ReplanningTVLQRController`.
+
+    The defaults are the DIP's, for a pendulum nobody tuned; :meth:`for_pendulum` loads the
+    values tuned for a pendulum (``controllers/tuned/<pendulum>/adaptive.yaml``; why these
+    values: ``docs/design/tracking_tuning.md``).
+
+    Attributes
+    ----------
+    identify_at : float
+        Time (s) at which the swing so far is used to identify the model.
+    replan_lead : float
+        Time (s) from the identification to the switch to the re-planned TVLQR: what the
+        identification, prediction, re-plan and design may take on a real rig.
+    replan_interval : float or None
+        Length (s) of the re-planning mesh's collocation intervals; None for that of
+        :func:`controllers.optimal.replan.replan_problem` (10 ms). A coarser mesh solves
+        faster, to fit the re-plan into ``replan_lead``.
+    friction_smoothing : float
+        v_s (m/s) of the cart friction compensation F_c tanh(x' / v_s).
+    """
+
+    identify_at: float = 0.5
+    replan_lead: float = 0.15
+    replan_interval: float | None = None
+    friction_smoothing: float = 0.05
+
+    def __post_init__(self):
+        checks = (("identify_at", "a positive time (s)", lambda v: v > 0),
+                  ("replan_lead", "a non-negative time (s)", lambda v: v >= 0),
+                  ("replan_interval", "a positive time (s) or None", lambda v: v > 0),
+                  ("friction_smoothing", "a positive rate (m/s)", lambda v: v > 0))
+        for name, kind, ok in checks:
+            value = getattr(self, name)
+            if value is None and name == "replan_interval":
+                continue
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not np.isfinite(value) or not ok(value)):
+                raise ValueError(f"AdaptiveSettings.{name} must be {kind}, got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+    @classmethod
+    def for_pendulum(cls, params: PendulumParams) -> "AdaptiveSettings":
+        """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
+        return load_settings(cls, params, "adaptive")
 
 
 class ReplanningTVLQRController:
@@ -72,26 +106,18 @@ class ReplanningTVLQRController:
         TVLQR along it (its dt is the control period).
     delay_steps : int
         Known actuation delay in control periods.
-    identify_at : float
-        Time (s) at which the swing so far is used to identify the model.
-    lead : float
-        Time (s) between identification and the switch to the new plan.
+    settings : AdaptiveSettings, optional
+        Identification time, lead, re-planning mesh and friction smoothing; default
+        :meth:`AdaptiveSettings.for_pendulum` of the trajectory's pendulum.
     Q, R : optional
         Weights of the new TVLQR (default: those of ``design``).
     identification : dict, optional
         Keyword arguments of :func:`controllers.estimation.identification.identify_lumped`.
     friction_compensation : bool
         Add the identified cart Coulomb friction after the switch (default True).
-    friction_smoothing : float
-        v_s (m/s) of the compensation F_c tanh(x' / v_s).
     cart_limit : float, optional
         |x| bound (m) of the re-planned cart path; default 90% of the track
         (:func:`controllers.optimal.replan.replan`).
-    replan_interval : float, optional
-        Length (s) of the re-planning mesh's collocation intervals; default
-        :data:`REPLAN_INTERVAL_BY_LINKS` for the pendulum's N, else that of
-        :func:`controllers.optimal.replan.replan_problem` (10 ms). A coarser mesh solves
-        faster, to fit the re-plan into ``lead``.
     balance_excursions : dict, optional
         Bryson excursions (:func:`controllers.tracking.tvlqr.bryson_weights` keywords) of the
         balance regulator after t_f, for the nominal and the re-planned TVLQR (whose
@@ -113,16 +139,20 @@ class ReplanningTVLQRController:
     replan_seconds : float
         Wall time (s) that identification, prediction, re-planning and the new
         TVLQR design took in this episode (NaN before ``identify_at``); on a real
-        rig it must stay below ``lead``.
+        rig it must stay below ``replan_lead``.
     """
 
-    def __init__(self, trajectory, design, *, delay_steps: int = 0, identify_at: float = IDENTIFY_AT,
-                 lead: float = LEAD, Q=None, R=None, identification: dict | None = None,
-                 friction_compensation: bool = True, friction_smoothing: float = 0.05,
-                 cart_limit: float | None = None, replan_interval: float | None = None,
-                 balance_excursions: dict | None = None, balance_gain=None):
-        if not (np.isfinite(friction_smoothing) and friction_smoothing > 0):
-            raise ValueError(f"friction_smoothing must be a positive rate (m/s), got {friction_smoothing}")
+    def __init__(self, trajectory, design, *, delay_steps: int = 0,
+                 settings: AdaptiveSettings | None = None, Q=None, R=None,
+                 identification: dict | None = None, friction_compensation: bool = True,
+                 cart_limit: float | None = None, balance_excursions: dict | None = None,
+                 balance_gain=None):
+        settings = (settings if settings is not None
+                    else AdaptiveSettings.for_pendulum(trajectory.params))
+        if not isinstance(settings, AdaptiveSettings):
+            raise TypeError(f"settings must be an AdaptiveSettings, got {type(settings).__name__}")
+        self.settings = settings
+        identify_at, lead = settings.identify_at, settings.replan_lead
         self.cart_limit = None if cart_limit is None else float(cart_limit)
         if self.cart_limit is not None and not 0 < self.cart_limit < trajectory.params.track_half_length:
             raise ValueError(f"cart_limit must lie inside the track (0, "
@@ -145,21 +175,20 @@ class ReplanningTVLQRController:
         k_switch = int(round((identify_at + lead) / self.dt))
         steps = design.steps
         if not (0 < k_id <= k_switch < steps - 10):
-            raise ValueError(f"need 0 < identify_at <= identify_at + lead < t_f - 10 dt, got "
-                             f"identify_at={identify_at}, lead={lead}, t_f={trajectory.tf}")
+            raise ValueError(f"need 0 < identify_at <= identify_at + replan_lead < t_f - 10 dt, "
+                             f"got identify_at={identify_at}, replan_lead={lead}, "
+                             f"t_f={trajectory.tf}")
         self.k_identify, self.k_switch = k_id, k_switch
         self.Q = design.Q if Q is None else Q
         self.R = design.R if R is None else R
         self.identification = dict(identification or {})
         self.friction_compensation = bool(friction_compensation)
-        self.friction_smoothing = float(friction_smoothing)
+        self.friction_smoothing = settings.friction_smoothing
         horizon = trajectory.tf - k_switch * self.dt
-        if replan_interval is None:
-            replan_interval = REPLAN_INTERVAL_BY_LINKS.get(trajectory.params.n_links)
-        if replan_interval is not None and not (np.isfinite(replan_interval) and
-                                                0 < replan_interval <= horizon / 20):
-            raise ValueError(f"replan_interval must be a positive time (s) of at most 1/20 of "
-                             f"the re-planned horizon {horizon:.3f} s, got {replan_interval}")
+        replan_interval = settings.replan_interval
+        if replan_interval is not None and not replan_interval <= horizon / 20:
+            raise ValueError(f"AdaptiveSettings.replan_interval must be at most 1/20 of the "
+                             f"re-planned horizon {horizon:.3f} s, got {replan_interval}")
         self.replan_intervals = (None if replan_interval is None else
                                  max(20, int(round(horizon / float(replan_interval)))))
         # Build the re-planning NLP and the regressor now, not in mid-swing.

@@ -31,12 +31,13 @@ from dip_env.protocols import ReferenceTrajectory
 
 from controllers._batched import dot_rows, matvec_rows
 from controllers.estimation.kalman import Estimator
-from controllers.tracking.lqr import BalanceLQR, balance_lqr, finite_horizon_dlqr
+from controllers.tracking.lqr import (BalanceLQR, balance_lqr, damping_robust_gain,
+                                      finite_horizon_dlqr)
+from controllers.tuning import load_settings
 
-__all__ = ["TVLQRResult", "design_tvlqr", "TVLQRController", "bryson_weights", "default_weights",
-           "default_excursions", "DEFAULT_EXCURSIONS", "EXCURSIONS_BY_LINKS", "TIP_EXCURSIONS",
+__all__ = ["TVLQRResult", "TVLQRSettings", "design_tvlqr", "TVLQRController", "bryson_weights",
            "INITIAL_EXCURSIONS", "with_balance", "with_balance_gain",
-           "FRICTION_ROBUST_JOINT_BY_LINKS"]
+           "friction_robust_balance_gain"]
 
 _SUBSTEPS = 10
 
@@ -80,40 +81,84 @@ def bryson_weights(e_x, e_th, e_xd, e_thd, u, n_links: int = 2):
 
 
 #: Excursions of the first design, picked by hand: 5 cm, 0.05 rad, 0.5 m/s, 1 rad/s, 10 N.
-#: Kept as the ``tvlqr-initial`` controller of the benchmark.
+#: A fixed reference point, not a tuned value: the ``tvlqr-initial`` controller of the
+#: benchmark, which shows what the tuning of :class:`TVLQRSettings` gained.
 INITIAL_EXCURSIONS = {"e_x": 0.05, "e_th": 0.05, "e_xd": 0.5, "e_thd": 1.0, "u": 10.0}
 
-#: Excursions of :func:`default_weights`, chosen by ``benchmarks/tune_tvlqr_weights.py``
-#: (results in ``benchmarks/results/tvlqr_weights.json``).
-DEFAULT_EXCURSIONS = {"e_x": 0.4311, "e_th": 0.1488, "e_xd": 0.2307, "e_thd": 18.1308, "u": 2.2144}
+
+def _positive(owner: str, name: str, value, per_link: bool = False):
+    """``value`` as a float (or, with ``per_link``, a float or a tuple of floats), checked > 0."""
+    values = value if per_link and isinstance(value, (tuple, list)) else (value,)
+    try:
+        checked = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        checked = ()
+    if (not checked or any(isinstance(v, bool) for v in values)
+            or not all(np.isfinite(v) and v > 0 for v in checked)):
+        kind = "a positive number or a list of them, one per link" if per_link else \
+            "a positive number"
+        raise ValueError(f"{owner}.{name} must be {kind}, got {value!r}")
+    return checked if per_link and isinstance(value, (tuple, list)) else checked[0]
 
 
-#: Excursions for the triple pendulum (N = 3): the DIP's, with angles held to 0.05 rad and
-#: angular rates to 5 rad/s. The DIP's looser ones let the triple's balance wander into a
-#: joint-friction limit cycle near the 0.1 rad success bound and its swing drift under
-#: model error. Chosen on tuning trials of ``tip-realistic`` (run seed 1000, disjoint
-#: from the benchmark's seed 0) with ``tvlqr-adaptive`` tracking the (1, 1, -1) swing-up
-#: of 2.5 s: 19 of the first 20 trials (the DIP's excursions: 14 of 20, at a 150 N force
-#: limit), 89 of the first 100; e_thd = 2 rad/s and e_th = 0.03 rad did no better (19 and
-#: 18 of 20), nor did a seeded search of 16 candidates within a factor 2 of these
-#: (``benchmarks/tune_tvlqr_weights.py --scenario tip-realistic --controller
-#: tvlqr-adaptive --around 2``: its finalists 91, 90 and 86 of 100;
-#: ``benchmarks/results/tip_tvlqr_weights.json``). README, "The triple pendulum".
-TIP_EXCURSIONS = {**DEFAULT_EXCURSIONS, "e_th": 0.05, "e_thd": 5.0}
+@dataclass(frozen=True)
+class TVLQRSettings:
+    """The tuned choices of the TVLQR design: Bryson excursions and the balance's robustness.
 
-#: Default excursions by number of links, where they were tuned for that N; any other N
-#: takes :data:`DEFAULT_EXCURSIONS`.
-EXCURSIONS_BY_LINKS = {2: DEFAULT_EXCURSIONS, 3: TIP_EXCURSIONS}
+    The defaults are the DIP's, for a pendulum nobody tuned; :meth:`for_pendulum` loads the
+    values tuned for a pendulum (``controllers/tuned/<pendulum>/tvlqr.yaml``, see
+    :mod:`controllers.tuning`; why these values: ``docs/design/tracking_tuning.md``).
 
+    Attributes
+    ----------
+    e_x : float
+        Acceptable cart excursion (m).
+    e_th : float or tuple of float
+        Acceptable angle excursion (rad): one for all links, or one per link (link 1 first).
+    e_xd : float
+        Acceptable cart rate excursion (m/s).
+    e_thd : float or tuple of float
+        Acceptable angular rate excursion (rad/s), as ``e_th``.
+    u : float
+        Acceptable corrective force (N).
+    friction_robust_joint : int or None
+        The joint (1 = the lowest link's) whose Coulomb friction the balance gain after t_f
+        is made robust to (:func:`friction_robust_balance_gain`), or None for the balance
+        LQR's own gain.
+    """
 
-def default_excursions(n_links: int = 2) -> dict:
-    """The excursions of :func:`default_weights` for N links (a fresh dict)."""
-    return dict(EXCURSIONS_BY_LINKS.get(int(n_links), DEFAULT_EXCURSIONS))
+    e_x: float = 0.4311
+    e_th: float | tuple = 0.1488
+    e_xd: float = 0.2307
+    e_thd: float | tuple = 18.1308
+    u: float = 2.2144
+    friction_robust_joint: int | None = None
 
+    def __post_init__(self):
+        for name in ("e_x", "e_th", "e_xd", "e_thd", "u"):
+            checked = _positive("TVLQRSettings", name, getattr(self, name),
+                                per_link=name in ("e_th", "e_thd"))
+            object.__setattr__(self, name, checked)
+        joint = self.friction_robust_joint
+        if joint is not None and (isinstance(joint, bool) or not isinstance(joint, int)
+                                  or joint < 1):
+            raise ValueError(f"TVLQRSettings.friction_robust_joint must be a joint number "
+                             f"(1 or more) or None, got {joint!r}")
 
-def default_weights(n_links: int = 2):
-    """The default TVLQR weights: :func:`bryson_weights` of :func:`default_excursions`."""
-    return bryson_weights(**default_excursions(n_links), n_links=n_links)
+    @classmethod
+    def for_pendulum(cls, params: PendulumParams) -> "TVLQRSettings":
+        """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
+        return load_settings(cls, params, "tvlqr")
+
+    @property
+    def excursions(self) -> dict:
+        """The :func:`bryson_weights` keywords ``e_x, e_th, e_xd, e_thd, u`` (a fresh dict)."""
+        return {"e_x": self.e_x, "e_th": self.e_th, "e_xd": self.e_xd, "e_thd": self.e_thd,
+                "u": self.u}
+
+    def weights(self, n_links: int):
+        """Q, R of :func:`bryson_weights` for N links from these excursions."""
+        return bryson_weights(**self.excursions, n_links=n_links)
 
 
 @dataclass(frozen=True)
@@ -194,7 +239,7 @@ def _sampled_linearisation(dynamics, trajectory, dt, steps, substeps=_SUBSTEPS):
 
 
 def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics | None = None,
-                 substeps: int = _SUBSTEPS) -> TVLQRResult:
+                 substeps: int = _SUBSTEPS, settings: TVLQRSettings | None = None) -> TVLQRResult:
     """Design the time-varying LQR along a swing-up trajectory.
 
     Parameters
@@ -204,15 +249,18 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     dt : float
         Control period (s); t_f must be a whole number of periods (to 1e-9 s).
     Q : ndarray, shape (n, n), optional
-        State weight density; default :func:`default_weights`.
+        State weight density; default :meth:`TVLQRSettings.weights` of ``settings``.
     R : float, optional
-        Force weight density; default :func:`default_weights`.
+        Force weight density; default :meth:`TVLQRSettings.weights` of ``settings``.
     dynamics : ChainDynamics, optional
         The controller's (nominal) model; default built from ``trajectory.params``.
     substeps : int
         RK4 steps per control period for the sampled linearisation (default 10).
         Fewer make the design faster (a controller that designs in mid-swing may
         take 4) at a small loss of accuracy.
+    settings : TVLQRSettings, optional
+        The excursions of the default Q and R; default
+        :meth:`TVLQRSettings.for_pendulum` of the model's pendulum.
 
     Returns
     -------
@@ -220,10 +268,13 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     """
     if dynamics is None:
         dynamics = ChainDynamics(trajectory.params)
-    n_links = dynamics.params.n_links
-    Q0, R0 = default_weights(n_links)
-    Q = Q0 if Q is None else np.asarray(Q, float)
-    R = R0 if R is None else float(R)
+    if Q is None or R is None:
+        settings = (settings if settings is not None
+                    else TVLQRSettings.for_pendulum(dynamics.params))
+        Q0, R0 = settings.weights(dynamics.params.n_links)
+        Q = Q0 if Q is None else Q
+        R = R0 if R is None else R
+    Q, R = np.asarray(Q, float), float(R)
     if Q.shape != (dynamics.n_state, dynamics.n_state):
         raise ValueError(f"Q must have shape {(dynamics.n_state,) * 2}, got {Q.shape}")
     if not R > 0:
@@ -244,13 +295,30 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
                        Bd=Bd, Q=Q, R=R, dt=float(dt), balance=balance)
 
 
-#: The joint whose Coulomb friction the balance gain is made robust to
-#: (:func:`controllers.tracking.lqr.damping_robust_gain`), by number of links, where it was
-#: measured. For the triple, joint 3's friction alone holds the LQR's balance in a
-#: 0.06 rad cycle, joint 1's and joint 2's in 0.004 and 0.011 rad
-#: (``benchmarks/tip_balance_friction.py``). The DIP has none: its rig controller breaks
-#: the cycle with a dither. README, "What limits the triple's tracking".
-FRICTION_ROBUST_JOINT_BY_LINKS = {3: 3}
+def friction_robust_balance_gain(design: "TVLQRResult", params: PendulumParams,
+                                 settings: TVLQRSettings | None = None):
+    """The balance gain robust to Coulomb friction in one joint, or None.
+
+    :func:`controllers.tracking.lqr.damping_robust_gain` from the design's balance LQR, for
+    the joint ``settings.friction_robust_joint`` names; None where it names none.
+
+    Parameters
+    ----------
+    design : TVLQRResult
+        Designed for ``params``.
+    params : PendulumParams
+    settings : TVLQRSettings, optional
+        Default: :meth:`TVLQRSettings.for_pendulum` of ``params``.
+
+    Returns
+    -------
+    ndarray, shape (2(N+1),), or None
+    """
+    settings = settings if settings is not None else TVLQRSettings.for_pendulum(params)
+    joint = settings.friction_robust_joint
+    if joint is None:
+        return None
+    return damping_robust_gain(ChainDynamics(params), design.balance.K, design.dt, joint=joint).K
 
 
 def with_balance_gain(design: TVLQRResult, K) -> TVLQRResult:
@@ -309,6 +377,9 @@ class TVLQRController:
         Control period of the environment (s); default 0.01. Only without ``design``.
     Q, R : optional
         Weights (see :func:`design_tvlqr`). Only without ``design``.
+    settings : TVLQRSettings, optional
+        The excursions of the default weights (see :func:`design_tvlqr`). Only without
+        ``design``.
     force_limit : float, optional
         Saturation (N); default the trajectory's ``params.force_limit``.
     delay_steps : int
@@ -324,8 +395,8 @@ class TVLQRController:
         :mod:`controllers.estimation.kalman`. Default: the measured state is used as is.
     design : TVLQRResult, optional
         A design made earlier by :func:`design_tvlqr` (to share one between
-        controllers). It fixes dt, Q and R, so passing any of those with it is
-        refused.
+        controllers). It fixes dt, Q and R, so passing any of those (or ``settings``)
+        with it is refused.
 
     Notes
     -----
@@ -335,16 +406,17 @@ class TVLQRController:
 
     def __init__(self, trajectory: ReferenceTrajectory, *, dt: float | None = None, Q=None,
                  R=None, force_limit=None, delay_steps=0, feedback=True,
-                 estimator: Estimator | None = None, design: TVLQRResult | None = None):
+                 estimator: Estimator | None = None, design: TVLQRResult | None = None,
+                 settings: TVLQRSettings | None = None):
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps!r}")
-        if design is not None and (dt is not None or Q is not None or R is not None):
+        if design is not None and any(v is not None for v in (dt, Q, R, settings)):
             raise ValueError("design= already fixes dt, Q and R: pass either a design or "
-                             "dt/Q/R to design one, not both")
+                             "dt/Q/R/settings to design one, not both")
         self.trajectory = trajectory
         self.params: PendulumParams = trajectory.params
         self.design = design if design is not None else design_tvlqr(
-            trajectory, dt=0.01 if dt is None else dt, Q=Q, R=R)
+            trajectory, dt=0.01 if dt is None else dt, Q=Q, R=R, settings=settings)
         self.dt = self.design.dt
         self.force_limit = float(self.params.force_limit if force_limit is None else force_limit)
         self.delay_steps = int(delay_steps)

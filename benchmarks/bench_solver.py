@@ -48,10 +48,10 @@ import time
 import numpy as np
 
 from controllers.errors import SolverDidNotConverge
-from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import solve_inversion
+from controllers.optimal.jit import jit_builds
 from controllers.optimal.swingup import solve
 from dip_env.model import PendulumParams
 
@@ -77,7 +77,7 @@ _FRESH = """
 import json, sys, time
 t0 = time.perf_counter()
 from controllers.optimal.swingup import solve
-from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
+from controllers.optimal.jit import jit_builds
 imported = time.perf_counter() - t0
 cpu0 = time.process_time()
 r = solve(float(sys.argv[1]))
@@ -85,7 +85,7 @@ cpu = time.process_time() - cpu0
 print(json.dumps({"import_seconds": imported, "solve_seconds": r.settings["solve_seconds"],
                   "cpu_seconds": cpu,
                   "J": r.cost, "winding": r.extra["winding"], "windings": r.extra["windings"],
-                  "jit": {k: [JIT_SOURCE[k], v] for k, v in JIT_BUILD_SECONDS.items()}}))
+                  "jit": {k: list(v) for k, v in jit_builds().items()}}))
 """
 
 
@@ -130,8 +130,8 @@ def main(argv=None):
     solve(TF, params, winding=(1, 1), starts=("inversion",), direct_seed=False)
     print(f"first call of (a) in this process (builds the CasADi functions): "
           f"{time.perf_counter() - t0:.3f} s, of which loading or compiling them "
-          + ", ".join(f"{k} {JIT_SOURCE[k]} {v:.3f} s" for k, v in JIT_BUILD_SECONDS.items())
-          + (" (none: no compiler or disabled)" if not JIT_BUILD_SECONDS else ""))
+          + ", ".join(f"{k} {how} {v:.3f} s" for k, (how, v) in jit_builds().items())
+          + (" (none: no compiler or disabled)" if not jit_builds() else ""))
     # Warm-up: builds and caches every CasADi function and NLP used below.
     inversion = solve_inversion(TF, params)
     seed = solve_direct(TF, params, guess=inversion, n_intervals=50)

@@ -1,0 +1,27 @@
+"""What the solvers' just-in-time compilation did in this process, read-only.
+
+The indirect and inversion solvers compile their CasADi functions to machine code once per
+process, or load them from the cache folder of an earlier process (see
+``controllers.optimal._bvp.jit_compiled``). :func:`jit_builds` says which functions were
+obtained how and in how long, for benchmarks that separate that one-off cost from the solve.
+"""
+
+from __future__ import annotations
+
+from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
+
+__all__ = ["jit_builds"]
+
+
+def jit_builds() -> dict[str, tuple[str, float]]:
+    """The functions compiled or loaded so far in this process (a fresh copy).
+
+    Returns
+    -------
+    dict
+        {function name: (how, seconds)}, in the order they were built: ``how`` is
+        ``"compiled"`` or ``"cached"`` (loaded from an earlier process's library),
+        ``seconds`` the wall time (s) that took. Empty without a compiler or with
+        ``DIP_SWINGUP_JIT=0``.
+    """
+    return {name: (JIT_SOURCE[name], seconds) for name, seconds in JIT_BUILD_SECONDS.items()}

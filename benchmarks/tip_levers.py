@@ -2,7 +2,9 @@
 
 Builds one catalog controller (``tvlqr-adaptive`` by default) for a scenario, with its
 TVLQR excursions and constructor arguments changed by ``--excursions`` and ``--settings``
-(JSON), and runs it on *tuning* trials (``--seed``, never the benchmark's seed 0). Used
+(JSON; for ``tvlqr-adaptive``, fields of
+:class:`controllers.tracking.adaptive.AdaptiveSettings` change its settings, the other keys
+are constructor arguments), and runs it on *tuning* trials (``--seed``, never the benchmark's seed 0). Used
 with ``tip-realistic`` (seed 1000) and with the tuning family ``benchmarks/tip-family.yaml``
 (seed 2000), which draws tip-realistic's imperfection levels from ranges per trial, so
 that nothing is tuned to one point. Prints one ``RESULT`` line; ``--json`` appends it to
@@ -22,11 +24,13 @@ import sys
 import time
 from pathlib import Path
 
-from controllers.tracking.tvlqr import bryson_weights, default_excursions, design_tvlqr, with_balance_gain
-from dip_env.robustness import (load_scenario, nominal_scenario, run_trials, scenario_params,
+import dataclasses
+
+from controllers.tracking.tvlqr import (TVLQRSettings, design_tvlqr, friction_robust_balance_gain,
+                                        with_balance_gain)
+from dip_env.bench import (load_scenario, nominal_scenario, run_trials, scenario_params,
                                 summarise, validate_scenario)
-from dip_swingup.catalog import (_winding, friction_robust_balance_gain, make_controller,
-                                 reference_trajectory)
+from dip_swingup.catalog import make_controller, reference_trajectory, scenario_winding
 
 
 def build(name: str, scenario: dict, excursions: dict | None, settings: dict,
@@ -40,32 +44,40 @@ def build(name: str, scenario: dict, excursions: dict | None, settings: dict,
     nominal = nominal_scenario(scenario)
     params = scenario_params(nominal)
     n = params.n_links
-    trajectory = reference_trajectory("optimal", float(nominal["tf"]), params, _winding(nominal))
+    trajectory = reference_trajectory("optimal", float(nominal["tf"]), params,
+                                      scenario_winding(nominal))
     dt = nominal["control_period"]
-    Q, R = (bryson_weights(**{**default_excursions(n), **excursions}, n_links=n) if excursions
+    tuned = TVLQRSettings.for_pendulum(params)
+    Q, R = (dataclasses.replace(tuned, **excursions).weights(n) if excursions
             else (None, None))
-    design = design_tvlqr(trajectory, dt=dt, Q=Q, R=R)
+    design = design_tvlqr(trajectory, dt=dt, Q=Q, R=R, settings=tuned)
     # As the catalog: the balance gain robust to friction where N has one (N = 3).
-    gain = None if lqr_balance else friction_robust_balance_gain(design, params)
+    gain = None if lqr_balance else friction_robust_balance_gain(design, params, tuned)
     if gain is not None:
         design = with_balance_gain(design, gain)
     delay_steps = int(round(nominal["delay"] / dt))
     settings = dict(settings)
     if name == "tvlqr-adaptive":
-        from controllers.tracking.adaptive import ReplanningTVLQRController
+        from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
 
         if "balance_excursions" in settings:  # only the changed ones need be given
-            settings["balance_excursions"] = {**default_excursions(n), **(excursions or {}),
+            settings["balance_excursions"] = {**tuned.excursions, **(excursions or {}),
                                               **settings["balance_excursions"]}
-        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
-                                         **{"balance_gain": gain, **settings})
+        fields = {f.name for f in dataclasses.fields(AdaptiveSettings)}
+        adaptive = dataclasses.replace(AdaptiveSettings.for_pendulum(params),
+                                       **{k: v for k, v in settings.items() if k in fields})
+        return ReplanningTVLQRController(
+            trajectory, design, delay_steps=delay_steps, settings=adaptive,
+            **{"balance_gain": gain, **{k: v for k, v in settings.items() if k not in fields}})
     if name == "tvlqr-rig":
-        from controllers.tracking.rig import RigController
+        from controllers.tracking.rig import RigController, RigSettings
 
+        # For the rig, the settings are changes to its RigSettings, by group.
+        rig = RigSettings.for_pendulum(params, tf=float(nominal["tf"]), dt=dt).replaced(settings)
         pos, quant = nominal["position_noise"], nominal["quantization"]
-        return RigController(trajectory, design, delay_steps=delay_steps,
+        return RigController(trajectory, design, rig, delay_steps=delay_steps,
                              force_lag=nominal["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
-                             quantization=[quant[0]] + [quant[1]] * n, **settings)
+                             quantization=[quant[0]] + [quant[1]] * n)
     if name == "tvlqr-kf":
         from controllers.estimation.kalman import PositionKalmanEstimator
         from controllers.tracking.tvlqr import TVLQRController

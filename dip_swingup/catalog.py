@@ -1,94 +1,142 @@
 """The controllers compared by the robustness benchmark, by name.
 
-:data:`CONTROLLERS` says what each one is, what it reads and which extra it needs
-(``dip-swingup controllers`` prints it); :func:`make_controller` builds one for a
-scenario. Every controller starts from the scenario's nominal pendulum; only the
-environment is perturbed. ``tvlqr-adaptive`` alone learns from what it measures
-during the episode. References are solved once per process, swing-up time and
-pendulum, and cached.
+A registry in the way of dm_control's ``@SUITE.add``: every controller of the catalog is a
+factory function ``factory(scenario) -> Controller`` decorated with :func:`register`, which
+records what it is, what it reads and which extra it needs (:data:`CONTROLLERS`;
+``dip-swingup controllers`` prints them). :func:`make_controller` builds one for a scenario.
+Every controller starts from the scenario's nominal pendulum; only the environment is
+perturbed. ``tvlqr-adaptive`` alone learns from what it measures during the episode. The
+tuned numbers each factory uses are loaded for the scenario's pendulum
+(:mod:`controllers.tuning`). References are solved once per process, swing-up time and
+pendulum, and cached; callers get a copy.
+
+A user's own controller joins the benchmark by name, without editing this module:
+
+* ``module:attribute`` (e.g. ``--controllers my_pkg.my_module:MyController``): the attribute
+  is a class following :class:`dip_env.protocols.Controller` whose constructor takes the
+  validated (nominal) scenario dict, or a factory function taking it;
+* an entry point of the group :data:`ENTRY_POINT_GROUP` in an installed package's metadata,
+  whose name is the controller's name and whose value is such a ``module:attribute``::
+
+      [project.entry-points."dip_swingup.controllers"]
+      my-controller = "my_pkg.my_module:MyController"
+
+The catalog's own names come first; an entry point of the same name is not used.
 """
 
 from __future__ import annotations
 
+import copy
+import importlib
+import importlib.metadata
+import inspect
 import warnings
 from dataclasses import asdict, dataclass
 from functools import lru_cache
+from typing import Callable
 
 import numpy as np
 
-from dip_env.model import ChainDynamics, PendulumParams
+from controllers.errors import SolverDidNotConverge
+from dip_env.model import PendulumParams
 from dip_env.protocols import Controller, ReferenceTrajectory
-from dip_env.robustness import nominal_scenario, scenario_params
+from dip_env.bench import nominal_scenario, scenario_params
 
 __all__ = ["CONTROLLER_NAMES", "CONTROLLERS", "ControllerInfo", "ControllerUnavailable",
-           "make_controller", "reference_trajectory", "controller_reference"]
+           "ENTRY_POINT_GROUP", "register", "controller_info", "controller_names",
+           "entry_point_controllers",
+           "make_controller", "reference_trajectory", "controller_reference",
+           "scenario_winding"]
+
+#: The entry point group through which installed packages add controllers.
+ENTRY_POINT_GROUP = "dip_swingup.controllers"
 
 
-class ControllerUnavailable(RuntimeError):
-    """A controller that cannot be built for a scenario; the message says why (no swing-up
-    found at the scenario's t_f, a policy trained for another pendulum, a missing extra)."""
+class ControllerUnavailable(ValueError):
+    """A controller that cannot be built for a scenario; the one-line message says why (no
+    swing-up found at the scenario's t_f, a policy trained for another pendulum, a missing
+    extra). A ValueError: the scenario is not one the controller can be built for."""
 
 
 @dataclass(frozen=True)
 class ControllerInfo:
-    """What a controller of the catalog is and what it needs.
+    """What a controller is and what it needs.
 
     Attributes
     ----------
     name : str
         Its name in the benchmark and on the command line.
     summary : str
-        One line on what it is.
-    reads : tuple of str
+        One line on what it is (for a user's controller: its docstring's first line).
+    reads : tuple of str or None
         The measurements it uses: "encoders" (cart and joint positions), "rates"
-        (the measured cart and joint rates), or none (open loop).
+        (the measured cart and joint rates), or none (open loop); None where not
+        declared (a user's controller).
     extra : str or None
         The optional install extra it needs (``pip install ".[rl]"``), or None.
+    source : str
+        ``"catalog"``, ``"entry point"`` or ``"module:attribute"``.
     """
 
     name: str
     summary: str
-    reads: tuple[str, ...]
+    reads: tuple[str, ...] | None
     extra: str | None = None
+    source: str = "catalog"
 
     def to_dict(self) -> dict:
         """JSON-ready form (lists for tuples)."""
-        return {**asdict(self), "reads": list(self.reads)}
+        return {**asdict(self), "reads": None if self.reads is None else list(self.reads)}
 
 
-#: The benchmark's controllers, in the order the README's tables list them.
-CONTROLLERS = (
-    ControllerInfo("tvlqr", "TVLQR on the optimal (indirect) swing-up, then LQR balance (for "
-                   "the triple, a gain robust to joint 3's friction); tuned weights, delay "
-                   "compensation", ("encoders", "rates")),
-    ControllerInfo("tvlqr-initial", "tvlqr with the first, hand-picked weights",
-                   ("encoders", "rates")),
-    ControllerInfo("tvlqr-kf", "tvlqr reading only the encoders; rates from a Kalman filter on "
-                   "the sampled linearisation", ("encoders",)),
-    ControllerInfo("tvlqr-adaptive", "tvlqr for 0.5 s, then identification of the pendulum from "
-                   "that swing and a re-planned optimal remainder, tracked by a new TVLQR",
-                   ("encoders", "rates")),
-    ControllerInfo("tvlqr-rig", "tvlqr-adaptive for a rig: encoders only; a Kalman filter with a "
-                   "cart disturbance observer, identification from smoothed encoder records with "
-                   "any push fitted out, re-planned twice (the DIP), the motor lag in the model, a "
-                   "balance dithered against joint friction that switches to the actuator delay "
-                   "identified after the catch (the DIP)",
-                   ("encoders",)),
-    ControllerInfo("feedforward", "the optimal feedforward u*(t) alone, open loop", ()),
-    ControllerInfo("tvlqr-inversion", "TVLQR on the inversion-based trajectory (the paper's "
-                   "baseline)", ("encoders", "rates")),
-    ControllerInfo("rl", "the committed Stable-Baselines3 SAC policy", ("encoders", "rates"),
-                   extra="rl"),
-    ControllerInfo("rl-lab", "SAC policy trained with domain randomisation on lab, "
-                   "encoder-only", ("encoders",), extra="rl"),
-)
+@dataclass(frozen=True)
+class _Entry:
+    """A resolved controller name: what it is, how to build it, the reference it tracks."""
 
-#: The catalog's trained policies: name -> policy directory name in controllers/rl/policies.
-_POLICIES = {"rl": "sac_dip", "rl-lab": "sac_dip_lab"}
-
-CONTROLLER_NAMES = tuple(info.name for info in CONTROLLERS)
+    info: ControllerInfo
+    factory: Callable[[dict], Controller]
+    reference: str | None
 
 
+_CATALOG: dict[str, _Entry] = {}
+
+
+def register(name: str, *, summary: str, reads=(), extra: str | None = None,
+             reference: str | None = "optimal"):
+    """Decorator: add ``factory(scenario) -> Controller`` to the catalog under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name; registering a name twice is refused.
+    summary : str
+        One line on what it is.
+    reads : sequence of str
+        What it measures (see :class:`ControllerInfo`).
+    extra : str, optional
+        The install extra it needs.
+    reference : {"optimal", "inversion"} or None
+        The kind of swing-up reference it tracks (:func:`controller_reference`), or None.
+
+    Returns
+    -------
+    callable
+        The decorator; it returns the factory unchanged.
+    """
+    if name in _CATALOG:
+        raise ValueError(f"controller {name!r} is already registered")
+    if reference not in ("optimal", "inversion", None):
+        raise ValueError(f"reference must be 'optimal', 'inversion' or None, got {reference!r}")
+
+    def decorate(factory):
+        _CATALOG[name] = _Entry(ControllerInfo(name, summary, tuple(reads), extra), factory,
+                                reference)
+        return factory
+
+    return decorate
+
+
+# --- references and designs, cached ------------------------------------------------------
 def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = None,
                          winding="paper"):
     """The swing-up reference of one kind ("optimal" or "inversion") for a swing-up time (s).
@@ -110,7 +158,11 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
         inversion-based reference (the paper's baseline) ends at every link at
         pi unless a winding is pinned.
 
-    Solved once per process for each kind, t_f, pendulum and winding.
+    Returns
+    -------
+    controllers.optimal.trajectory.Trajectory
+        A copy of the reference solved once per process for each kind, t_f, pendulum and
+        winding: changing it leaves the cached one as it was.
 
     Warns
     -----
@@ -120,7 +172,7 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
     """
     params = params if params is not None else PendulumParams()
     winding = winding if isinstance(winding, str) else tuple(winding)
-    reference = _solved_reference(kind, float(tf), params, winding)
+    reference = copy.deepcopy(_solved_reference(kind, float(tf), params, winding))
     cart = np.asarray(reference.x)[:, 0]
     farthest = float(cart[np.argmax(np.abs(cart))])
     if abs(farthest) > params.track_half_length:
@@ -140,75 +192,302 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
         return solve_inversion(tf, params,
                                winding=None if winding in ("best", "paper") else winding)
     if kind == "optimal":
-        from controllers.optimal.swingup import solve
+        from controllers.optimal.swingup import SwingupSettings, solve
 
+        settings = SwingupSettings.for_pendulum(params)
         if winding == "paper":
-            return solve(tf, params, winding=(1,) * params.n_links, library=False)
-        return solve(tf, params, winding=winding)
+            return solve(tf, params, winding=(1,) * params.n_links, library=False,
+                         settings=settings)
+        return solve(tf, params, winding=winding, settings=settings)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
 
 
 @lru_cache(maxsize=16)
 def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, winding,
                   initial_weights: bool = False):
-    from controllers.tracking.tvlqr import (INITIAL_EXCURSIONS, bryson_weights, design_tvlqr,
-                                   with_balance_gain)
+    """The catalog's TVLQR design, with the friction-robust balance gain where tuned."""
+    from controllers.tracking.tvlqr import (INITIAL_EXCURSIONS, TVLQRSettings, bryson_weights,
+                                            design_tvlqr, friction_robust_balance_gain,
+                                            with_balance_gain)
 
+    settings = TVLQRSettings.for_pendulum(params)
     Q, R = (bryson_weights(**INITIAL_EXCURSIONS, n_links=params.n_links) if initial_weights
             else (None, None))
-    design = design_tvlqr(reference_trajectory(kind, tf, params, winding), dt=dt, Q=Q, R=R)
-    gain = friction_robust_balance_gain(design, params)
+    design = design_tvlqr(reference_trajectory(kind, tf, params, winding), dt=dt, Q=Q, R=R,
+                          settings=settings)
+    gain = friction_robust_balance_gain(design, params, settings)
     return design if gain is None else with_balance_gain(design, gain)
 
 
-def friction_robust_balance_gain(design, params: PendulumParams):
-    """The balance gain robust to friction in one joint, for the pendulum's N; or None.
+def scenario_winding(scenario: dict):
+    """The scenario's reference winding as :func:`reference_trajectory` takes it (a tuple, or
+    ``"paper"``/``"best"``)."""
+    winding = scenario["winding"]
+    return winding if isinstance(winding, str) else tuple(winding)
 
-    :func:`controllers.tracking.lqr.damping_robust_gain` from the design's balance LQR, for the
-    joint :data:`controllers.tracking.tvlqr.FRICTION_ROBUST_JOINT_BY_LINKS` names for N; None
-    for an N without one (the DIP).
 
-    Parameters
-    ----------
-    design : controllers.tracking.tvlqr.TVLQRResult
-        Designed for ``params``.
-    params : PendulumParams
+def _design_inputs(scenario: dict, kind: str = "optimal", initial_weights: bool = False):
+    """(params, control period, delay steps, reference, TVLQR design) for a nominal scenario."""
+    dt = scenario["control_period"]
+    params = scenario_params(scenario)
+    tf = float(scenario["tf"])
+    trajectory = reference_trajectory(kind, tf, params, scenario_winding(scenario))
+    design = _tvlqr_design(kind, tf, float(dt), params, scenario_winding(scenario),
+                           initial_weights)
+    return params, dt, int(round(scenario["delay"] / dt)), trajectory, design
 
-    Returns
-    -------
-    ndarray, shape (2(N+1),), or None
+
+# --- the catalog, in the order the README's tables list it -------------------------------
+@register("tvlqr", summary="TVLQR on the optimal (indirect) swing-up, then LQR balance (for "
+          "the triple, a gain robust to joint 3's friction); tuned weights, delay "
+          "compensation", reads=("encoders", "rates"))
+def _tvlqr(scenario):
+    from controllers.tracking.tvlqr import TVLQRController
+
+    _, _, delay_steps, trajectory, design = _design_inputs(scenario)
+    return TVLQRController(trajectory, design=design, delay_steps=delay_steps)
+
+
+@register("tvlqr-initial", summary="tvlqr with the first, hand-picked weights",
+          reads=("encoders", "rates"))
+def _tvlqr_initial(scenario):
+    from controllers.tracking.tvlqr import TVLQRController
+
+    _, _, delay_steps, trajectory, design = _design_inputs(scenario, initial_weights=True)
+    return TVLQRController(trajectory, design=design, delay_steps=delay_steps)
+
+
+@register("tvlqr-kf", summary="tvlqr reading only the encoders; rates from a Kalman filter on "
+          "the sampled linearisation", reads=("encoders",))
+def _tvlqr_kf(scenario):
+    from controllers.estimation.kalman import PositionKalmanEstimator
+    from controllers.tracking.tvlqr import TVLQRController
+
+    params, _, delay_steps, trajectory, design = _design_inputs(scenario)
+    controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
+    n = params.n_links
+    pos_std = [scenario["position_noise"][0]] + [scenario["position_noise"][1]] * n
+    quant = [scenario["quantization"][0]] + [scenario["quantization"][1]] * n
+    # A floor keeps the filter well posed on a noise-free scenario.
+    pos_std = [max(s, 1e-4) for s in pos_std]
+    controller.estimator = PositionKalmanEstimator(controller.design, position_std=pos_std,
+                                                   quantization=quant)
+    controller.reset()
+    return controller
+
+
+@register("tvlqr-adaptive", summary="tvlqr for 0.5 s, then identification of the pendulum "
+          "from that swing and a re-planned optimal remainder, tracked by a new TVLQR",
+          reads=("encoders", "rates"))
+def _tvlqr_adaptive(scenario):
+    from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
+    from controllers.tracking.tvlqr import TVLQRSettings
+
+    params, _, delay_steps, trajectory, design = _design_inputs(scenario)
+    # The design's balance gain is already the friction-robust one where tuned
+    # (_tvlqr_design); the re-planned designs keep it.
+    robust = TVLQRSettings.for_pendulum(params).friction_robust_joint is not None
+    return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
+                                     settings=AdaptiveSettings.for_pendulum(params),
+                                     balance_gain=design.balance.K if robust else None)
+
+
+@register("tvlqr-rig", summary="tvlqr-adaptive for a rig: encoders only; a Kalman filter with "
+          "a cart disturbance observer, identification from smoothed encoder records with any "
+          "push fitted out, re-planned twice (the DIP), the motor lag in the model, a balance "
+          "dithered against joint friction that switches to the actuator delay identified "
+          "after the catch (the DIP)", reads=("encoders",))
+def _tvlqr_rig(scenario):
+    from controllers.tracking.rig import RigController, RigSettings
+
+    dt = scenario["control_period"]
+    delay_steps = int(round(scenario["delay"] / dt))
+    params = scenario_params(scenario)
+    tf = float(scenario["tf"])
+    trajectory = reference_trajectory("optimal", tf, params, scenario_winding(scenario))
+    design = _tvlqr_design("optimal", tf, float(dt), params, scenario_winding(scenario), False)
+    n = params.n_links
+    pos, quant = scenario["position_noise"], scenario["quantization"]
+    settings = RigSettings.for_pendulum(params, tf=tf, dt=float(dt))
+    return RigController(trajectory, design, settings, delay_steps=delay_steps,
+                         force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
+                         quantization=[quant[0]] + [quant[1]] * n)
+
+
+@register("feedforward", summary="the optimal feedforward u*(t) alone, open loop", reads=())
+def _feedforward(scenario):
+    from controllers.tracking.tvlqr import TVLQRController
+
+    _, _, _, trajectory, design = _design_inputs(scenario)
+    return TVLQRController(trajectory, design=design, feedback=False)
+
+
+@register("tvlqr-inversion", summary="TVLQR on the inversion-based trajectory (the paper's "
+          "baseline)", reads=("encoders", "rates"), reference="inversion")
+def _tvlqr_inversion(scenario):
+    from controllers.tracking.tvlqr import TVLQRController
+
+    _, _, delay_steps, trajectory, design = _design_inputs(scenario, "inversion")
+    return TVLQRController(trajectory, design=design, delay_steps=delay_steps)
+
+
+def _policy(directory: str, scenario: dict):
+    """A committed policy of ``controllers/rl/policies``, refused on another pendulum."""
+    from controllers.rl import DEFAULT_POLICY_DIR, load_policy_controller
+
+    controller = load_policy_controller(DEFAULT_POLICY_DIR.parent / directory)
+    try:
+        controller.check_scenario(scenario)
+    except ValueError as exc:
+        raise ControllerUnavailable(str(exc)) from exc
+    return controller
+
+
+@register("rl", summary="the committed Stable-Baselines3 SAC policy",
+          reads=("encoders", "rates"), extra="rl", reference=None)
+def _rl(scenario):
+    return _policy("sac_dip", scenario)
+
+
+@register("rl-lab", summary="SAC policy trained with domain randomisation on lab, "
+          "encoder-only", reads=("encoders",), extra="rl", reference=None)
+def _rl_lab(scenario):
+    return _policy("sac_dip_lab", scenario)
+
+
+#: The catalog's controllers, in the order the README's tables list them.
+CONTROLLERS = tuple(entry.info for entry in _CATALOG.values())
+
+#: Their names.
+CONTROLLER_NAMES = tuple(info.name for info in CONTROLLERS)
+
+
+# --- a user's controllers: module:attribute names and entry points ------------------------
+def _summary(obj) -> str:
+    doc = inspect.getdoc(obj)
+    return doc.strip().splitlines()[0] if doc and doc.strip() else "(no docstring)"
+
+
+def _user_entry(name: str, obj, source: str, where: str) -> _Entry:
+    """The entry of a user's class or factory function, refused unless it can be one."""
+    if inspect.isclass(obj):
+        missing = [m for m in ("reset", "act") if not callable(getattr(obj, m, None))]
+        if missing:
+            raise ValueError(f"controller {name!r}: {where} is a class without "
+                             f"{' and '.join(m + '()' for m in missing)}, so it does not follow "
+                             f"dip_env.protocols.Controller (reset(), act(t, observation))")
+    elif not callable(obj):
+        raise ValueError(f"controller {name!r}: {where} is a {type(obj).__name__}, neither a "
+                         f"Controller class nor a factory function taking the scenario")
+    return _Entry(ControllerInfo(name, _summary(obj), None, None, source), obj, None)
+
+
+def _import_attribute(name: str):
+    """The object a ``module:attribute`` name points at, or a ValueError saying why not."""
+    module_name, _, attribute = name.partition(":")
+    if not module_name or not attribute:
+        raise ValueError(f"controller {name!r}: a user's controller is named "
+                         f"module:attribute, e.g. my_pkg.my_module:MyController")
+    try:
+        obj = importlib.import_module(module_name)
+    except Exception as exc:  # noqa: BLE001 - whatever the import raised, say it in one line
+        raise ValueError(f"controller {name!r}: module {module_name!r} does not import "
+                         f"({type(exc).__name__}: {exc})") from exc
+    for part in attribute.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"controller {name!r}: module {module_name!r} has no attribute "
+                             f"{attribute!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _entry_points() -> dict:
+    """The installed entry points of :data:`ENTRY_POINT_GROUP` not shadowed by the catalog."""
+    points = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+    return {ep.name: ep for ep in points if ep.name not in _CATALOG}
+
+
+def _from_entry_point(ep) -> _Entry:
+    where = f"entry point {ep.name!r} = {ep.value!r}"
+    try:
+        obj = ep.load()
+    except Exception as exc:  # noqa: BLE001 - a broken package must not pass unexplained
+        raise ValueError(f"controller {ep.name!r}: {where} does not load "
+                         f"({type(exc).__name__}: {exc})") from exc
+    return _user_entry(ep.name, obj, "entry point", where)
+
+
+def _entry(name: str) -> _Entry:
+    if not isinstance(name, str):
+        raise ValueError(f"a controller name must be a string, got {name!r}")
+    if name in _CATALOG:
+        return _CATALOG[name]
+    points = _entry_points()
+    if name in points:
+        return _from_entry_point(points[name])
+    if ":" in name:
+        return _user_entry(name, _import_attribute(name), "module:attribute", name)
+    known = list(CONTROLLER_NAMES) + sorted(points)
+    raise ValueError(f"unknown controller {name!r}; known: {', '.join(known)}; or a user's "
+                     f"controller as module:attribute")
+
+
+def controller_info(name: str) -> ControllerInfo:
+    """What a controller name stands for: the catalog's, an entry point's or a user's.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (the message lists the known ones), a module that does not
+        import, an attribute that does not exist, or an object that is neither a
+        :class:`dip_env.protocols.Controller` class nor a function.
     """
-    from controllers.tracking.lqr import damping_robust_gain
-    from controllers.tracking.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS
-
-    joint = FRICTION_ROBUST_JOINT_BY_LINKS.get(params.n_links)
-    if joint is None:
-        return None
-    return damping_robust_gain(ChainDynamics(params), design.balance.K, design.dt, joint=joint).K
+    return _entry(name).info
 
 
+def controller_names() -> tuple[str, ...]:
+    """The catalog's names, then those of the installed entry points (:data:`ENTRY_POINT_GROUP`).
+
+    A ``module:attribute`` name is not listed: any importable one is accepted.
+    """
+    return CONTROLLER_NAMES + tuple(sorted(_entry_points()))
+
+
+def entry_point_controllers() -> tuple[ControllerInfo, ...]:
+    """The controllers installed packages add through :data:`ENTRY_POINT_GROUP`, by name.
+
+    One that cannot be loaded is listed with the reason as its summary.
+    """
+    out = []
+    for name, ep in sorted(_entry_points().items()):
+        try:
+            out.append(_from_entry_point(ep).info)
+        except ValueError as exc:
+            out.append(ControllerInfo(name, f"(cannot be used: {exc})", None, None,
+                                      "entry point"))
+    return tuple(out)
+
+
+# --- building ------------------------------------------------------------------------------
 def controller_reference(name: str, scenario: dict) -> ReferenceTrajectory | None:
-    """The swing-up reference a controller of the catalog tracks, or None (``rl``, ``rl-lab``).
+    """The swing-up reference a controller tracks, or None (``rl``, ``rl-lab``, a user's).
 
     Parameters
     ----------
     name : str
-        One of :data:`CONTROLLER_NAMES`.
+        A catalog name, an entry point's name or ``module:attribute``.
     scenario : dict
         A validated scenario (its ``tf`` is the swing-up time).
     """
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
-    if name in _POLICIES:
+    kind = _entry(name).reference
+    if kind is None:
         return None
-    kind = "inversion" if name == "tvlqr-inversion" else "optimal"
     return reference_trajectory(kind, float(scenario["tf"]), scenario_params(scenario),
-                                _winding(scenario))
+                                scenario_winding(scenario))
 
 
-def _winding(scenario: dict):
-    winding = scenario["winding"]
-    return winding if isinstance(winding, str) else tuple(winding)
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
 
 
 def make_controller(name: str, scenario: dict) -> Controller:
@@ -217,10 +496,13 @@ def make_controller(name: str, scenario: dict) -> Controller:
     Parameters
     ----------
     name : str
-        One of :data:`CONTROLLER_NAMES`.
+        One of :data:`CONTROLLER_NAMES`, an entry point's name (:data:`ENTRY_POINT_GROUP`),
+        or ``module:attribute`` naming a :class:`dip_env.protocols.Controller` class whose
+        constructor takes the scenario, or a factory function taking it.
     scenario : dict
-        From :func:`dip_env.robustness.load_scenario`; for a family (ranges), the
-        controller is designed for :func:`dip_env.robustness.nominal_scenario`.
+        From :func:`dip_env.bench.load_scenario`; for a family (ranges), the
+        controller is designed for (and a user's is given)
+        :func:`dip_env.bench.nominal_scenario`.
 
     Returns
     -------
@@ -229,63 +511,40 @@ def make_controller(name: str, scenario: dict) -> Controller:
     Raises
     ------
     ValueError
-        For an unknown name, or ``rl``/``rl-lab`` on a scenario whose pendulum is
-        not the committed policy's (``dip``).
+        For an unknown name, a user's module that does not import, an attribute that does
+        not exist, or an object (or what a factory returned) that does not follow the
+        protocol.
+    ControllerUnavailable
+        When the controller cannot be built for this scenario, with a one-line reason: no
+        swing-up found at the scenario's t_f, ``rl``/``rl-lab`` on a pendulum that is not
+        the committed policy's (``dip``), a missing extra (the message says what to
+        install), a package a user's controller imports that is not installed.
     ImportError
-        For ``rl``/``rl-lab`` without the ``rl`` extra (the message says what to
-        install).
-    controllers.optimal._bvp.SolverDidNotConverge
-        When no swing-up is found for the scenario's t_f.
+        When a catalog controller that needs no extra fails to import its own code (a bug).
     """
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
+    entry = _entry(name)
     # A family's ranges are drawn per trial; a controller is designed for their middle.
     scenario = nominal_scenario(scenario)
-    dt = scenario["control_period"]
-    delay_steps = int(round(scenario["delay"] / dt))
-    params = scenario_params(scenario)
-    if name in _POLICIES:
-        from controllers.rl import DEFAULT_POLICY_DIR, load_policy_controller
-
-        controller = load_policy_controller(DEFAULT_POLICY_DIR.parent / _POLICIES[name])
-        controller.check_scenario(scenario)
+    try:
+        controller = entry.factory(scenario)
+    except ControllerUnavailable as exc:
+        reason, cause = str(exc), exc
+    except SolverDidNotConverge as exc:
+        reason, cause = f"no swing-up found at t_f = {float(scenario['tf']):g} s ({exc})", exc
+    except ImportError as exc:
+        # A missing extra, or a user's controller missing a package of its own; any other
+        # failed import is a bug and must not pass for an unavailable controller.
+        extra = entry.info.extra
+        if extra is None and not (entry.info.source != "catalog"
+                                  and isinstance(exc, ModuleNotFoundError)):
+            raise
+        hint = f"; install the '{extra}' extra: pip install \".[{extra}]\"" if extra else ""
+        reason, cause = f"a package it needs is missing{hint} ({exc})", exc
+    else:
+        if not isinstance(controller, Controller):
+            raise ValueError(f"controller {name!r} built a {type(controller).__name__}, which "
+                             f"does not follow dip_env.protocols.Controller (reset(), "
+                             f"act(t, observation))")
         return controller
-    from controllers.tracking.tvlqr import FRICTION_ROBUST_JOINT_BY_LINKS, TVLQRController
-
-    kind = "inversion" if name == "tvlqr-inversion" else "optimal"
-    tf = float(scenario["tf"])
-    trajectory = reference_trajectory(kind, tf, params, _winding(scenario))
-    design = _tvlqr_design(kind, tf, float(dt), params, _winding(scenario),
-                           name == "tvlqr-initial")
-    if name == "feedforward":
-        return TVLQRController(trajectory, design=design, feedback=False)
-    if name == "tvlqr-adaptive":
-        from controllers.tracking.adaptive import ReplanningTVLQRController
-
-        # The design's balance gain is already the friction-robust one where N has one
-        # (_tvlqr_design); the re-planned designs keep it.
-        robust = params.n_links in FRICTION_ROBUST_JOINT_BY_LINKS
-        return ReplanningTVLQRController(trajectory, design, delay_steps=delay_steps,
-                                         balance_gain=design.balance.K if robust else None)
-    if name == "tvlqr-rig":
-        from controllers.tracking.rig import RigController, rig_balance_settings, rig_identify_at
-
-        n = params.n_links
-        pos, quant = scenario["position_noise"], scenario["quantization"]
-        return RigController(trajectory, design, delay_steps=delay_steps,
-                             identify_at=rig_identify_at(n, tf, float(dt)),
-                             force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
-                             quantization=[quant[0]] + [quant[1]] * n,
-                             **rig_balance_settings(n))
-    controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
-    if name == "tvlqr-kf":
-        from controllers.estimation.kalman import PositionKalmanEstimator
-
-        pos_std = [scenario["position_noise"][0]] + [scenario["position_noise"][1]] * trajectory.params.n_links
-        quant = [scenario["quantization"][0]] + [scenario["quantization"][1]] * trajectory.params.n_links
-        # A floor keeps the filter well posed on a noise-free scenario.
-        pos_std = [max(s, 1e-4) for s in pos_std]
-        controller.estimator = PositionKalmanEstimator(controller.design, position_std=pos_std,
-                                                       quantization=quant)
-        controller.reset()
-    return controller
+    raise ControllerUnavailable(_one_line(
+        f"{name} cannot be built for scenario {scenario['name']!r}: {reason}")) from cause

@@ -18,7 +18,7 @@ from controllers.optimal.indirect import IndirectProblem
 from controllers.optimal.winding import end_state
 from dip_env.model import ChainDynamics
 from dip_env.model.pendulums import load_pendulum
-from dip_env.robustness import load_scenario, run_trial, validate_scenario
+from dip_env.bench import load_scenario, run_trial, validate_scenario
 from dip_swingup.catalog import make_controller, reference_trajectory
 
 TIP = load_pendulum("tip")
@@ -94,7 +94,9 @@ def test_cost_matches_direct_transcription(optimum, direct):
 
 def test_tvlqr_swings_up_and_holds_the_triple(tip_scenario, optimum):
     controller = make_controller("tvlqr", tip_scenario)
-    assert controller.trajectory is optimum
+    # The catalog's cached reference, handed out as a copy.
+    assert controller.trajectory is not optimum and controller.trajectory.cost == optimum.cost
+    np.testing.assert_array_equal(controller.trajectory.x, optimum.x)
     result = run_trial(controller, tip_scenario, seed=0, trial=0)
     assert result.success and not result.terminated
     assert result.final_angle_error < 1e-3

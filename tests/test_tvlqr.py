@@ -7,7 +7,7 @@ from controllers.estimation.kalman import PositionKalmanEstimator
 from controllers.tracking.tvlqr import TVLQRController, bryson_weights, design_tvlqr
 from dip_env.model import upright_error
 from dip_env.observation import observation_from_state, state_from_observation
-from dip_env.robustness import load_scenario, run_trial, validate_scenario
+from dip_env.bench import load_scenario, run_trial, validate_scenario
 from dip_swingup.catalog import make_controller
 
 

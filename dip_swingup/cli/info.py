@@ -61,20 +61,29 @@ def _run_info(args) -> int:
 
 def _add_controllers_parser(sub):
     p = sub.add_parser("controllers", help="list the benchmark's controllers: what each is, "
-                                           "what it reads, which extra it needs")
+                                           "what it reads, which extra it needs (the catalog's, "
+                                           "then those installed packages add)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     return p
 
 
 def _run_controllers(args) -> int:
-    from dip_swingup.catalog import CONTROLLERS
+    from dip_swingup.catalog import CONTROLLERS, ENTRY_POINT_GROUP, entry_point_controllers
 
+    listed = CONTROLLERS + entry_point_controllers()
     if args.json:
-        print(json.dumps([info.to_dict() for info in CONTROLLERS], indent=2))
+        print(json.dumps([info.to_dict() for info in listed], indent=2))
         return 0
-    for info in CONTROLLERS:
-        reads = ", ".join(info.reads) if info.reads else "nothing (open loop)"
+    for info in listed:
+        if info.reads is None:
+            reads = "what it reads is not declared"
+        else:
+            reads = "reads " + (", ".join(info.reads) if info.reads else "nothing (open loop)")
         extra = f"; needs the '{info.extra}' extra" if info.extra else ""
+        source = f"; from an entry point ({ENTRY_POINT_GROUP})" if info.source != "catalog" else ""
         print(f"{info.name:>16}: {info.summary}")
-        print(f"{'':>16}  reads {reads}{extra}")
+        print(f"{'':>16}  {reads}{extra}{source}")
+    print(f"A controller of your own: --controllers my_pkg.my_module:MyController (a "
+          f"dip_env.protocols.Controller class taking the scenario dict, or a factory function), "
+          f"or an entry point of the group {ENTRY_POINT_GROUP}.")
     return 0

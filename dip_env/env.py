@@ -83,25 +83,36 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     a 0-d array is accepted too. For RL, rescale with
     ``gymnasium.wrappers.RescaleAction(env, -1, 1)``.
 
-    | Num | Action             | Min    | Max   | Joint (MJCF) | Unit      |
-    |-----|--------------------|--------|-------|--------------|-----------|
-    | 0   | force on the cart  | -F_max | F_max | cart (slide) | force (N) |
+    +-----+-------------------+--------+-------+--------------+-----------+
+    | Num | Action            | Min    | Max   | Joint (MJCF) | Unit      |
+    +=====+===================+========+=======+==============+===========+
+    | 0   | force on the cart | -F_max | F_max | cart (slide) | force (N) |
+    +-----+-------------------+--------+-------+--------------+-----------+
 
     ## Observation Space
     ``Box(low, high, (3N+2,), float64)``, computed from the *measured* state (the
     true state with ``obs_noise`` and ``obs_quantization`` applied, and the rates as
     ``rate_measurement`` says), with absolute angles. For N = 2 (dimension 8):
 
-    | Num | Observation                      | Min  | Max | Unit      |
-    |-----|----------------------------------|------|-----|-----------|
-    | 0   | cart position x                  | -Inf | Inf | m         |
-    | 1   | sin th_1 (link 1, absolute)      | -1   | 1   | -         |
-    | 2   | sin th_2 (link 2, absolute)      | -1   | 1   | -         |
-    | 3   | cos th_1                         | -1   | 1   | -         |
-    | 4   | cos th_2                         | -1   | 1   | -         |
-    | 5   | cart velocity x'                 | -Inf | Inf | m/s       |
-    | 6   | th_1' (absolute rate)            | -Inf | Inf | rad/s     |
-    | 7   | th_2' (absolute rate)            | -Inf | Inf | rad/s     |
+    +-----+-----------------------------+------+-----+-------+
+    | Num | Observation                 | Min  | Max | Unit  |
+    +=====+=============================+======+=====+=======+
+    | 0   | cart position x             | -Inf | Inf | m     |
+    +-----+-----------------------------+------+-----+-------+
+    | 1   | sin th_1 (link 1, absolute) | -1   | 1   | -     |
+    +-----+-----------------------------+------+-----+-------+
+    | 2   | sin th_2 (link 2, absolute) | -1   | 1   | -     |
+    +-----+-----------------------------+------+-----+-------+
+    | 3   | cos th_1                    | -1   | 1   | -     |
+    +-----+-----------------------------+------+-----+-------+
+    | 4   | cos th_2                    | -1   | 1   | -     |
+    +-----+-----------------------------+------+-----+-------+
+    | 5   | cart velocity x'            | -Inf | Inf | m/s   |
+    +-----+-----------------------------+------+-----+-------+
+    | 6   | th_1' (absolute rate)       | -Inf | Inf | rad/s |
+    +-----+-----------------------------+------+-----+-------+
+    | 7   | th_2' (absolute rate)       | -Inf | Inf | rad/s |
+    +-----+-----------------------------+------+-----+-------+
 
     For N links: [x, sin th_1..th_N, cos th_1..th_N, x', th_1'..th_N'].
 
@@ -138,7 +149,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     (no noise).
 
     ## Episode End
-    * Termination: the cart leaves the track, |x| > track_half_length.
+    * Termination: the cart leaves the track, ``|x| > track_half_length``.
     * Truncation: by the ``TimeLimit`` wrapper, 1000 steps in the registration
       (10 s at the default control period of 0.01 s).
 
@@ -146,27 +157,80 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     All keyword-only. Realism is off by default; every random effect is drawn
     from ``self.np_random``, seeded by ``reset(seed=...)``.
 
-    | Parameter             | Type                        | Default | Description |
-    |-----------------------|-----------------------------|---------|-------------|
-    | `pendulum`            | str, path, PendulumParams, None | None | the pendulum: a shipped name (``"dip"``, ``"tip"``), a YAML/JSON parameter file (:mod:`dip_env.model.pendulums`) or parameters; None: ``params`` |
-    | `params`              | PendulumParams, dict, None  | None    | nominal model (the paper's DIP, or ``PendulumParams.chain(n_links)``); only without ``pendulum`` |
-    | `param_scales`        | dict or None                | None    | factors by paper symbol, e.g. ``{"m1": 1.05}``: the simulator uses the scaled model, ``nominal_params`` stays |
-    | `n_links`             | int or None                 | None    | N; default ``params.n_links``, else 2 |
-    | `control_period`      | float                       | 0.01    | duration of one step (s); ``dt`` |
-    | `physics_timestep`    | float                       | 0.001   | RK4 timestep (s); must divide ``control_period`` (to 1e-9 s) |
-    | `reset_noise_scale`   | float                       | 0.01    | half-width of the uniform start noise; 0 allowed |
-    | `cart_friction`       | float                       | 0.0     | Coulomb friction of the cart (N), MuJoCo ``frictionloss`` |
-    | `joint_friction`      | float or (N,)               | 0.0     | Coulomb friction of each hinge (N m), on its relative rate |
-    | `extra_cart_damping`  | float                       | 0.0     | viscous cart damping (N s/m) |
-    | `extra_joint_damping` | float or (N,)               | 0.0     | viscous damping added to each c_i (N m s/rad) |
-    | `obs_noise`           | float or (2(N+1),)          | 0.0     | Gaussian std on [x, th.., x', th'..] before the observation is made |
-    | `obs_quantization`    | float or (N+1,)             | 0.0     | encoder resolution of the positions (m for the cart, rad for the angles); applied after the noise |
-    | `action_noise`        | float                       | 0.0     | Gaussian std (N) added to the applied force (then clipped to F_max) |
-    | `action_delay`        | int                         | 0       | the applied force is the one commanded this many steps earlier (zero before) |
-    | `force_lag`           | float                       | 0.0     | time constant (s) of a first-order lag from that force to the force on the cart (MuJoCo actuator dynamics) |
-    | `rate_measurement`    | "sensor", "difference", "none" | "sensor" | the rates in the observation: measured by a rate sensor (the true rates with ``obs_noise``); backward differences of the measured (noisy, quantised) positions over one control period, as a rig's encoder driver computes them (0 at reset); or none (always 0) |
-    | `render_mode`         | "human", "rgb_array", None  | None    | ``"rgb_array"`` works headless (EGL) |
-    | `width`, `height`     | int                         | 640, 480| frame size (pixels) |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | Parameter               | Type             | Default  | Description                          |
+    +=========================+==================+==========+======================================+
+    | ``pendulum``            | str, path,       | None     | the pendulum: a shipped name         |
+    |                         | PendulumParams,  |          | (``"dip"``, ``"tip"``), a YAML/JSON  |
+    |                         | None             |          | parameter file                       |
+    |                         |                  |          | (:mod:`dip_env.model.pendulums`) or  |
+    |                         |                  |          | parameters; None: ``params``         |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``params``              | PendulumParams,  | None     | nominal model (the paper's DIP, or   |
+    |                         | dict, None       |          | ``PendulumParams.chain(n_links)``);  |
+    |                         |                  |          | only without ``pendulum``            |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``param_scales``        | dict or None     | None     | factors by paper symbol, e.g.        |
+    |                         |                  |          | ``{"m1": 1.05}``: the simulator uses |
+    |                         |                  |          | the scaled model, ``nominal_params`` |
+    |                         |                  |          | stays                                |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``n_links``             | int or None      | None     | N; default ``params.n_links``, else  |
+    |                         |                  |          | 2                                    |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``control_period``      | float            | 0.01     | duration of one step (s); ``dt``     |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``physics_timestep``    | float            | 0.001    | RK4 timestep (s); must divide        |
+    |                         |                  |          | ``control_period`` (to 1e-9 s)       |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``reset_noise_scale``   | float            | 0.01     | half-width of the uniform start      |
+    |                         |                  |          | noise; 0 allowed                     |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``cart_friction``       | float            | 0.0      | Coulomb friction of the cart (N),    |
+    |                         |                  |          | MuJoCo ``frictionloss``              |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``joint_friction``      | float or (N,)    | 0.0      | Coulomb friction of each hinge (N    |
+    |                         |                  |          | m), on its relative rate             |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``extra_cart_damping``  | float            | 0.0      | viscous cart damping (N s/m)         |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``extra_joint_damping`` | float or (N,)    | 0.0      | viscous damping added to each c_i (N |
+    |                         |                  |          | m s/rad)                             |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``obs_noise``           | float or         | 0.0      | Gaussian std on [x, th.., x', th'..] |
+    |                         | (2(N+1),)        |          | before the observation is made       |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``obs_quantization``    | float or (N+1,)  | 0.0      | encoder resolution of the positions  |
+    |                         |                  |          | (m for the cart, rad for the         |
+    |                         |                  |          | angles); applied after the noise     |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``action_noise``        | float            | 0.0      | Gaussian std (N) added to the        |
+    |                         |                  |          | applied force (then clipped to       |
+    |                         |                  |          | F_max)                               |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``action_delay``        | int              | 0        | the applied force is the one         |
+    |                         |                  |          | commanded this many steps earlier    |
+    |                         |                  |          | (zero before)                        |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``force_lag``           | float            | 0.0      | time constant (s) of a first-order   |
+    |                         |                  |          | lag from that force to the force on  |
+    |                         |                  |          | the cart (MuJoCo actuator dynamics)  |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``rate_measurement``    | "sensor",        | "sensor" | the rates in the observation:        |
+    |                         | "difference",    |          | measured by a rate sensor (the true  |
+    |                         | "none"           |          | rates with ``obs_noise``); backward  |
+    |                         |                  |          | differences of the measured (noisy,  |
+    |                         |                  |          | quantised) positions over one        |
+    |                         |                  |          | control period, as a rig's encoder   |
+    |                         |                  |          | driver computes them (0 at reset);   |
+    |                         |                  |          | or none (always 0)                   |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``render_mode``         | "human",         | None     | ``"rgb_array"`` works headless (EGL) |
+    |                         | "rgb_array",     |          |                                      |
+    |                         | None             |          |                                      |
+    +-------------------------+------------------+----------+--------------------------------------+
+    | ``width``, ``height``   | int              | 640, 480 | frame size (pixels)                  |
+    +-------------------------+------------------+----------+--------------------------------------+
 
     ## Version History
     * v0: initial version; ``pendulum=`` added without a change of version, since

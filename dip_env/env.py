@@ -59,6 +59,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     r"""Swing up a double inverted pendulum on a cart and hold it upright, on MuJoCo.
 
     ## Description
+
     A cart on a rail of half-length ``track_half_length`` (1 m) carries a chain of
     N pendulum links (N = 2 by default: the double inverted pendulum of the
     paper "Optimal Swing up of Double Inverted Pendulum using Indirect Method",
@@ -76,6 +77,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     x = [x, th_1, ..., th_N, x', th_1', ..., th_N'].
 
     ## Action Space
+
     ``Box(-F_max, F_max, (1,), float32)``: the force on the cart in newtons, with
     ``F_max = params.force_limit`` = 80 N by default (headroom above the ~51 N
     peak of the inversion-based feedforward). Out-of-range actions are clipped to
@@ -90,6 +92,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     +-----+-------------------+--------+-------+--------------+-----------+
 
     ## Observation Space
+
     ``Box(low, high, (3N+2,), float64)``, computed from the *measured* state (the
     true state with ``obs_noise`` and ``obs_quantization`` applied, and the rates as
     ``rate_measurement`` says), with absolute angles. For N = 2 (dimension 8):
@@ -129,6 +132,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     * ``"reward_terms"``: the four reward factors below.
 
     ## Rewards
+
     Smooth, in [0, 1] per step, in the dm_control style, from the true state and
     the applied force u:
 
@@ -143,17 +147,20 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     unless stated).
 
     ## Starting State
+
     Hanging down at rest, plus independent uniform noise in
     [-reset_noise_scale, reset_noise_scale] on every state (m, rad, m/s, rad/s).
     ``reset(options={"state": x0})`` starts from the paper state ``x0`` instead
     (no noise).
 
     ## Episode End
+
     * Termination: the cart leaves the track, ``|x| > track_half_length``.
     * Truncation: by the ``TimeLimit`` wrapper, 1000 steps in the registration
       (10 s at the default control period of 0.01 s).
 
     ## Arguments
+
     All keyword-only. Realism is off by default; every random effect is drawn
     from ``self.np_random``, seeded by ``reset(seed=...)``.
 
@@ -233,6 +240,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
     +-------------------------+------------------+----------+--------------------------------------+
 
     ## Version History
+
     * v0: initial version; ``pendulum=`` added without a change of version, since
       every earlier call behaves as before. ``TIPSwingUp-v0`` is the same class with
       ``pendulum="tip"``.

@@ -420,7 +420,7 @@ def _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kw
 
 def windings_to_solve(winding, n_links: int) -> list:
     """The windings :func:`solve` tries for its ``winding`` argument: every canonical one
-    with |w_i| = 1 for ``"best"``, else the one given (as a tuple)."""
+    with ``|w_i| = 1`` for ``"best"``, else the one given (as a tuple)."""
     if isinstance(winding, str):
         if winding == "best":
             return canonical_windings(n_links)
@@ -542,7 +542,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
     params : PendulumParams, optional
         The model (default: the paper's DIP).
     winding : "best", str or sequence of odd int
-        ``"best"`` (default): the cheapest over every winding with |w_i| = 1;
+        ``"best"`` (default): the cheapest over every winding with ``|w_i| = 1``;
         or one winding, e.g. ``(1, 1)`` (the paper's end state) or ``"1,-1"``.
     starts : sequence of str
         Which starts to run (see the module docstring); ``"continuation"`` is

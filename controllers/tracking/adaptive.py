@@ -116,7 +116,7 @@ class ReplanningTVLQRController:
     friction_compensation : bool
         Add the identified cart Coulomb friction after the switch (default True).
     cart_limit : float, optional
-        |x| bound (m) of the re-planned cart path; default 90% of the track
+        ``|x|`` bound (m) of the re-planned cart path; default 90% of the track
         (:func:`controllers.optimal.replan.replan`).
     balance_excursions : dict, optional
         Bryson excursions (:func:`controllers.tracking.tvlqr.bryson_weights` keywords) of the

@@ -134,7 +134,7 @@ class CatchBalance:
         error : ndarray, shape (2(N+1),)
             The state's error from the upright (m, rad, m/s, rad/s).
         force_limit : float
-            |u| bound (N).
+            ``|u|`` bound (N).
         """
         D = self.delay
         commands = self._track_commands

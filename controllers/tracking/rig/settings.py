@@ -81,7 +81,7 @@ class ReplanSettings:
         (:func:`controllers.estimation.smoothing.smoothed_states`), or the observation's
         differenced rates.
     cart_limit : float or None
-        |x| bound (m) of the re-planned cart path; None for 0.8 of the track.
+        ``|x|`` bound (m) of the re-planned cart path; None for 0.8 of the track.
     identification : mapping
         Other keyword arguments of
         :func:`controllers.estimation.identification.identify_lumped` (``window``,

@@ -4,13 +4,13 @@ The robustness benchmark runs tens of thousands of seeded episodes. This script
 measures, in one run and on the same trials of a scenario (``realistic`` by
 default), for each controller:
 
-* ``plain``: :func:`dip_env.robustness.run_trial` in a loop in this process (one
+* ``plain``: :func:`dip_env.bench.run_trial` in a loop in this process (one
   episode after another through ``gym.make``, as every run did before lockstep
   batches);
-* ``batched``: :func:`dip_env.batch.run_chunk` in this process: the trials stepped
+* ``batched``: :func:`dip_env.bench.run_chunk` in this process: the trials stepped
   in lockstep, the controller computing all forces in one call (controllers
   without ``act_batch``, the re-planning and RL ones, run one by one there);
-* ``loky xJ, per trial``: :func:`dip_env.robustness.run_trials` with ``n_jobs=J``
+* ``loky xJ, per trial``: :func:`dip_env.bench.run_trials` with ``n_jobs=J``
   and the controller's batch methods hidden, which is what ``--jobs J`` did before;
 * ``loky xJ``: the same call as it runs now (batched inside each worker);
 * ``physics``: the MuJoCo physics of the same episodes alone: each trial's model,
@@ -45,10 +45,10 @@ import mujoco
 import numpy as np
 
 from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
-from dip_env.batch import DEFAULT_BATCH_SIZE, run_chunk, supports_batch
+from dip_env.bench import DEFAULT_BATCH_SIZE, run_chunk, supports_batch
 from dip_env.env import DIPSwingUpEnv
-from dip_env.robustness import (CRITERIA, env_kwargs, load_scenario, run_trial, run_trials,
-                                trial_pulse, trial_scales)
+from dip_env.bench import (CRITERIA, env_kwargs, load_scenario, run_trial, run_trials,
+                           trial_pulse, trial_scales)
 
 
 class PerTrial:

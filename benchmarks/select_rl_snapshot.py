@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.rl import load_policy_controller
-from dip_env.robustness import load_scenario, run_trials, summarise
+from dip_env.bench import load_scenario, run_trials, summarise
 
 #: Tuning run seed: the benchmark evaluates with run seed 0.
 SEED = 1000

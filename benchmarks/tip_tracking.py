@@ -25,7 +25,7 @@ from pathlib import Path
 
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal.winding import canonical_windings, format_winding
-from dip_env.robustness import load_scenario, run_trials, summarise, validate_scenario
+from dip_env.bench import load_scenario, run_trials, summarise, validate_scenario
 from dip_swingup.catalog import controller_reference, make_controller
 
 TUNING_SEED = 1000

@@ -1,6 +1,6 @@
 """Products over a batch of vectors that agree bit for bit with the one-vector products.
 
-The lockstep path (:mod:`dip_env.batch`) must give every trial exactly the force
+The lockstep path (:mod:`dip_env.bench.lockstep`) must give every trial exactly the force
 the per-trial path gives it. A product written for the batch as one matrix
 product (``E @ A.T``) is computed by a different BLAS kernel than the per-trial
 ``A @ e``, with another order of summation, so the two drift apart by rounding.

@@ -55,6 +55,21 @@ def _non_negative_vector(name, value, length: int, what: str) -> np.ndarray:
     return arr
 
 
+def _checked_push(push) -> tuple[float, float, float] | None:
+    """The ``push`` reset option as (force N, start s, end s), or None for no push."""
+    try:
+        force, start, end = (float(v) for v in push)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"reset option 'push' must be (force N, start s, end s), "
+                         f"got {push!r}") from exc
+    if not (math.isfinite(force) and math.isfinite(start) and math.isfinite(end)
+            and start <= end):
+        raise ValueError(f"reset option 'push' must be finite (force N, start s, end s) with "
+                         f"start <= end, got {push!r}")
+    # Zero (of either sign) is no push: the cart's applied force stays exactly 0.
+    return (force, start, end) if force != 0.0 else None
+
+
 class DIPSwingUpEnv(gym.Env, EzPickle):
     r"""Swing up a double inverted pendulum on a cart and hold it upright, on MuJoCo.
 
@@ -150,8 +165,22 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
 
     Hanging down at rest, plus independent uniform noise in
     [-reset_noise_scale, reset_noise_scale] on every state (m, rad, m/s, rad/s).
-    ``reset(options={"state": x0})`` starts from the paper state ``x0`` instead
-    (no noise).
+    ``reset(options=...)`` takes:
+
+    +-----------+---------------------+------------------------------------------------------------+
+    | Option    | Type                | Description                                                |
+    +===========+=====================+============================================================+
+    | ``state`` | (2(N+1),) array     | start from this paper state instead (no noise drawn)       |
+    +-----------+---------------------+------------------------------------------------------------+
+    | ``push``  | (F, t0, t1), floats | a disturbance: an external force F (N) on the cart, along  |
+    |           |                     | +x, during every step that starts at a time t (since       |
+    |           |                     | reset) with t0 <= t < t1 (s); F = 0 is no push. The next   |
+    |           |                     | reset without it removes it                                |
+    +-----------+---------------------+------------------------------------------------------------+
+
+    The push is not part of the action: ``info["applied_force"]`` and the reward's
+    ``small_control`` leave it out. It is how the robustness benchmark
+    (:mod:`dip_env.bench`) pushes the cart.
 
     ## Episode End
 
@@ -346,6 +375,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
         self._ctrl = self.data.ctrl
+        self._qfrc = self.data.qfrc_applied
         self._track = float(self.params.track_half_length)
         self._reach = tuple(self.params.joint_distances) + (self.params.link_lengths[-1],)
         self._center_scale = sigmoid_scale("gaussian", 0.1) / self._track
@@ -356,6 +386,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         self._delay_buffer = [0.0] * self.action_delay
         self._delay_index = 0
         self._steps = 0
+        self._push = None
         self._last_positions = None
         self._renderer = None
         self._viewer = None
@@ -390,6 +421,41 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         """Physics steps per control step."""
         return self._n_substeps
 
+    @property
+    def push(self) -> tuple[float, float, float] | None:
+        """The episode's push (force N, start s, end s) from ``reset(options={"push": ...})``,
+        or None."""
+        return self._push
+
+    def spawn(self) -> "DIPSwingUpEnv":
+        """Another environment of the same settings on the same compiled model.
+
+        It has its own simulator data, actuator queue, push and random generator, so
+        that many episodes of one model (the benchmark's lockstep trials) run side by
+        side without compiling it again; reset it (with a seed) before stepping. It
+        does not render.
+
+        Returns
+        -------
+        DIPSwingUpEnv
+        """
+        # Not copy.copy: EzPickle's state would rebuild (and recompile) the environment.
+        twin = object.__new__(type(self))
+        twin.__dict__.update(self.__dict__)
+        twin.data = mujoco.MjData(self.model)
+        twin._qpos, twin._qvel = twin.data.qpos, twin.data.qvel
+        twin._ctrl, twin._qfrc = twin.data.ctrl, twin.data.qfrc_applied
+        twin._delay_buffer = [0.0] * self.action_delay
+        twin._delay_index = 0
+        twin._steps = 0
+        twin._push = None
+        twin._last_positions = None
+        # Gymnasium's unseeded state: reset(seed=...) gives the twin a generator of its own.
+        twin._np_random, twin._np_random_seed = None, None
+        twin.render_mode = None
+        twin._renderer = twin._viewer = twin._last_frame_time = None
+        return twin
+
     # --- named physics accessors ---------------------------------------------------------
     def state(self) -> np.ndarray:
         """The paper's true state [x, th_1..th_N, x', th_1'..th_N'] (absolute angles), shape (2(N+1),)."""
@@ -418,27 +484,109 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
 
     # --- gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
-        """Start hanging at rest plus uniform noise; ``options={"state": x0}`` starts at ``x0``."""
+        """Start hanging at rest plus uniform noise; see the class docstring for ``options``.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Seeds ``self.np_random`` (start noise, force and measurement noise).
+        options : dict, optional
+            ``"state"``: a paper state (2(N+1),) to start from; ``"push"``: (F N, t0 s,
+            t1 s), a force on the cart during the steps that start in [t0, t1).
+
+        Returns
+        -------
+        observation : ndarray, shape (3N+2,)
+        info : dict
+            As :meth:`step`'s, with zero forces.
+
+        Raises
+        ------
+        ValueError
+            For an unknown option, a bad state or a bad push.
+        """
         super().reset(seed=seed)
         mujoco.mj_resetData(self.model, self.data)
         n_state = 2 * self._nq
         start = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, n_state)
-        if options:
-            unknown = set(options) - {"state"}
-            if unknown:
-                raise ValueError(f"unknown reset options {sorted(unknown)}; known: ['state']")
+        options = options or {}
+        unknown = set(options) - {"state", "push"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: ['push', 'state']")
+        self._push = _checked_push(options["push"]) if "push" in options else None
+        if "state" in options:
             start = options["state"]
         self.set_state(start)
         self._delay_buffer = [0.0] * self.action_delay
         self._delay_index = 0
         self._steps = 0
         self._last_positions = None
-        obs, _, info = self._observe(0.0, 0.0)
+        obs, state, measured = self._measure()
+        reward, terms = self._reward(state.tolist(), 0.0)
+        info = self._info(state, measured, 0.0, 0.0, terms)
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action):
+        """One control period: :meth:`advance`, then the reward and ``info``.
+
+        Parameters
+        ----------
+        action : float or array of one element
+            The commanded force on the cart (N).
+
+        Returns
+        -------
+        observation : ndarray, shape (3N+2,)
+        reward : float
+        terminated : bool
+            The cart left the track.
+        truncated : bool
+            Always False (the ``TimeLimit`` wrapper truncates).
+        info : dict
+            See the class docstring.
+        """
+        obs, state, measured, applied, commanded, terminated = self.advance(action)
+        reward, terms = self._reward(state.tolist(), applied)
+        info = self._info(state, measured, applied, commanded, terms)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, False, info
+
+    def advance(self, action):
+        """The core of :meth:`step`, without the reward: one control period of the simulator.
+
+        The action is checked and clipped to the force limit, delayed, given its
+        noise and lag (the actuator), the push of ``reset(options={"push": ...})``
+        is applied, the physics runs its substeps and the observation is measured.
+        :meth:`step` is this plus the reward; the benchmark's lockstep rollouts
+        (:mod:`dip_env.bench.lockstep`) call it for each of their trials.
+
+        Parameters
+        ----------
+        action : float or array of one element
+            The commanded force on the cart (N).
+
+        Returns
+        -------
+        observation : ndarray, shape (3N+2,)
+        state : ndarray, shape (2(N+1),)
+            The true state after the step.
+        measured_state : ndarray, shape (2(N+1),)
+            The measured state the observation is made from.
+        applied : float
+            The force on the cart during the step (N), without the push.
+        commanded : float
+            The clipped action (N).
+        terminated : bool
+            The cart left the track.
+
+        Raises
+        ------
+        ValueError
+            For an action that is not one finite number.
+        """
         force = self._force_from(action)
         limit = self._force_limit
         commanded = limit if force > limit else (-limit if force < -limit else force)
@@ -452,13 +600,14 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             applied += self.action_noise * float(self.np_random.standard_normal())
             applied = limit if applied > limit else (-limit if applied < -limit else applied)
         self._ctrl[0] = applied
+        if self._push is not None:
+            push, start, end = self._push
+            t = self._steps * self._dt
+            self._qfrc[0] = push if start <= t < end else 0.0
         mujoco.mj_step(self.model, self.data, nstep=self._n_substeps)
         self._steps += 1
-        obs, reward, info = self._observe(applied, commanded)
-        terminated = abs(self._qpos[0]) > self._track
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, bool(terminated), False, info
+        obs, state, measured = self._measure()
+        return obs, state, measured, applied, commanded, bool(abs(self._qpos[0]) > self._track)
 
     def _force_from(self, action) -> float:
         try:
@@ -476,14 +625,13 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             raise ValueError(f"action must be finite, got {action!r}")
         return force
 
-    def _observe(self, applied: float, commanded: float):
+    def _measure(self):
+        """The observation, the true state and the measured state (see the class docstring)."""
         nq = self._nq
-        n = nq - 1
         qpos = self._qpos.tolist()
         qvel = self._qvel.tolist()
         th = list(accumulate(qpos[1:]))
-        thd = list(accumulate(qvel[1:]))
-        state_list = [qpos[0], *th, qvel[0], *thd]
+        state_list = [qpos[0], *th, qvel[0], *accumulate(qvel[1:])]
         state = np.array(state_list)
         if self._noisy_obs or self._quantized.size:
             measured = state + self.obs_noise * self.np_random.standard_normal(2 * nq) \
@@ -509,26 +657,27 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             m_list = measured.tolist()
             m_th = m_list[1:nq]
         obs = np.array([m_list[0], *map(math.sin, m_th), *map(math.cos, m_th), *m_list[nq:]])
+        return obs, state, measured
 
-        # Reward terms from the true state (see the class docstring).
+    def _reward(self, state_list, applied: float):
+        """The reward and its terms from the true state (a list) and the applied force."""
+        nq = self._nq
+        n = nq - 1
+        th = state_list[1:nq]
         upright = sum(1.0 - math.cos(t) for t in th) / (2.0 * n)
-        d = qpos[0] * self._center_scale
+        d = state_list[0] * self._center_scale
         centered = 0.5 + 0.5 * math.exp(-0.5 * d * d)
         d = applied * self._control_scale
         small_control = 0.8 + 0.2 * (1.0 - d * d if d * d < 1.0 else 0.0)
-        w = max(abs(v) for v in thd) * self._velocity_scale
+        w = max(abs(v) for v in state_list[nq + 1:]) * self._velocity_scale
         small_velocity = 0.5 + 0.5 * math.exp(-0.5 * w * w)
         reward = upright * centered * small_control * small_velocity
-        info = {
-            "state": state,
-            "measured_state": measured,
-            "time": self._steps * self._dt,
-            "applied_force": applied,
-            "commanded_force": commanded,
-            "reward_terms": {"upright": upright, "centered": centered,
-                             "small_control": small_control, "small_velocity": small_velocity},
-        }
-        return obs, reward, info
+        return reward, {"upright": upright, "centered": centered,
+                        "small_control": small_control, "small_velocity": small_velocity}
+
+    def _info(self, state, measured, applied: float, commanded: float, terms: dict) -> dict:
+        return {"state": state, "measured_state": measured, "time": self._steps * self._dt,
+                "applied_force": applied, "commanded_force": commanded, "reward_terms": terms}
 
     # --- rendering ------------------------------------------------------------------------
     def render(self):

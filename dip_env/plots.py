@@ -29,7 +29,7 @@ def plot_tracking(record, reference, path, *, title="", replan=None):
     Parameters
     ----------
     record : list of (t, state, force)
-        From :func:`dip_env.robustness.run_trial`; state shape (2(N+1),).
+        From :func:`dip_env.bench.run_trial`; state shape (2(N+1),).
     reference : dip_env.protocols.ReferenceTrajectory
         The reference the run tracked.
     path : str or Path
@@ -81,8 +81,8 @@ def plot_robustness(sweep: dict, path):
     ----------
     sweep : dict
         ``{"criteria": {criterion: {"levels": [...], "controllers": {name:
-        [{"success_rate", "ci_low", "ci_high"}, ...]}}}}`` as written by
-        ``dip-swingup robustness --criteria``.
+        [{"success_rate", "ci_low", "ci_high"} or {"unavailable"}, ...]}}}}`` as
+        written by ``dip-swingup robustness --criteria``.
     path : str or Path
         PNG file to write.
     """
@@ -94,9 +94,10 @@ def plot_robustness(sweep: dict, path):
     for ax, (name, entry) in zip(axes.ravel(), criteria.items()):
         levels = np.asarray(entry["levels"], float)
         for j, (ctrl, stats) in enumerate(entry["controllers"].items()):
-            rate = np.array([s["success_rate"] for s in stats])
-            low = np.array([s["ci_low"] for s in stats])
-            high = np.array([s["ci_high"] for s in stats])
+            # A level where the controller could not be built (``{"unavailable": why}``)
+            # is a gap in its line.
+            rate, low, high = (np.array([s.get(key, np.nan) for s in stats], float)
+                               for key in ("success_rate", "ci_low", "ci_high"))
             # Curves often coincide: thicker lines first and distinct styles keep each visible.
             ax.plot(levels, rate, linestyle=_STYLES[j % len(_STYLES)],
                     marker=_MARKERS[j % len(_MARKERS)], color=f"C{j}", label=ctrl, ms=4,

@@ -38,7 +38,7 @@ class Controller(Protocol):
 
 @runtime_checkable
 class BatchController(Protocol):
-    """A feedback law that can run B episodes in lockstep (see :mod:`dip_env.batch`).
+    """A feedback law that can run B episodes in lockstep (see :mod:`dip_env.bench.lockstep`).
 
     ``reset_batch(n_trials)`` is called once before B = ``n_trials`` episodes
     start together; ``act_batch(t, observations)`` once per control period with

@@ -2,7 +2,7 @@
 
 import pytest
 
-from dip_env.robustness import load_scenario, validate_scenario
+from dip_env.bench import load_scenario, validate_scenario
 from dip_swingup.catalog import reference_trajectory
 
 

@@ -1,4 +1,4 @@
-"""Lockstep rollouts (dip_env.batch) give every trial exactly what the per-trial path gives it."""
+"""Lockstep rollouts (dip_env.bench.lockstep) give every trial exactly what the per-trial path gives it."""
 
 import dataclasses
 import subprocess
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from dip_swingup.catalog import make_controller
-from dip_env.batch import run_batch, run_chunk, supports_batch
+from dip_env.bench import run_batch, run_chunk, supports_batch
 from dip_env.observation import state_from_observation
-from dip_env.robustness import load_scenario, run_trial, run_trials, validate_scenario
+from dip_env.bench import load_scenario, run_trial, run_trials, validate_scenario
 
 SEED = 4
 
@@ -158,7 +158,7 @@ def test_state_from_observation_takes_a_batch():
 
 
 def test_the_harness_does_not_import_controllers():
-    code = ("import sys, dip_env.batch, dip_env.cluster, dip_env.robustness; "
+    code = ("import sys, dip_env.bench; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'controllers'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1])
@@ -166,7 +166,7 @@ def test_the_harness_does_not_import_controllers():
 
 
 def test_run_many_equals_run_trials_pair_by_pair(nominal):
-    from dip_env.batch import run_many
+    from dip_env.bench import run_many
 
     short = validate_scenario({**nominal, "hold_seconds": 0.3, "success_window": 0.3,
                                "position_noise": 0.001, "delay": 0.005})
@@ -184,7 +184,7 @@ def test_run_many_equals_run_trials_pair_by_pair(nominal):
 
 
 def test_families_and_differenced_rates_run_one_by_one_with_the_same_results():
-    from dip_env.batch import batchable_scenario
+    from dip_env.bench import batchable_scenario
 
     lab = load_scenario("lab")
     differenced = validate_scenario({**load_scenario("realistic"), "name": "differenced",
@@ -192,9 +192,55 @@ def test_families_and_differenced_rates_run_one_by_one_with_the_same_results():
     for scenario in (lab, differenced):
         assert not batchable_scenario(scenario)
         controller = make_controller("tvlqr", scenario)
-        with pytest.raises(ValueError, match="run it with dip_env.robustness.run_trial"):
+        with pytest.raises(ValueError, match="run it with dip_env.bench.run_trial"):
             run_batch(controller, scenario, SEED, [0])
         chunk = run_chunk(controller, scenario, SEED, [0, 1])
         alone = [run_trial(controller, scenario, SEED, i) for i in (0, 1)]
         assert np.array_equal(np.array([_fields(r) for r in chunk]),
                               np.array([_fields(r) for r in alone]), equal_nan=True)
+
+
+def test_lockstep_and_serial_share_the_step_core_and_the_score(every_setting, monkeypatch):
+    """Both paths step every trial through DIPSwingUpEnv.advance and score it with score_trial."""
+    import dip_env.bench.lockstep as lockstep
+    import dip_env.bench.rollout as rollout
+    from dip_env.env import DIPSwingUpEnv
+
+    calls = {"advance": 0, "score": 0}
+    advance, score = DIPSwingUpEnv.advance, rollout.score_trial
+
+    def counted_advance(self, action):
+        calls["advance"] += 1
+        return advance(self, action)
+
+    def counted_score(*args, **kwargs):
+        calls["score"] += 1
+        return score(*args, **kwargs)
+
+    monkeypatch.setattr(DIPSwingUpEnv, "advance", counted_advance)
+    monkeypatch.setattr(rollout, "score_trial", counted_score)
+    monkeypatch.setattr(lockstep, "score_trial", counted_score)
+    controller = make_controller("tvlqr", every_setting)
+    records = {}
+    batched = run_batch(controller, every_setting, SEED, [0, 3], records=records)
+    assert calls == {"advance": sum(len(r) for r in records.values()), "score": 2}
+    alone = [run_trial(controller, every_setting, SEED, i) for i in (0, 3)]
+    assert calls["score"] == 4 and calls["advance"] == 2 * sum(len(r) for r in records.values())
+    assert np.array_equal([_fields(r) for r in batched], [_fields(r) for r in alone],
+                          equal_nan=True)
+
+
+def test_the_chunks_cover_every_trial_once_in_order():
+    from dip_env.bench.runner import chunk_trials
+
+    for trials in (1, 3, 31, 100):
+        for lockstep in (True, False):
+            for workers in (1, 2, 8):
+                chunks = chunk_trials(trials, lockstep=lockstep, workers=workers)
+                assert sum(chunks, []) == list(range(trials))
+                if workers == 1:
+                    assert len(chunks) == 1
+                elif lockstep:
+                    assert max(map(len, chunks)) <= 32
+                    assert len(chunks) >= min(workers, trials)
+    assert chunk_trials(5, lockstep=True, workers=2, chunk_size=2) == [[0, 1], [2, 3], [4]]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dip_swingup.catalog import make_controller
-from dip_env.robustness import run_trials, validate_scenario
+from dip_env.bench import run_trials, validate_scenario
 
 
 def _fields(results):
@@ -34,31 +34,34 @@ def short(nominal):
 
 
 def test_cluster_results_equal_the_local_run_in_trial_order(client, short):
-    from dip_env.cluster import run_many_on_cluster, run_trials_on_cluster
+    from dip_env.bench import run_many
 
     tvlqr, kf = make_controller("tvlqr", short), make_controller("tvlqr-kf", short)
     ticks = []
     # A string address goes through connect(); chunks of 2 make two tasks.
-    remote = run_trials_on_cluster(tvlqr, short, trials=4, seed=3, scheduler=client.scheduler.address,
-                                   chunk_size=2, progress=ticks.append)
+    remote = run_trials(tvlqr, short, trials=4, seed=3, scheduler=client.scheduler.address,
+                        chunk_size=2, progress=ticks.append)
     assert ticks == [2, 2]
     local = run_trials(tvlqr, short, trials=4, seed=3)
     assert np.array_equal(_fields(remote), _fields(local), equal_nan=True)
-    both = run_many_on_cluster([(tvlqr, short), (kf, short)], trials=2, seed=3, scheduler=client,
-                               chunk_size=1)
+    both = run_many([(tvlqr, short), (kf, short)], trials=2, seed=3, scheduler=client,
+                    chunk_size=1)
     assert np.array_equal(_fields(both[0]), _fields(local[:2]), equal_nan=True)
     assert np.array_equal(_fields(both[1]), _fields(run_trials(kf, short, trials=2, seed=3)),
                           equal_nan=True)
+    # The default chunks: the cluster's two worker threads share the trials.
+    assert np.array_equal(_fields(run_trials(tvlqr, short, trials=4, seed=3, scheduler=client)),
+                          _fields(local), equal_nan=True)
 
 
 def test_cluster_bad_input_is_refused(client, short):
-    from dip_env.cluster import connect, run_trials_on_cluster
+    from dip_env.bench import connect
 
     tvlqr = make_controller("tvlqr", short)
     with pytest.raises(ValueError, match="trials must be a positive integer"):
-        run_trials_on_cluster(tvlqr, short, trials=0, scheduler=client)
+        run_trials(tvlqr, short, trials=0, scheduler=client)
     with pytest.raises(ValueError, match="chunk_size"):
-        run_trials_on_cluster(tvlqr, short, trials=2, scheduler=client, chunk_size=0)
+        run_trials(tvlqr, short, trials=2, scheduler=client, chunk_size=0)
     with pytest.raises(ValueError, match="address like"):
         connect(8786)
     with pytest.raises(ConnectionError, match="no Dask scheduler answered"):
@@ -66,7 +69,7 @@ def test_cluster_bad_input_is_refused(client, short):
 
 
 def test_missing_dask_names_the_extra(monkeypatch):
-    from dip_env.cluster import connect
+    from dip_env.bench import connect
 
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(ImportError, match=r"dip-swingup\[cluster\]"):
@@ -76,7 +79,7 @@ def test_missing_dask_names_the_extra(monkeypatch):
 def test_robustness_command_on_a_cluster_writes_the_local_results(client, tmp_path, capsys):
     import json
 
-    from dip_env.robustness import SUMMARY_KEYS
+    from dip_env.bench import SUMMARY_KEYS
     from dip_swingup.cli import main
 
     base = ["robustness", "--scenario", "realistic", "--trials", "3", "--controllers",

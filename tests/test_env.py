@@ -423,3 +423,74 @@ def test_human_mode_without_display_says_so(monkeypatch):
     env = DIPSwingUpEnv(render_mode="human")
     with pytest.raises(RuntimeError, match="display"):
         env.reset(seed=0)
+
+
+# --- the step core and the push ------------------------------------------------------------
+def _pushed_by_hand(env, seed, push, steps):
+    """The old way of pushing: qfrc_applied written from outside before every step."""
+    force, start, end = push
+    env.reset(seed=seed)
+    out = []
+    for k in range(steps):
+        t = k * env.dt
+        env.data.qfrc_applied[0] = force if force and start <= t < end else 0.0
+        out.append(env.step(20.0 * math.sin(0.2 * k))[4]["state"])
+    return out
+
+
+def _pushed_by_option(env, seed, push, steps):
+    env.reset(seed=seed, options={"push": push})
+    return [env.step(20.0 * math.sin(0.2 * k))[4]["state"] for k in range(steps)]
+
+
+@pytest.mark.parametrize("push", [(30.0, 0.05, 0.15), (-12.5, 0.0, 0.003), (0.0, 0.0, 1.0),
+                                  (-0.0, 0.0, 1.0)])
+def test_a_push_through_the_reset_option_acts_exactly_as_before(push):
+    kwargs = dict(ALL_NOISE, control_period=0.005)
+    by_hand = _pushed_by_hand(DIPSwingUpEnv(**kwargs), 3, push, 60)
+    by_option = _pushed_by_option(DIPSwingUpEnv(**kwargs), 3, push, 60)
+    assert _identical(by_hand, by_option)
+    quiet = _pushed_by_option(DIPSwingUpEnv(**kwargs), 3, (0.0, 0.0, 0.0), 60)
+    assert _identical(quiet, by_option) == (push[0] == 0.0)
+
+
+def test_a_reset_without_the_push_removes_it_and_bad_pushes_are_refused():
+    env = DIPSwingUpEnv(reset_noise_scale=0.0)
+    env.reset(options={"push": (50.0, 0.0, 1.0)})
+    pushed = env.step(0.0)[4]["state"]
+    assert env.push == (50.0, 0.0, 1.0)
+    env.reset()
+    assert env.push is None
+    plain = env.step(0.0)[4]["state"]
+    assert pushed[2] > 0.0 and np.all(plain == 0.0)
+    for bad in [(1.0, 2.0), (1.0, 0.5, 0.1), (np.nan, 0.0, 1.0), "push"]:
+        with pytest.raises(ValueError, match="push"):
+            env.reset(options={"push": bad})
+
+
+def test_step_is_the_step_core_plus_the_reward():
+    a, b = DIPSwingUpEnv(**ALL_NOISE), DIPSwingUpEnv(**ALL_NOISE)
+    a.reset(seed=5, options={"push": (20.0, 0.02, 0.05)})
+    b.reset(seed=5, options={"push": (20.0, 0.02, 0.05)})
+    for k in range(30):
+        action = np.array([25.0 * math.cos(0.4 * k)], np.float32)
+        obs, reward, terminated, truncated, info = a.step(action)
+        core = b.advance(action)
+        assert np.array_equal(obs, core[0]) and np.array_equal(info["state"], core[1])
+        assert np.array_equal(info["measured_state"], core[2])
+        assert (info["applied_force"], info["commanded_force"], terminated) == core[3:]
+        assert not truncated
+
+
+def test_a_spawned_env_shares_the_model_and_nothing_else():
+    env = DIPSwingUpEnv(**ALL_NOISE, param_scales={"m1": 1.1})
+    twin = env.spawn()
+    assert twin.model is env.model and twin.data is not env.data
+    first = _rollout(env, seed=4)
+    twin.reset(seed=9)
+    twin.step(10.0)  # stepping the twin leaves the original's episode alone
+    assert _identical(first, _rollout(twin, seed=4))
+    env.reset(seed=4)
+    twin.reset(seed=4)
+    for k in range(20):
+        assert np.array_equal(env.step(5.0)[0], twin.step(5.0)[0])

@@ -11,8 +11,8 @@ import pytest
 import dip_env  # noqa: F401
 from dip_env.model import (PendulumFileError, PendulumParams, load_pendulum, pendulum_names,
                            pendulum_record, resolve_pendulum, save_pendulum)
-from dip_env.robustness import (criteria_for, load_scenario, parameter_symbols, trial_scales,
-                                validate_scenario, with_pendulum)
+from dip_env.bench import (criteria_for, load_scenario, parameter_symbols, trial_scales,
+                           validate_scenario, with_pendulum)
 
 
 def test_the_shipped_dip_is_the_papers_pendulum():

@@ -20,7 +20,7 @@ import dip_env  # noqa: F401
 from controllers import rl
 from controllers.rl.config import NON_SB3_KEYS, algorithm_class
 from dip_env.model import PendulumParams, load_pendulum, pendulum_record, save_pendulum
-from dip_env.robustness import load_scenario, validate_scenario, with_pendulum
+from dip_env.bench import load_scenario, validate_scenario, with_pendulum
 
 _RL_EXTRA = ("torch", "stable_baselines3", "sb3_contrib")
 
@@ -355,7 +355,7 @@ def test_normalization_files_only_describe_what_was_normalised(tmp_path):
 
 
 def test_core_package_does_not_import_torch():
-    code = ("import sys, gymnasium as gym, dip_env, dip_swingup.cli, dip_env.robustness, "
+    code = ("import sys, gymnasium as gym, dip_env, dip_swingup.cli, dip_env.bench, "
             "dip_swingup.catalog, controllers.rl; gym.make('DIPSwingUp-v0').reset(seed=0); "
             "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -17,8 +17,8 @@ from controllers import rl
 from controllers.rl.config import complete_env_settings
 from controllers.rl.training_env import (TRAINING_SEED_BASE, RigFamilyTrainingEnv,
                                          training_run_seed)
-from dip_env.robustness import (load_scenario, run_trial, trial_scales, trial_scenario,
-                                validate_scenario)
+from dip_env.bench import (load_scenario, run_trial, trial_scales, trial_scenario,
+                           validate_scenario)
 
 _RL_EXTRA = ("torch", "stable_baselines3", "sb3_contrib")
 
@@ -37,7 +37,7 @@ def _rig(env: RigFamilyTrainingEnv) -> tuple:
     """What makes the current episode's rig: its parameters and its imperfections."""
     rig = env.unwrapped_rig
     return (rig.params, rig.cart_friction, tuple(rig.joint_friction), rig.action_delay,
-            rig.force_lag, rig.action_noise, tuple(rig.obs_quantization), env._pulse)
+            rig.force_lag, rig.action_noise, tuple(rig.obs_quantization), rig.push)
 
 
 def _swinging(obs):

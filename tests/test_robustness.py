@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from dip_swingup.catalog import make_controller
-from dip_env.robustness import (CRITERIA, criterion_scenarios, env_kwargs, load_scenario,
-                                run_trial, scenario_names, trial_scales, validate_scenario,
-                                wilson_interval)
+from dip_env.bench import (CRITERIA, criterion_scenarios, env_kwargs, load_scenario,
+                           run_trial, scenario_names, trial_scales, validate_scenario,
+                           wilson_interval)
 
 
 def test_shipped_scenarios_load():
@@ -146,7 +146,7 @@ def test_results_of_the_same_run_merge_and_others_refuse(tmp_path):
 def test_parallel_trials_equal_the_serial_ones():
     import dataclasses
 
-    from dip_env.robustness import run_trials
+    from dip_env.bench import run_trials
 
     sc = load_scenario("realistic")
     ctrl = make_controller("tvlqr", sc)
@@ -157,7 +157,7 @@ def test_parallel_trials_equal_the_serial_ones():
 
 
 def test_a_family_draws_each_range_per_trial_and_seeded():
-    from dip_env.robustness import has_ranges, nominal_scenario, trial_scenario
+    from dip_env.bench import has_ranges, nominal_scenario, trial_scenario
 
     lab = load_scenario("lab")
     assert has_ranges(lab) and not has_ranges(load_scenario("realistic"))
@@ -262,8 +262,8 @@ class _SlowReplanner:
 
 
 def test_timing_separates_declared_background_work_and_counts_its_misses(nominal, monkeypatch):
-    import dip_env.robustness as harness
-    from dip_env.robustness import summarise_timing, time_controller
+    import dip_env.bench.rollout as harness
+    from dip_env.bench import summarise_timing, time_controller
 
     clock = _Clock()
     monkeypatch.setattr(harness.time, "perf_counter", clock)
@@ -277,3 +277,78 @@ def test_timing_separates_declared_background_work_and_counts_its_misses(nominal
     plain = summarise_timing(time_controller(make_controller("feedforward", nominal), nominal,
                                              runs=1), nominal["control_period"])
     assert plain["background_ms_max"] is None and plain["background_misses"] is None
+
+
+def test_a_controller_that_cannot_be_built_gets_a_row_and_the_others_run(tmp_path, capsys):
+    from dip_swingup.cli import main
+
+    out = tmp_path / "tip.json"
+    # The inversion-based feedforward has no reference at 3.0 s on the triple.
+    assert main(["robustness", "--scenario", "tip-realistic", "--controllers",
+                 "tvlqr,tvlqr-inversion", "--trials", "2", "--jobs", "1",
+                 "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["controllers"]["tvlqr"]["trials"] == 2
+    why = data["controllers"]["tvlqr-inversion"]
+    assert set(why) == {"unavailable"} and "did not converge" in why["unavailable"]
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.strip().startswith("tvlqr:") for line in lines)
+    assert any(line.strip().startswith("tvlqr-inversion: unavailable: ") for line in lines)
+
+
+def _entry(trials=2, successes=1):
+    from dip_env.bench import SUMMARY_KEYS, TIMING_KEYS
+
+    entry = dict.fromkeys(SUMMARY_KEYS + TIMING_KEYS, 0.0)
+    return {**entry, "trials": trials, "successes": successes, "success_rate": successes / trials,
+            "residual_rms_median": None, "background_ms_max": None}
+
+
+def test_unavailable_entries_check_merge_and_print():
+    from dip_env.bench import check_results_schema, merge_results, summary_lines
+
+    run = {"scenario": "s", "pendulum": "dip", "winding": "best", "seed": 0}
+    a = {**run, "controllers": {"tvlqr": _entry(), "tvlqr-inversion": {"unavailable": "no"}}}
+    b = {**run, "controllers": {"rl": _entry(), "tvlqr-inversion": {"unavailable": "still no"}}}
+    check_results_schema(a)
+    merged = merge_results(a, b)
+    assert merged["controllers"]["tvlqr-inversion"] == {"unavailable": "still no"}
+    assert set(merged["controllers"]) == {"tvlqr", "tvlqr-inversion", "rl"}
+    lines = summary_lines(merged)
+    assert lines[1] == " tvlqr-inversion: unavailable: still no"
+    with pytest.raises(ValueError, match="must be a string"):
+        check_results_schema({**run, "controllers": {"x": {"unavailable": 3}}})
+    with pytest.raises(ValueError, match="summary keys"):
+        check_results_schema({**run, "controllers": {"x": {"unavailable": "no", "trials": 2}}})
+    with pytest.raises(ValueError, match="numbers of trials differ"):
+        merge_results(a, {**run, "controllers": {"rl": _entry(trials=3)}})
+
+
+def test_an_unavailable_level_of_a_sweep_is_a_gap(tmp_path):
+    from dip_env.bench import SUMMARY_KEYS, check_results_schema, merge_results, summary_lines
+    from dip_env.plots import plot_robustness
+
+    stats = {k: _entry()[k] for k in SUMMARY_KEYS}
+    sweep = {"pendulum": "dip", "winding": "best", "seed": 0, "trials": 2,
+             "criteria": {"delay": {"levels": [0.0, 0.01, 0.02], "controllers": {
+                 "tvlqr": [stats, {"unavailable": "no swing-up"},
+                           {"unavailable": "no swing-up"}]}}}}
+    check_results_schema(sweep)
+    assert merge_results(sweep, sweep) == sweep
+    assert [line.strip() for line in summary_lines(sweep)] == [
+        "delay", "tvlqr: levels [0.0, 0.01, 0.02] -> 0.50 - -",
+        "unavailable at [0.01, 0.02]: no swing-up"]
+    plot_robustness(sweep, tmp_path / "sweep.png")
+    assert (tmp_path / "sweep.png").stat().st_size > 0
+
+
+def test_a_run_where_no_controller_can_be_built_says_why(nominal):
+    from dip_env.bench import run_scenario
+
+    def build(name, scenario):
+        raise LookupError(f"{name} is not here\nsecond line")
+
+    with pytest.raises(ValueError, match=r"no controller could be built: a: a is not here; b: b"):
+        run_scenario(["a", "b"], build, nominal, trials=1, unavailable=(LookupError,))
+    with pytest.raises(LookupError):
+        run_scenario(["a"], build, nominal, trials=1)

@@ -75,7 +75,7 @@ class BenchmarkEval(BaseCallback):
     scenario : str or dict
         The scenario of the checks: a shipped name, a file or a validated mapping.
     seed : int
-        Run seed of the checks (:func:`dip_env.robustness.run_trials`).
+        Run seed of the checks (:func:`dip_env.bench.run_trials`).
     trials : int
         Trials per check (trials 0 .. trials-1 of ``seed``).
     observation : {"env", "encoders"}
@@ -109,7 +109,7 @@ class BenchmarkEval(BaseCallback):
         """Run the check's benchmark trials with the current policy and record them."""
         import numpy as np
 
-        from dip_env.robustness import run_trials
+        from dip_env.bench import run_trials
 
         controller = PolicyController.from_model(self.model, self.vec_normalize,
                                                  control_period=self.control_period,
@@ -155,7 +155,7 @@ class BenchmarkEval(BaseCallback):
               f"{row['final_angle_error']:.3f} rad", flush=True)
 
     def _on_training_start(self) -> None:
-        from dip_env.robustness import load_scenario, validate_scenario, with_pendulum
+        from dip_env.bench import load_scenario, validate_scenario, with_pendulum
 
         self._t0 = time.monotonic()
         # Read once: the scenario file may change on disk during a long run.

@@ -156,7 +156,7 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
         raise ValueError(f"env setting 'observation' must be one of {OBSERVATIONS}, "
                          f"got {settings['observation']!r}")
     if settings["scenario"] is not None:
-        from dip_env.robustness import load_scenario, validate_scenario, with_pendulum
+        from dip_env.bench import load_scenario, validate_scenario, with_pendulum
 
         scenario = settings["scenario"]
         try:

@@ -1,7 +1,7 @@
 """Evaluation of a policy (or any controller) on the robustness benchmark's swing-up task.
 
 Evaluation never uses the training reward: it is the robustness benchmark's
-swing-up task and success criterion (:func:`dip_env.robustness.run_trial`): both
+swing-up task and success criterion (:func:`dip_env.bench.run_trial`): both
 links within 0.1 rad of upright with rates below 1 rad/s over the last 2 s of a
 5.2 s episode, cart on the track.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-from dip_env.robustness import load_scenario, run_trials, summarise, validate_scenario
+from dip_env.bench import load_scenario, run_trials, summarise, validate_scenario
 
 from .policy import PolicyController, load_policy_controller
 
@@ -33,11 +33,11 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     episodes : int
         Seeded trials (trial i uses environment seed ``seed + i``).
     seed : int
-        Run seed of :func:`dip_env.robustness.run_trials`.
+        Run seed of :func:`dip_env.bench.run_trials`.
     scenario : str or dict
         Scenario name, file, or validated dictionary (default "nominal"). Its
         pendulum must be the policy's own (a policy runs only on the pendulum it
-        was trained on; :func:`dip_env.robustness.with_pendulum` replaces a
+        was trained on; :func:`dip_env.bench.with_pendulum` replaces a
         scenario's pendulum).
     n_jobs : int
         joblib workers.
@@ -49,7 +49,7 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
     dict
         ``scenario`` (its name), ``pendulum`` (the scenario's pendulum, by
         name), ``seed``, and the benchmark's summary
-        (:func:`dip_env.robustness.summarise`): ``trials`` (the number of
+        (:func:`dip_env.bench.summarise`): ``trials`` (the number of
         episodes), ``successes``, ``success_rate``, ``ci_low``, ``ci_high`` (95 %
         Wilson), ``J_mean`` (mean of int 0.5 u^2 dt of the applied force,
         N^2 s), ``max_force_mean`` (N), ``swing_up_time_mean`` (s, over the

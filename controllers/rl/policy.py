@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dip_env.model import DEFAULT_PENDULUM, PendulumFileError, pendulum_record, resolve_pendulum
-from dip_env.robustness import scenario_params
+from dip_env.bench import scenario_params
 
 from .config import algorithm_class, require_rl
 from .observation import OBSERVATIONS, EncoderObserver
@@ -127,7 +127,7 @@ class PolicyController:
         Parameters
         ----------
         scenario : dict
-            A validated scenario (:func:`dip_env.robustness.validate_scenario`).
+            A validated scenario (:func:`dip_env.bench.validate_scenario`).
 
         Raises
         ------

@@ -36,8 +36,8 @@ import dip_env  # noqa: F401  (registers DIPSwingUp-v0 for gym.make)
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import upright_error
 from dip_env.rewards import tolerance
-from dip_env.robustness import (env_kwargs, trial_pulse, trial_scales, trial_scenario,
-                                validate_scenario)
+from dip_env.bench import (env_kwargs, trial_pulse, trial_scales, trial_scenario,
+                           validate_scenario)
 
 from .config import complete_env_settings, require_rl
 from .observation import OBSERVATIONS, EncoderObserver, observation_dim
@@ -184,14 +184,15 @@ class RigFamilyTrainingEnv(gym.Env):
     """Domain randomisation over a robustness scenario: each episode is one benchmark trial.
 
     Episode k of a run seed s is the benchmark's trial k of run seed s
-    (:func:`dip_env.robustness.run_trial`): the same rig (the family's ranges drawn
-    by :func:`dip_env.robustness.trial_scenario`, the parameter errors by
+    (:func:`dip_env.bench.run_trial`): the same rig (the family's ranges drawn
+    by :func:`dip_env.bench.trial_scenario`, the parameter errors by
     ``trial_scales``, the push by ``trial_pulse``), the same environment settings
     (``env_kwargs``), the environment reset with seed ``s + k`` so that its start
-    noise, measurement and force noise are the trial's own, and the push applied
-    as the benchmark applies it, per 5 ms step. One :meth:`step` repeats the
-    policy's action over the ``decision_period / scenario control period``
-    benchmark steps, as :class:`controllers.rl.policy.PolicyController` holds it,
+    noise, measurement and force noise are the trial's own, and the push given to
+    the environment as the benchmark gives it (the ``push`` reset option). One
+    :meth:`step` repeats the policy's action over the ``decision_period / scenario
+    control period`` benchmark steps, as :class:`controllers.rl.policy.PolicyController`
+    holds it,
     so an episode started hanging is the benchmark trial under the same actions
     (``tests/test_rl_lab.py`` checks it step for step). Episodes are longer than
     the benchmark's (``episode_seconds``); the reward is the environment's plus
@@ -201,7 +202,7 @@ class RigFamilyTrainingEnv(gym.Env):
     Parameters
     ----------
     scenario : dict
-        A validated scenario (:func:`dip_env.robustness.load_scenario`), usually a
+        A validated scenario (:func:`dip_env.bench.load_scenario`), usually a
         family such as ``lab``.
     run_seed : int
         The benchmark run seed whose trials the episodes are; :meth:`reset` with a
@@ -318,15 +319,16 @@ class RigFamilyTrainingEnv(gym.Env):
         s, k = self.run_seed, self.episode
         trial = trial_scenario(self.scenario, s, k)
         self._env = DIPSwingUpEnv(**env_kwargs(trial, trial_scales(trial, s, k)))
-        obs, info = self._env.reset(seed=s + k)
+        # The trial's push, applied by the environment as in the benchmark.
+        push = {"push": trial_pulse(trial, s, k)}
+        obs, info = self._env.reset(seed=s + k, options=push)
         if options:
-            obs, info = self._env.reset(options=options)
+            obs, info = self._env.reset(options={**options, **push})
         elif self.upright_start_prob > 0:
             rng = np.random.default_rng([s, k, 4])
             if rng.uniform() < self.upright_start_prob:
-                obs, info = self._env.reset(options={"state": _upright_start(rng, self.n_links)})
-        self._pulse = trial_pulse(trial, s, k)
-        self._k = 0
+                obs, info = self._env.reset(options={"state": _upright_start(rng, self.n_links),
+                                                     **push})
         self._decisions = 0
         self._previous_action = 0.0
         self._observer.reset()
@@ -348,16 +350,10 @@ class RigFamilyTrainingEnv(gym.Env):
         a = float(np.clip(float(np.asarray(action, float).reshape(-1)[0]), -1.0, 1.0))
         # The force as PolicyController computes it, cast as run_trial sends it.
         force = np.array([a * self.force_limit], np.float32)
-        pulse_force, pulse_start, pulse_end = self._pulse
-        data = env.data
         total = bonus_sum = 0.0
         terminated = False
         for _ in range(self.action_repeat):
-            t = self._k * self.physics_period
-            data.qfrc_applied[0] = (pulse_force if pulse_force and pulse_start <= t < pulse_end
-                                    else 0.0)
             obs, reward, terminated, _, info = env.step(force)
-            self._k += 1
             bonus = 0.0
             if self.reward_kind == "balance":
                 bonus = balance_bonus(info["state"], self.n_links, self.balance_angle_margin,

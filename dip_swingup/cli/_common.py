@@ -15,7 +15,7 @@ REFERENCE_WINDING_HELP = ("the reference's upright end state: best (the cheapest
 
 def with_options(scenario: dict, args) -> dict:
     """The scenario with the pendulum and the reference winding the command line asks for."""
-    from dip_env.robustness import validate_scenario, with_pendulum
+    from dip_env.bench import validate_scenario, with_pendulum
 
     scenario = with_pendulum(scenario, args.pendulum)
     if args.winding is None:

@@ -29,7 +29,7 @@ def _run_track(args) -> int:
 
     from controllers.errors import SolverDidNotConverge
     from dip_env.protocols import ReportsDiagnostics
-    from dip_env.robustness import load_scenario, run_trial
+    from dip_env.bench import load_scenario, run_trial
     from dip_swingup.catalog import controller_reference, make_controller
 
     start = time.perf_counter()
@@ -127,30 +127,32 @@ def _add_robustness_parser(sub):
 
 
 def _run_robustness(args) -> int:
+    from contextlib import ExitStack
     from pathlib import Path
 
     from tqdm import tqdm
 
     from controllers.errors import SolverDidNotConverge
-    from dip_env.batch import run_many
-    from dip_env.robustness import (TIMED_RUNS, check_results_schema, criteria_for,
-                                    criterion_scenarios, load_scenario, merge_results,
-                                    scenario_params, summarise, summarise_timing, time_controller)
-    from dip_swingup.catalog import CONTROLLER_NAMES, make_controller
+    from dip_env.bench import (check_results_schema, load_scenario, merge_results, run_scenario,
+                               run_sweep, summary_lines)
+    from dip_swingup.catalog import ControllerUnavailable, controller_names, make_controller
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in names if c not in CONTROLLER_NAMES]
+    known = controller_names()
+    bad = [c for c in names if c not in known and ":" not in c]
     if bad or not names:
-        return fail("robustness", f"unknown controllers {bad}; known: {list(CONTROLLER_NAMES)}")
+        return fail("robustness", f"unknown controllers {bad}; known: {list(known)}, or a "
+                                  f"controller of your own as module:attribute")
     if args.trials < 1:
         return fail("robustness", "--trials must be at least 1")
     earlier = None
+    # A controller that cannot be built for a scenario gets a row that says why; a missing
+    # extra or a bad argument stops the command before the first trial.
+    run = dict(trials=args.trials, seed=args.seed, n_jobs=args.jobs, scheduler=args.scheduler,
+               unavailable=(ControllerUnavailable, SolverDidNotConverge))
     try:
         if args.criteria:
             base = with_options(load_scenario("nominal"), args)
-            crit = (list(criteria_for(scenario_params(base).n_links)) if args.criteria == "all"
-                    else [c.strip() for c in args.criteria.split(",") if c.strip()])
-            plan = {c: criterion_scenarios(c, base) for c in crit}
         else:
             scenario = with_options(load_scenario(args.scenario or "realistic"), args)
         if args.merge:
@@ -159,44 +161,17 @@ def _run_robustness(args) -> int:
             except (OSError, ValueError) as exc:
                 raise ValueError(f"cannot read --merge file: {exc}") from exc
             check_results_schema(earlier, f"--merge file {args.merge}")
+        with ExitStack() as bars:
+            def progress(total):
+                desc = "sweep" if args.criteria else scenario["name"]
+                return bars.enter_context(tqdm(total=total, unit="run", desc=desc)).update
 
-        # Every controller is built before the first trial runs, so that a missing extra or
-        # a swing-up that cannot be solved stops the command at once; then every
-        # (controller, scenario) pair goes to the workers at once, under one progress bar.
-        if not args.criteria:
-            pairs = [(name, None, scenario) for name in names]
-        else:
-            pairs = [(name, (crit, level), sc) for crit, levels in plan.items()
-                     for name in names for level, sc in levels]
-        jobs = [(make_controller(name, sc), sc) for name, _, sc in pairs]
-        with tqdm(total=len(jobs) * args.trials, unit="run",
-                  desc=scenario["name"] if not args.criteria else "sweep") as bar:
-            if args.scheduler:
-                from dip_env.cluster import run_many_on_cluster
-
-                results = run_many_on_cluster(jobs, trials=args.trials, seed=args.seed,
-                                              scheduler=args.scheduler, progress=bar.update)
+            if args.criteria:
+                criteria = (None if args.criteria == "all"
+                            else [c.strip() for c in args.criteria.split(",") if c.strip()])
+                out = run_sweep(names, make_controller, base, criteria, progress=progress, **run)
             else:
-                results = run_many(jobs, trials=args.trials, seed=args.seed, n_jobs=args.jobs,
-                                   progress=bar.update)
-        if not args.criteria:
-            out = {"scenario": scenario["name"], "pendulum": scenario["pendulum"]["name"],
-                   "winding": scenario["winding"], "seed": args.seed, "controllers": {}}
-            for (name, _, _), (controller, _), res in zip(pairs, jobs, results):
-                # Timed here, alone, whatever ran the trials (batches, workers, a cluster).
-                timing = time_controller(controller, scenario, seed=args.seed,
-                                         runs=min(TIMED_RUNS, args.trials))
-                out["controllers"][name] = {
-                    **summarise(res), **summarise_timing(timing, scenario["control_period"])}
-        else:
-            out = {"pendulum": base["pendulum"]["name"], "winding": base["winding"],
-                   "seed": args.seed,
-                   "trials": args.trials,
-                   "criteria": {crit: {"levels": [lvl for lvl, _ in levels],
-                                       "controllers": {name: [] for name in names}}
-                                for crit, levels in plan.items()}}
-            for (name, (crit, _), _), res in zip(pairs, results):
-                out["criteria"][crit]["controllers"][name].append(summarise(res))
+                out = run_scenario(names, make_controller, scenario, progress=progress, **run)
         if earlier is not None:
             try:
                 out = merge_results(earlier, out)
@@ -205,29 +180,14 @@ def _run_robustness(args) -> int:
     except (SolverDidNotConverge, ValueError, ImportError, ConnectionError) as exc:
         return fail("robustness", exc)
 
-    if "controllers" in out:
-        for name, st in out["controllers"].items():
-            residual = st["residual_rms_median"]
-            background = (f", background {st['background_ms_max']:.0f} ms of "
-                          f"{st['background_lead_ms']:.0f} ms lead"
-                          if st["background_ms_max"] is not None else "")
-            print(f"{name:>16}: {st['successes']}/{st['trials']} = {st['success_rate']:.3f} "
-                  f"[{st['ci_low']:.3f}, {st['ci_high']:.3f}], residual "
-                  + (f"{residual:.4f} rad" if residual is not None else "-")
-                  + f", act() p50 {st['act_ms_p50']:.3f} ms, p99 {st['act_ms_p99']:.3f} ms"
-                  + background)
-    else:
-        for crit, entry in out["criteria"].items():
-            print(crit)
-            for name, stats in entry["controllers"].items():
-                rates = " ".join(f"{s['success_rate']:.2f}" for s in stats)
-                print(f"  {name:>16}: levels {entry['levels']} -> {rates}")
-        if args.plots:
-            from dip_env.plots import plot_robustness
+    for line in summary_lines(out):
+        print(line)
+    if "criteria" in out and args.plots:
+        from dip_env.plots import plot_robustness
 
-            path = Path(args.plots) / "robustness.png"
-            plot_robustness(out, path)
-            print(f"plot: {path}")
+        path = Path(args.plots) / "robustness.png"
+        plot_robustness(out, path)
+        print(f"plot: {path}")
     if args.json:
         write_json(args.json, out)
     return 0

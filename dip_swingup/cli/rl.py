@@ -74,7 +74,7 @@ def _add_eval_rl_parser(sub):
 def _run_eval_rl(args) -> int:
     try:
         from controllers.rl import evaluate, load_policy_controller
-        from dip_env.robustness import load_scenario, with_pendulum
+        from dip_env.bench import load_scenario, with_pendulum
 
         if args.episodes < 1:
             raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")

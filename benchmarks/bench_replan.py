@@ -18,10 +18,9 @@ import time
 
 import numpy as np
 
-from controllers.tracking.adaptive import LEAD
 from dip_swingup.catalog import make_controller
 from controllers.optimal.swingup import solve
-from dip_env.robustness import load_scenario, run_trial, validate_scenario
+from dip_env.bench import load_scenario, run_trial, validate_scenario
 
 
 def main(argv=None):
@@ -35,6 +34,7 @@ def main(argv=None):
     scenario = validate_scenario({**load_scenario("hard"), "winding": args.winding})
     controller = make_controller("tvlqr-adaptive", scenario)
     run_trial(controller, scenario, 99, 0)  # warm-up: NLP build, imports
+    lead = controller.settings.replan_lead
 
     seconds, events = [], []
     for i in range(args.trials):
@@ -51,10 +51,10 @@ def main(argv=None):
     pipeline = float(np.median(pipeline_runs))
 
     replanned = sum(e == "replanned" for e in events)
-    print(f"hard, {args.trials} trials: {replanned} re-planned; lead allowed {LEAD:.3f} s")
+    print(f"hard, {args.trials} trials: {replanned} re-planned; lead allowed {lead:.3f} s")
     for name, value in (("median", np.median(seconds)), ("90th percentile", np.percentile(seconds, 90)),
                         ("max", seconds.max())):
-        print(f"  {name:16s} {value:.3f} s = {value / LEAD:.2f} x lead")
+        print(f"  {name:16s} {value:.3f} s = {value / lead:.2f} x lead")
     print(f"  solver fast path (full swing-up, inversion start) in the same run: {pipeline:.3f} s; "
           f"median re-plan = {np.median(seconds) / pipeline:.2f} x that")
 

@@ -7,13 +7,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controllers.tracking.adaptive import ReplanningTVLQRController
+from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
 from controllers.tracking.lqr import DAMPING_RADIUS_BOUND, balance_lqr, damping_robust_gain, discretize
 from controllers.optimal.replan import replan_problem
-from controllers.tracking.tvlqr import bryson_weights, default_excursions, with_balance
+from controllers.tracking.tvlqr import TVLQRSettings, bryson_weights, with_balance
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
-from dip_env.robustness import load_scenario, run_trial
+from dip_env.bench import load_scenario, run_trial
 from dip_swingup.catalog import make_controller
 
 
@@ -27,15 +27,16 @@ def tip_adaptive():
 
 
 def test_with_balance_is_shared_by_the_rig_and_the_adaptive_controller():
-    from controllers.tracking import rig, tvlqr
+    from controllers.tracking import adaptive, tvlqr
+    from controllers.tracking.rig import controller as rig
 
-    assert rig.with_balance is tvlqr.with_balance
+    assert rig.with_balance is tvlqr.with_balance is adaptive.with_balance
 
 
 def test_balance_excursions_set_the_balance_regulator_at_n3(tip_adaptive):
     _, base = tip_adaptive
     design = base.nominal.design
-    excursions = {**default_excursions(3), "e_th": 0.02}
+    excursions = {**TVLQRSettings.for_pendulum(base.params).excursions, "e_th": 0.02}
     controller = ReplanningTVLQRController(base.trajectory, design, delay_steps=base.delay_steps,
                                            balance_excursions=excursions)
     expected = balance_lqr(ChainDynamics(base.params), *bryson_weights(**excursions, n_links=3),
@@ -58,7 +59,7 @@ def test_replan_keeps_the_cart_bound_and_mesh_it_is_given_at_n3(tip_adaptive):
     scenario, base = tip_adaptive
     controller = ReplanningTVLQRController(base.trajectory, base.nominal.design,
                                            delay_steps=base.delay_steps, cart_limit=0.75,
-                                           replan_interval=0.03)
+                                           settings=replace(base.settings, replan_interval=0.03))
     result = run_trial(controller, scenario, seed=1000, trial=0)
     assert controller.last_event == "replanned", controller.last_event
     plan = controller.plan
@@ -67,7 +68,7 @@ def test_replan_keeps_the_cart_bound_and_mesh_it_is_given_at_n3(tip_adaptive):
     assert plan.settings["n_intervals"] == int(round(horizon / 0.03))
     assert np.abs(plan.x[:, 0]).max() <= 0.75 + 1e-6
     assert result.success
-    # The defaults: 90% of the track, and for N = 3 20 ms intervals (REPLAN_INTERVAL_BY_LINKS).
+    # The defaults: 90% of the track, and for N = 3 20 ms intervals (tuned/tip/adaptive.yaml).
     run_trial(base, scenario, seed=1000, trial=0)
     assert base.plan.settings["cart_limit"] == pytest.approx(0.9 * base.params.track_half_length)
     assert base.plan.settings["n_intervals"] == int(round(horizon / 0.02))
@@ -86,9 +87,9 @@ def test_adaptive_settings_for_the_triple_are_checked(tip_adaptive):
     with pytest.raises(ValueError, match="cart_limit"):
         ReplanningTVLQRController(*args, cart_limit=base.params.track_half_length)
     with pytest.raises(ValueError, match="replan_interval"):
-        ReplanningTVLQRController(*args, replan_interval=0.5)
+        ReplanningTVLQRController(*args, settings=AdaptiveSettings(replan_interval=0.5))
     with pytest.raises(ValueError, match="replan_interval"):
-        ReplanningTVLQRController(*args, replan_interval=0.0)
+        AdaptiveSettings(replan_interval=0.0)
 
 
 # --- the balance gain robust to friction in the top joint (controllers.tracking.lqr.damping_robust_gain)
@@ -97,7 +98,7 @@ def test_adaptive_settings_for_the_triple_are_checked(tip_adaptive):
 def tip_balance():
     """The triple's balance LQR at 5 ms and its damping-robust gain for joint 3."""
     dynamics = ChainDynamics(resolve_pendulum("tip"))
-    lqr = balance_lqr(dynamics, *bryson_weights(**default_excursions(3), n_links=3), 0.005)
+    lqr = balance_lqr(dynamics, *TVLQRSettings.for_pendulum(dynamics.params).weights(3), 0.005)
     return dynamics, lqr, damping_robust_gain(dynamics, lqr.K, 0.005, joint=3)
 
 
@@ -185,6 +186,6 @@ def test_the_catalog_balances_the_triple_with_the_robust_gain_and_keeps_it_after
 
 def test_the_dip_keeps_its_lqr_balance_gain(nominal):
     design = make_controller("tvlqr", nominal).design
-    expected = balance_lqr(ChainDynamics(), *bryson_weights(**default_excursions(2), n_links=2),
+    expected = balance_lqr(ChainDynamics(), *TVLQRSettings().weights(2),
                            design.dt)
     np.testing.assert_allclose(design.balance.K, expected.K, rtol=1e-9)

@@ -521,7 +521,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         self._delay_index = 0
         self._steps = 0
         self._last_positions = None
-        obs, state, measured = self._measure()
+        obs, state, measured, _ = self._measure()
         reward, terms = self._reward(state.tolist(), 0.0)
         info = self._info(state, measured, 0.0, 0.0, terms)
         if self.render_mode == "human":
@@ -606,12 +606,12 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             self._qfrc[0] = push if start <= t < end else 0.0
         mujoco.mj_step(self.model, self.data, nstep=self._n_substeps)
         self._steps += 1
-        obs, state, measured = self._measure()
-        return obs, state, measured, applied, commanded, bool(abs(self._qpos[0]) > self._track)
+        obs, state, measured, cart = self._measure()
+        return obs, state, measured, applied, commanded, abs(cart) > self._track
 
     def _force_from(self, action) -> float:
         try:
-            if isinstance(action, numbers.Real):
+            if type(action) is float or isinstance(action, numbers.Real):
                 force = float(action)
             else:
                 array = action if isinstance(action, np.ndarray) else np.asarray(action)
@@ -626,7 +626,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
         return force
 
     def _measure(self):
-        """The observation, the true state and the measured state (see the class docstring)."""
+        """The observation, the true state, the measured state and the cart position (m)."""
         nq = self._nq
         qpos = self._qpos.tolist()
         qvel = self._qvel.tolist()
@@ -657,7 +657,7 @@ class DIPSwingUpEnv(gym.Env, EzPickle):
             m_list = measured.tolist()
             m_th = m_list[1:nq]
         obs = np.array([m_list[0], *map(math.sin, m_th), *map(math.cos, m_th), *m_list[nq:]])
-        return obs, state, measured
+        return obs, state, measured, qpos[0]
 
     def _reward(self, state_list, applied: float):
         """The reward and its terms from the true state (a list) and the applied force."""

@@ -103,7 +103,7 @@ def _trial_envs(scenario: dict, seed: int, trials: list[int]):
         obs, _ = env.reset(seed=seed + i, options={"push": trial_pulse(scenario, seed, i)})
         envs.append(env)
         first.append(obs)
-    return envs, np.array(first)
+    return envs, first
 
 
 def run_batch(controller, scenario: dict, seed: int, trials: Sequence[int], *,
@@ -142,16 +142,18 @@ def run_batch(controller, scenario: dict, seed: int, trials: Sequence[int], *,
         raise ValueError(f"scenario {scenario['name']!r} draws its settings per trial or has no "
                          "rate sensor; run it with dip_env.bench.run_trial")
     trials = _trial_indices(trials)
-    envs, observation = _trial_envs(scenario, seed, trials)
+    envs, observations = _trial_envs(scenario, seed, trials)
     B, dt, steps = len(trials), scenario["control_period"], episode_steps(scenario)
-    states = np.zeros((B, steps, 2 * (envs[0].n_links + 1)))
+    advance = [env.advance for env in envs]
+    states = [[] for _ in trials]
     applied = [[] for _ in trials]
     terminated = [False] * B
     running = list(range(B))
     controller.reset_batch(B)
     for k in range(steps):
-        # A copy: the controller may keep what it is given.
-        forces = np.asarray(controller.act_batch(k * dt, observation.copy()), dtype=float)
+        # A fresh array: the controller may keep what it is given.
+        observation = np.array(observations)
+        forces = np.asarray(controller.act_batch(k * dt, observation), dtype=float)
         if forces.shape != (B,):
             raise ValueError(f"{type(controller).__name__}.act_batch returned shape {forces.shape} "
                              f"for {B} trials; expected ({B},)")
@@ -164,28 +166,26 @@ def run_batch(controller, scenario: dict, seed: int, trials: Sequence[int], *,
                              f"returned a non-finite force at t = {k * dt:.4f} s in trials {bad}")
         force_list = forces.tolist()
         # Finished trials are not stepped: their rows stay as they ended.
-        ended = []
+        ended = False
         for b in running:
-            obs, state, _, u, _, done = envs[b].advance(force_list[b])
-            observation[b] = obs
-            states[b, k] = state
+            obs, state, _, u, _, done = advance[b](force_list[b])
+            observations[b] = obs
+            states[b].append(state)
             applied[b].append(u)
             if done:
-                terminated[b] = True
-                ended.append(b)
+                terminated[b] = ended = True
         if ended:
-            running = [b for b in running if b not in ended]
+            running = [b for b in running if not terminated[b]]
             if not running:
                 break
 
     window = window_steps(scenario)
     out = []
     for b, trial in enumerate(trials):
-        m = len(applied[b])
-        out.append(score_trial(states[b, :m], applied[b], terminated=terminated[b], steps=steps,
+        out.append(score_trial(states[b], applied[b], terminated=terminated[b], steps=steps,
                                window=window, dt=dt,
                                track=float(envs[b].params.track_half_length)))
         if records is not None:
-            records[trial] = [(j * dt + dt, states[b, j].copy(), applied[b][j])
-                              for j in range(m)]
+            records[trial] = [(j * dt + dt, x.copy(), u)
+                              for j, (x, u) in enumerate(zip(states[b], applied[b]))]
     return out

@@ -300,15 +300,10 @@ def _tvlqr_adaptive(scenario):
 def _tvlqr_rig(scenario):
     from controllers.tracking.rig import RigController, RigSettings
 
-    dt = scenario["control_period"]
-    delay_steps = int(round(scenario["delay"] / dt))
-    params = scenario_params(scenario)
-    tf = float(scenario["tf"])
-    trajectory = reference_trajectory("optimal", tf, params, scenario_winding(scenario))
-    design = _tvlqr_design("optimal", tf, float(dt), params, scenario_winding(scenario), False)
+    params, dt, delay_steps, trajectory, design = _design_inputs(scenario)
     n = params.n_links
     pos, quant = scenario["position_noise"], scenario["quantization"]
-    settings = RigSettings.for_pendulum(params, tf=tf, dt=float(dt))
+    settings = RigSettings.for_pendulum(params, tf=float(scenario["tf"]), dt=float(dt))
     return RigController(trajectory, design, settings, delay_steps=delay_steps,
                          force_lag=scenario["force_lag"], position_std=[pos[0]] + [pos[1]] * n,
                          quantization=[quant[0]] + [quant[1]] * n)

@@ -2,7 +2,7 @@
 Environment quickstart
 ======================
 
-Make ``DIPSwingUp-v0``, reset it, push the cart for a second and look at a rendered frame.
+Make ``DIPSwingUp-v0``, reset it, shake the cart for a second and look at a rendered frame.
 Importing :mod:`dip_env` registers the environment (and picks MuJoCo's EGL backend when there
 is no display, so rendering works headless).
 """
@@ -18,14 +18,18 @@ obs, info = env.reset(seed=0)
 print("observation", obs.shape, "action space", env.action_space)
 
 # %%
-# Step it: a 20 N push one way, then the other, 50 steps each (the control period is 10 ms).
-# ``info["state"]`` is the paper's true state with absolute angles from the downward vertical.
+# Step it: a 10 N cosine force at 1 Hz for 100 steps (the control period is 10 ms), which moves
+# the cart up to about 0.2 m and back and sets the links swinging. ``info["state"]`` is the
+# paper's true state with absolute angles from the downward vertical; an episode ends
+# (``terminated``) when the cart leaves the track.
 states, rewards = [], []
 for k in range(100):
-    force = 20.0 if k < 50 else -20.0
+    force = 10.0 * np.cos(2.0 * np.pi * 0.01 * k)
     obs, reward, terminated, truncated, info = env.step(np.array([force], np.float32))
     states.append(info["state"])
     rewards.append(reward)
+    if terminated or truncated:
+        break
 states = np.array(states)
 t = 0.01 * np.arange(1, len(states) + 1)
 
@@ -40,7 +44,7 @@ ax_reward.set_xlabel("t (s)")
 fig.tight_layout()
 
 # %%
-# A rendered frame (640 x 480 RGB) after the pushes.
+# A rendered frame (640 x 480 RGB) at the end.
 frame = env.render()
 env.close()
 fig, ax = plt.subplots(figsize=(6, 4.5))

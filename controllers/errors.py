@@ -24,18 +24,26 @@ class SolverDidNotConverge(RuntimeError):
         The underlying solver's message.
     method : str
         Which solver failed.
+    detail : str
+        The full account: the solver's message with the residual and mesh reached (for the
+        swing-up pipeline, every winding's and start's outcome); for debugging.
+    summary : str
+        One line for a user: ``summary`` if given (the swing-up pipeline says what it tried
+        and what to try next), else :attr:`detail`. ``str(exc)`` is this line.
     """
 
     def __init__(self, method: str, tf: float, max_residual: float, mesh_size: int,
-                 solver_message: str):
+                 solver_message: str, summary: str | None = None):
         self.method = method
         self.tf = float(tf)
         self.max_residual = float(max_residual)
         self.mesh_size = int(mesh_size)
         self.solver_message = str(solver_message)
-        super().__init__(f"{method} solver did not converge for tf={self.tf:g} s: "
-                         f"{self.solver_message} (max residual {self.max_residual:.3g}, "
-                         f"{self.mesh_size} mesh nodes)")
+        self.detail = (f"{method} solver did not converge for tf={self.tf:g} s: "
+                       f"{self.solver_message} (max residual {self.max_residual:.3g}, "
+                       f"{self.mesh_size} mesh nodes)")
+        self.summary = self.detail if summary is None else " ".join(str(summary).split())
+        super().__init__(self.summary)
 
 
 class TrajectoryFileError(ValueError):

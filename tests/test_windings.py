@@ -128,7 +128,7 @@ def test_library_file_errors_are_clear(tmp_path):
 def test_failure_lists_every_winding_and_start():
     with pytest.raises(SolverDidNotConverge) as info:
         solve(0.2, starts=("inversion",), library=False)
-    message = str(info.value)
+    message = info.value.detail  # str() is the one-line summary (tests/test_solve_bounds.py)
     assert "winding 1,1" in message and "winding 1,-1" in message and "inversion" in message
 
 

@@ -1,33 +1,28 @@
 """The swing-up pipeline: windings, stored or cold starts, indirect refinement, best extremal.
 
-:func:`solve` returns, for one swing-up time, the indirect (Pontryagin)
-extremal of lowest effort over the windings of the upright end state
-(:mod:`controllers.optimal.winding`; ``winding="best"`` by default, or one pinned)
-and over several starts; :func:`sweep` does so over a range of times, each
-winding continuing from its previous optimum.
+:func:`solve` returns, for one swing-up time, the indirect (Pontryagin) extremal of lowest
+effort over the windings of the upright end state (:mod:`controllers.optimal.winding`;
+``winding="best"`` by default, or one pinned) and over several starts; :func:`sweep` does so
+over a range of times, each winding continuing from its previous optimum.
 
-The swing-up has many local minima, so which extremal a start reaches decides
-the answer. For the shipped pendulum the ``"library"`` start comes first:
-extremals stored for a grid of t_f (:mod:`controllers.optimal.library`, found offline
-by a multi-start search and continuation, each checked to be a minimum),
-rescaled to the asked t_f and refined by the indirect solver in tens of
-milliseconds. Its result is accepted when it costs no more than the cheapest
-stored extremal of any shorter time (waiting while hanging is free, so that
-one, started late, is feasible: the returned J* cannot rise with t_f); then
-the cold starts do not run. For another model, or when the library start
-fails, the cold starts run.
+The swing-up has many local minima, so which extremal a start reaches decides the answer.
+For the shipped pendulum the ``"library"`` start comes first: extremals stored for a grid of
+t_f (:mod:`controllers.optimal.library`, found offline by a multi-start search and
+continuation, each checked to be a minimum), rescaled to the asked t_f and refined by the
+indirect solver in tens of milliseconds. Its result is accepted when it costs no more than
+the cheapest stored extremal of any shorter time (waiting while hanging is free, so that
+one, started late, is feasible: the returned J* cannot rise with t_f); then the cold starts
+do not run. For another model, or when the library start fails, the cold starts run.
 
-Why the direct method sits, by default, between a cold guess and the indirect
-solve: the TPBVP is violently unstable (the costate equations run the
-linearised dynamics backwards). A coarse Hermite-Simpson solution (100
-intervals by default) started from any guess gives states and, through its
-defect multipliers, costates close enough for every indirect solver. scipy's
-``solve_bvp`` needs it: from the inversion trajectory with least-squares
-costates (:func:`controllers.optimal.indirect.fit_costate`) it does not converge at
-t_f = 2.2 s. The package's Gauss-Legendre collocation solver (the default)
-does converge from there, to the same extremal, so ``direct_seed=False``
-skips the direct step for the inversion start (the fast path below) and
-falls back to it if the indirect solve fails.
+Why the direct method sits, by default, between a cold guess and the indirect solve: the
+TPBVP is violently unstable (the costate equations run the linearised dynamics backwards). A
+coarse Hermite-Simpson solution (100 intervals by default) started from any guess gives
+states and, through its defect multipliers, costates close enough for every indirect solver.
+scipy's ``solve_bvp`` needs it: from the inversion trajectory with least-squares costates
+(:func:`controllers.optimal.indirect.fit_costate`) it does not converge at t_f = 2.2 s. The
+package's Gauss-Legendre collocation solver (the default) does converge from there, to the
+same extremal, so ``direct_seed=False`` skips the direct step for the inversion start (the
+fast path below) and falls back to it if the indirect solve fails.
 
 Starts (cold ones: guess -> direct with ``coarse_intervals``; the best
 distinct direct optima -> indirect):
@@ -46,28 +41,36 @@ distinct direct optima -> indirect):
     A given solution for a shorter time, started late (:func:`delayed`: free
     waiting while hanging), or for a longer time, squeezed; used by :func:`sweep`.
 
-``solve(tf)`` is the robust call; the paper's fast path (what
-``benchmarks/bench_solver.py`` times as (a)) is ``solve(tf, winding=(1, 1),
-starts=("inversion",), direct_seed=False)``: the paper's end state and start
-only, straight into the indirect solver (74.1595 N^2 s at t_f = 2.2 s, the
-extremal the paper reports; the library holds a cheaper one for that end state).
+``solve(tf)`` is the robust call; the paper's fast path (what ``benchmarks/bench_solver.py``
+times as (a)) is ``solve(tf, winding=(1, 1), starts=("inversion",), direct_seed=False)``:
+the paper's end state and start only, straight into the indirect solver (74.1595 N^2 s at
+t_f = 2.2 s, the extremal the paper reports; the library holds a cheaper one for that end
+state).
 
 The pipeline's tuned numbers (the delayed start's time, the library start's mesh, Newton
 iterations and fallback) are a :class:`SwingupSettings`, loaded per pendulum from
 ``controllers/tuned/<pendulum>/swingup.yaml`` (:mod:`controllers.tuning`).
+
+Bounds: a ``time_limit`` (:data:`DEFAULT_TIME_LIMIT`) is checked between windings, starts
+and meshes; a solve under way finishes (a direct one stops after 500 IPOPT iterations, an
+indirect one after 7 meshes of 30 Newton iterations). Beyond a shipped library's longest t_f,
+the cheapest stored extremal of a shorter time started late (``ExtremalLibrary.bound``) is
+refined on a horizon of at most :data:`BEYOND_REFINE_FACTOR` times that t_f and kept if
+cheaper; no cold start runs.
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from dip_env.model import PendulumParams
 
 from controllers.errors import SolverDidNotConverge
+from controllers.optimal._budget import SolveBudget, failure_line
 from controllers.optimal._bvp import check_tf
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
@@ -80,7 +83,8 @@ from controllers.tuning import load_settings
 
 __all__ = ["solve", "solve_windings", "sweep", "report", "shape_guess", "delayed",
            "windings_to_solve", "SHAPE_STARTS", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
-           "KNOWN_STARTS", "SwingupSettings", "library_intervals"]
+           "KNOWN_STARTS", "SwingupSettings", "library_intervals", "DEFAULT_TIME_LIMIT",
+           "BEYOND_REFINE_FACTOR"]
 
 #: Shape guesses: the offset added to every link's monotone rise, per link.
 SHAPE_STARTS = ("monotone", "preswing", "counterswing")
@@ -95,6 +99,11 @@ SWEEP_STARTS = ("library", "inversion") + SHAPE_STARTS
 BOUND_SLACK = 1e-7
 #: Every start :func:`solve` knows.
 KNOWN_STARTS = DEFAULT_STARTS + ("continuation",)
+#: Default time budget of :func:`solve` (s); measured solve times in docs/guide/solving.md.
+DEFAULT_TIME_LIMIT = 300.0
+#: Beyond a shipped library's longest t_f, the refinement's longest horizon in units of that
+#: t_f (its direct mesh has 80 intervals per second: 2 s at 8 s, 30 s at 12 s for the DIP).
+BEYOND_REFINE_FACTOR = 1.5
 
 
 @dataclass(frozen=True)
@@ -171,9 +180,9 @@ def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
 def delayed(trajectory: Trajectory, tf: float) -> Trajectory:
     """A swing-up of time ``trajectory.tf`` started late so that it ends at ``tf``.
 
-    Waiting hanging at rest costs nothing (u = 0 holds the equilibrium), so the
-    result is feasible for swing-up time ``tf`` with the same effort: a
-    continuation start that makes J*(t_f) found by :func:`sweep` non-increasing.
+    Waiting hanging at rest costs nothing (u = 0 holds the equilibrium), so the result is
+    feasible for swing-up time ``tf`` with the same effort: a continuation start that makes
+    J*(t_f) found by :func:`sweep` non-increasing.
     """
     delay = tf - trajectory.tf
     if delay < 0:
@@ -225,10 +234,10 @@ def _library_for(params, use_library):
 
 def _from_library(tf, lib, winding, tol, max_nodes, outcomes, settings):
     """The "library" start: the stored extremals of ``winding`` nearest ``tf`` (the nearer
-    first, the other if that fails), rescaled in time and refined by the indirect
-    solver. If none converges to at most the cheapest stored extremal of a shorter
-    time (feasible here after a wait), the nearest one rescaled and that one started
-    late go through the direct method first.
+    first, the other if that fails), rescaled in time and refined by the indirect solver. If
+    none converges to at most the cheapest stored extremal of a shorter time (feasible here
+    after a wait), the nearest one rescaled and that one started late go through the direct
+    method first.
 
     Returns the best extremal found or None; ``outcomes`` gets the diagnostics.
     """
@@ -282,13 +291,64 @@ def _from_library(tf, lib, winding, tol, max_nodes, outcomes, settings):
     return best
 
 
+def _beyond_library(tf, lib, winding, tol, max_nodes, outcomes, settings, budget):
+    """The "library" start beyond the library's longest t_f (module docstring), never None: the
+    stored extremal started late, or its refinement from there and (on the whole horizon or
+    if that failed) from the nearest one rescaled, whichever is cheapest."""
+    longest, (bound, index) = float(lib.tf.max()), lib.bound(tf, winding)
+    stored, horizon = lib.trajectory(index), min(tf, BEYOND_REFINE_FACTOR * longest)
+    notes, answer = [f"t_f = {stored.tf:g} started late: J = {bound:.6g}"], stored
+    for how in ("started late", "rescaled"):
+        if how == "rescaled" and horizon < tf and answer is not stored:
+            break  # a floor far beyond the library: one refinement is enough
+        if budget.spent(f"the refinement on {horizon:g} s from t_f = {stored.tf:g} {how} "
+                        f"(winding {format_winding(winding)})"):
+            notes.append(f"refinement from t_f = {stored.tf:g} {how} not run: time limit")
+            break
+        budget.step(f"library refinement on {horizon:g} s ({how})", start=False)
+        if how == "rescaled":
+            rescaled = {}
+            found = _from_library(horizon, lib, winding, tol, max_nodes, rescaled, settings)
+            notes += rescaled["library"]["attempts"]
+        else:
+            k, found = refine_intervals(horizon), None
+            label = f"direct ({k} intervals) on {horizon:g} s from t_f = {stored.tf:g} {how}"
+            try:
+                direct = solve_direct(horizon, lib.params, guess=delayed(stored, horizon),
+                                      n_intervals=k, start="library", winding=winding)
+                found = solve_indirect(direct, tol=tol, max_nodes=max_nodes, start="library",
+                                       n_intervals=library_intervals(horizon, settings),
+                                       winding=winding)
+                notes.append(f"{label}: J = {found.cost:.6g}")
+            except SolverDidNotConverge as exc:
+                notes.append(f"{label}: failed ({exc.solver_message})")
+        if found is not None and found.cost <= bound * (1 + BOUND_SLACK) and (
+                answer is stored or found.cost < answer.cost):
+            answer = found
+    outcomes["library"] = {"bound": bound, "beyond_longest_tf": longest, "attempts": notes,
+                           "J_indirect": answer.cost}
+    return answer if answer.tf == tf else _started_late(answer, tf)
+
+
+def _started_late(extremal: Trajectory, tf: float) -> Trajectory:
+    """:func:`delayed` keeping the extremal's costates (zero while waiting), mesh and
+    residual: ``method="delayed"``, since the costate jumps where the swing begins."""
+    late, dot = delayed(extremal, tf), extremal.costate_dot
+    pad = np.zeros((late.t.size - extremal.t.size, extremal.costate.shape[1]))
+    return replace(late, costate=np.vstack([pad, extremal.costate]),
+                   costate_dot=None if dot is None else np.vstack([pad, dot]),
+                   max_residual=extremal.max_residual, method="delayed",
+                   settings=dict(extremal.settings),
+                   extra=dict(extremal.extra, delayed_from=extremal.tf))
+
+
 def library_intervals(tf: float, settings: SwingupSettings | None = None) -> int:
     """Initial uniform intervals of the indirect solve from a stored extremal: about as
     many as its converged mesh has (``settings.library_intervals_per_second`` per second
     of t_f; default :class:`SwingupSettings`' defaults), at least 20.
 
-    A coarser start (the default one per 0.11 s) costs 2-3 times the Newton
-    iterations from a guess this close, and mesh refinements on top.
+    A coarser start (the default one per 0.11 s) costs 2-3 times the Newton iterations from a
+    guess this close, and mesh refinements on top.
     """
     settings = settings if settings is not None else SwingupSettings()
     return max(20, int(np.ceil(settings.library_intervals_per_second * tf)))
@@ -296,11 +356,11 @@ def library_intervals(tf: float, settings: SwingupSettings | None = None) -> int
 
 def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_intervals=100,
                    refine_intervals=200, tol=1e-6, max_nodes=5000, direct_seed=True,
-                   library=True):
+                   library=True, budget):
     """The lowest-effort extremal found for one canonical winding (see :func:`solve`)."""
     solve_kwargs = dict(coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
                         tol=tol, max_nodes=max_nodes, direct_seed=direct_seed, library=library,
-                        settings=settings)
+                        settings=settings, budget=budget)
     t0 = time.perf_counter()
     outcomes, candidates, inversion, last_error = {}, [], None, None
     extremals = []  # indirect solutions started from the guesses (direct_seed=False)
@@ -311,20 +371,32 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
             outcomes["library"] = ("skipped: no library for this model" if library
                                    else "skipped: library=False")
         else:
-            best = _from_library(tf, lib, winding, tol, max_nodes, outcomes, settings)
-            bound = outcomes["library"]["bound"]
-            if best is not None and (bound is None or best.cost <= bound * (1 + BOUND_SLACK)):
+            beyond = library is True and tf > lib.tf.max() + 1e-12
+            budget.step("library (beyond its range)" if beyond else "library")
+            if beyond:
+                best = _beyond_library(tf, lib, winding, tol, max_nodes, outcomes, settings,
+                                       budget)
+            else:
+                best = _from_library(tf, lib, winding, tol, max_nodes, outcomes, settings)
+                bound = outcomes["library"]["bound"]
+                if best is not None and bound is not None and best.cost > bound * (1 + BOUND_SLACK):
+                    extremals.append(best)
+                    budget.found(best.cost)
+                    best = None
+            if best is not None:
+                why = "beyond the library's range" if beyond else "the library start converged"
                 for start in starts:
                     if start != "library":
-                        outcomes[start] = "not run: the library start converged"
+                        outcomes[start] = f"not run: {why}"
                 return _finish(best, tf, params, winding, starts, outcomes, None, t0,
                                solve_kwargs)
-            if best is not None:
-                extremals.append(best)
-                best = None
     for start in starts:
         if start == "library":
             continue
+        if budget.spent(f"start {start} (winding {format_winding(winding)})"):
+            outcomes[start] = "not run: time limit"
+            continue
+        budget.step(start)
         from_guess = None
         try:
             guess, inv = _guess_for(tf, params, start, seed, winding, solve_kwargs)
@@ -335,6 +407,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
                                                     start=start, winding=winding))
                     outcomes[start] = {"indirect": "converged from the guess "
                                                    "(least-squares costates)"}
+                    budget.found(extremals[-1].cost)
                     continue
                 except SolverDidNotConverge as exc:
                     from_guess = f"failed ({exc.solver_message})"
@@ -343,6 +416,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
                                   start=start, winding=winding)
         except _NotApplicable as exc:
             outcomes[start] = f"skipped: {exc}"
+            budget.tried -= 1
             continue
         except SolverDidNotConverge as exc:
             outcomes[start] = f"failed: {exc.method} solver ({exc.solver_message})"
@@ -370,6 +444,11 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
     for cand in distinct:
         start = cand.extra["start"]
         for attempt in ("coarse", "refined"):
+            if budget.spent(f"indirect from the {attempt} {start} start "
+                            f"(winding {format_winding(winding)})"):
+                outcomes[start]["indirect"] = "not run: time limit"
+                break
+            budget.step(f"indirect from the {attempt} {start} start", start=False)
             try:
                 if attempt == "refined":
                     cand = solve_direct(tf, params, guess=cand, n_intervals=refine_intervals,
@@ -381,15 +460,16 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
             except SolverDidNotConverge as exc:
                 outcomes[start]["indirect"] = f"failed ({exc.solver_message})"
                 last_error = exc
-        if best is not None:
+        if best is not None or budget.not_tried:
             break
     if extremals:
         best = min(extremals + ([best] if best is not None else []), key=lambda tr: tr.cost)
     if best is None:
         resid = last_error.max_residual if last_error is not None else float("nan")
         mesh = last_error.mesh_size if last_error is not None else 0
-        raise SolverDidNotConverge("swing-up pipeline", tf, resid, mesh,
-                                   "no start converged: " + "; ".join(f"{k}: {v}" for k, v in outcomes.items()))
+        budget.residual = min(budget.residual, resid if np.isfinite(resid) else np.inf)
+        raise SolverDidNotConverge("swing-up pipeline", tf, resid, mesh, "no start converged: "
+                                   + "; ".join(f"{k}: {v}" for k, v in outcomes.items()))
     library_outcome = outcomes.get("library")
     if isinstance(library_outcome, dict) and library_outcome.get("bound") is not None:
         bound = library_outcome["bound"]
@@ -431,12 +511,13 @@ def windings_to_solve(winding, n_links: int) -> list:
 def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="best",
                    starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
                    refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
-                   direct_seed: bool = True, library=True,
-                   settings: SwingupSettings | None = None):
+                   direct_seed: bool = True, library=True, settings: SwingupSettings | None = None,
+                   time_limit: float | None = DEFAULT_TIME_LIMIT, progress=None):
     """:func:`solve` that also returns the extremal of every winding tried.
 
     ``seed`` may be one Trajectory (used for its own winding) or a dict
-    {winding tuple: Trajectory}.
+    {winding tuple: Trajectory}. A winding the time limit left out maps to a
+    SolverDidNotConverge that says so.
 
     Returns
     -------
@@ -465,9 +546,15 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
         seeds[tuple(seed.extra.get("winding", paper_winding(n)))] = seed
     elif seed is not None:
         seeds = {tuple(k): v for k, v in dict(seed).items()}
+    budget = SolveBudget(time_limit, progress)
     t0 = time.perf_counter()
     per_winding, summary = {}, {}
     for w in requested:
+        if budget.spent(f"winding {format_winding(w)}"):
+            per_winding[w] = SolverDidNotConverge("swing-up pipeline", tf, np.nan, 0, "not tried")
+            summary[format_winding(w)] = {"error": "not tried: time limit"}
+            continue
+        budget.start_winding(format_winding(w))
         w_solve = canonical(w)
         flip = w_solve != w
         s = seeds.get(w_solve)
@@ -477,8 +564,9 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
             tr = _solve_winding(tf, params, w_solve, starts, s, settings=settings,
                                 coarse_intervals=coarse_intervals,
                                 refine_intervals=refine_intervals, tol=tol, max_nodes=max_nodes,
-                                direct_seed=direct_seed, library=library)
+                                direct_seed=direct_seed, library=library, budget=budget)
             tr = mirrored(tr) if flip else tr
+            budget.found(tr.cost)
             summary[format_winding(w)] = {"J": tr.cost, "start": tr.extra["start"],
                                           "max_residual": tr.max_residual,
                                           "cart_range": tr.cart_range,
@@ -493,8 +581,10 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
         raise SolverDidNotConverge(
             "swing-up pipeline", tf, float("nan"), 0,
             "no winding converged: " + "; ".join(f"winding {k}: {v['error']}"
-                                                 for k, v in summary.items()))
+                                                 for k, v in summary.items()),
+            summary=failure_line(tf, _library_for(params, library), len(requested), budget))
     best = min(solved, key=lambda tr: tr.cost)
+    budget.note_ran_out(best)
     best.settings["solve_seconds"] = time.perf_counter() - t0
     best.settings["winding"] = winding if isinstance(winding, str) else list(winding)
     best.extra["windings"] = summary
@@ -504,36 +594,36 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
 def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
           starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
           refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
-          direct_seed: bool = True, library=True,
-          settings: SwingupSettings | None = None) -> Trajectory:
+          direct_seed: bool = True, library=True, settings: SwingupSettings | None = None,
+          time_limit: float | None = DEFAULT_TIME_LIMIT, progress=None) -> Trajectory:
     """The minimum-effort swing-up for time ``tf``: best indirect extremal over windings and starts.
 
     For every winding of the end state (``winding``, see :mod:`controllers.optimal.winding`):
 
-    * ``"library"`` (first): the shipped extremals of that winding nearest
-      ``tf`` (:mod:`controllers.optimal.library`, built offline by a multi-start search
-      and continuation for the shipped pendulum), rescaled in time and refined
-      by the indirect solver. When that converges to at most the effort of the
-      cheapest stored extremal of a shorter time (feasible at ``tf`` after
-      waiting while hanging, so J* can never exceed it) the other starts are
-      not needed and do not run. It does not apply to another model.
-    * otherwise the cold starts: every start's guess is first solved by the
-      direct method on ``coarse_intervals`` intervals (robust, cheap); the
-      distinct direct optima are then refined by the indirect solver in order
-      of increasing effort, and the first that converges is kept (so the
-      result is the lowest-J extremal found). A direct optimum whose indirect
-      refinement fails is re-solved on ``refine_intervals`` intervals and
-      refined again. A start that fails is recorded and the others go on.
+    * ``"library"`` (first): the shipped extremals of that winding nearest ``tf``
+      (:mod:`controllers.optimal.library`, built offline by a multi-start search and
+      continuation for the shipped pendulum), rescaled in time and refined by the indirect
+      solver. When that converges to at most the effort of the cheapest stored extremal of a
+      shorter time (feasible at ``tf`` after waiting while hanging, so J* can never exceed it)
+      the other starts are not needed and do not run. It does not apply to another model.
+    * otherwise the cold starts: every start's guess is first solved by the direct method on
+      ``coarse_intervals`` intervals (robust, cheap); the distinct direct optima are then
+      refined by the indirect solver in order of increasing effort, and the first that converges
+      is kept (so the result is the lowest-J extremal found). A direct optimum whose indirect
+      refinement fails is re-solved on ``refine_intervals`` intervals and refined again. A start
+      that fails is recorded and the others go on.
 
-    With ``direct_seed=False`` the indirect solver first starts from every
-    cold guess itself, with least-squares costates
-    (:func:`controllers.optimal.indirect.fit_costate`); only the starts for which that
-    fails go through the direct method as above, and the lowest-J extremal of
-    all is kept. ``solve(tf, winding=(1, 1), starts=("inversion",),
-    direct_seed=False)`` is the paper's fast path.
+    With ``direct_seed=False`` the indirect solver first starts from every cold guess itself,
+    with least-squares costates (:func:`controllers.optimal.indirect.fit_costate`); only the
+    starts for which that fails go through the direct method as above, and the lowest-J extremal
+    of all is kept. ``solve(tf, winding=(1, 1), starts=("inversion",), direct_seed=False)`` is
+    the paper's fast path.
 
-    The windings w and -w are mirror images with the same effort: only the
-    canonical one (w_1 > 0) is solved and mirrored if -w was asked for.
+    Beyond the longest t_f of a shipped library, the cheapest stored extremal of a shorter time
+    started late (refined if that is cheaper) is the answer; no cold start runs.
+
+    The windings w and -w are mirror images with the same effort: only the canonical one
+    (w_1 > 0) is solved and mirrored if -w was asked for.
 
     Parameters
     ----------
@@ -564,6 +654,14 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
     settings : SwingupSettings, optional
         The pipeline's tuned numbers; default :meth:`SwingupSettings.for_pendulum` of
         ``params``.
+    time_limit : float or None
+        Time budget (s; default :data:`DEFAULT_TIME_LIMIT`, 300 s; None: none), checked
+        between windings, starts and meshes (module docstring). When it runs out, the
+        cheapest extremal found is returned with a RuntimeWarning and
+        ``extra["time_limit"]`` saying what was not tried.
+    progress : callable, optional
+        Called as ``progress(winding, step, best_J)`` before each start and refinement
+        (``best_J`` the cheapest effort found so far, or None).
 
     Returns
     -------
@@ -575,20 +673,24 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
         ``extra["starts"]`` maps that winding's starts to their outcome,
         ``extra["inversion"]`` holds the inversion-based trajectory's summary
         when that start ran; ``settings["solve_seconds"]`` is the wall time of
-        the whole call.
+        the whole call. Beyond a shipped library's longest t_f the answer may be
+        ``method="delayed"``: a stored or refined extremal of a shorter time
+        started late (module docstring).
 
     Raises
     ------
     SolverDidNotConverge
-        If no start converged for any winding (the message lists every
-        winding's and start's failure).
+        If no start converged for any winding: ``str()`` and ``summary`` are one
+        line (what was tried, what to try next), ``detail`` lists every winding's
+        and start's failure.
     ValueError
         For an unknown start or a malformed winding.
     """
     return solve_windings(tf, params, winding=winding, starts=starts, seed=seed,
                           coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
                           tol=tol, max_nodes=max_nodes, direct_seed=direct_seed,
-                          library=library, settings=settings)[0]
+                          library=library, settings=settings, time_limit=time_limit,
+                          progress=progress)[0]
 
 
 def sweep(tfs, params: PendulumParams | None = None, *, winding="best", starts=SWEEP_STARTS,
@@ -636,11 +738,10 @@ def report(tf: float, params: PendulumParams | None = None, *, winding="best",
            starts=DEFAULT_STARTS, direct_intervals: int = 200, **kwargs):
     """Solve, cross-check and summarise one swing-up time (what ``dip-swingup solve`` prints).
 
-    The cross-check is the minimum test: the direct method on
-    ``direct_intervals`` intervals, seeded from the optimum, must not descend
-    below it by more than its discretisation error (``direct_descent``, the
-    relative drop, is about 1e-6 at 200 intervals on a minimum; a saddle or
-    maximum gives way by orders more).
+    The cross-check is the minimum test: the direct method on ``direct_intervals`` intervals,
+    seeded from the optimum, must not descend below it by more than its discretisation error
+    (``direct_descent``, the relative drop, is about 1e-6 at 200 intervals on a minimum; a
+    saddle or maximum gives way by orders more).
 
     Parameters
     ----------
@@ -659,11 +760,11 @@ def report(tf: float, params: PendulumParams | None = None, *, winding="best",
     Returns
     -------
     summary : dict
-        JSON-serialisable: tf, winding, windings (per winding: J, start, ...),
-        p_inversion, J_inversion (both for the optimum's winding; None, with
-        inversion_error, where Graichen's BVP did not converge), J_optimal,
-        J_direct, direct_descent, cart ranges (m), peak forces (N),
-        max_residual, solve_seconds, method, start, starts, mesh_nodes.
+        JSON-serialisable: tf, winding, windings (per winding: J, start, ...), p_inversion,
+        J_inversion (both for the optimum's winding; None, with inversion_error, where
+        Graichen's BVP did not converge), J_optimal, J_direct, direct_descent, cart ranges
+        (m), peak forces (N), max_residual, solve_seconds, method, start, starts, mesh_nodes;
+        time_limit (as the optimum's ``extra``) only when the time limit ran out.
     optimum, inversion, direct : Trajectory
         ``inversion`` is None where it did not converge.
     """
@@ -679,25 +780,21 @@ def report(tf: float, params: PendulumParams | None = None, *, winding="best",
     direct = solve_direct(tf, params, guess=optimum, n_intervals=direct_intervals,
                           start="optimum", winding=w)
     summary = {
-        "tf": optimum.tf,
-        "winding": list(w),
+        "tf": optimum.tf, "winding": list(w),
         "windings": optimum.extra["windings"],
         "p_inversion": None if inversion is None else list(inversion.extra["p_inversion"]),
         "J_inversion": None if inversion is None else inversion.cost,
         "inversion_error": inversion_error,
-        "J_optimal": optimum.cost,
-        "J_direct": direct.cost,
-        "direct_intervals": direct_intervals,
+        "J_optimal": optimum.cost, "J_direct": direct.cost, "direct_intervals": direct_intervals,
         "direct_descent": (optimum.cost - direct.cost) / optimum.cost,
         "cart_range_inversion": None if inversion is None else inversion.cart_range,
         "cart_range_optimal": optimum.cart_range,
         "max_force_inversion": None if inversion is None else inversion.max_force,
         "max_force_optimal": optimum.max_force,
-        "max_residual": optimum.max_residual,
-        "solve_seconds": optimum.settings["solve_seconds"],
-        "method": optimum.method,
-        "start": optimum.extra["start"],
-        "starts": optimum.extra["starts"],
-        "mesh_nodes": optimum.settings["mesh_nodes"],
+        "max_residual": optimum.max_residual, "solve_seconds": optimum.settings["solve_seconds"],
+        "method": optimum.method, "start": optimum.extra["start"],
+        "starts": optimum.extra["starts"], "mesh_nodes": optimum.settings["mesh_nodes"],
     }
+    if "time_limit" in optimum.extra:
+        summary["time_limit"] = optimum.extra["time_limit"]
     return summary, optimum, inversion, direct

@@ -1,9 +1,15 @@
-"""The ``dip-swingup solve`` and ``sweep`` subcommands (thin wrappers; quick cases only)."""
+"""The ``dip-swingup solve`` and ``sweep`` subcommands (thin wrappers; quick cases only).
+
+The bounds of ``solve``: one line when it fails, beyond the library's range, progress only on a
+terminal (the pipeline's side: tests/test_solve_bounds.py).
+"""
 
 import json
+import sys
 
 import numpy as np
 
+from controllers.optimal.library import shipped_library
 from controllers.optimal.trajectory import Trajectory
 from dip_swingup.cli import main
 
@@ -60,3 +66,31 @@ def test_sweep_draws_every_winding(tmp_path):
     points = json.loads(out.read_text())["points"]
     assert [set(p["J_windings"]) for p in points] == [{"1,1", "1,-1"}] * 2
     assert (tmp_path / "effort_curve.png").stat().st_size > 0
+
+
+def test_a_failure_is_one_line_that_says_what_to_try(capsys):
+    assert main(["solve", "--tf", "0.3", "--starts", "inversion"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and len(err[0]) < 400, err
+    assert "tried 2 of 2 winding(s), 2 start(s)" in err[0] and "--starts" in err[0]
+    assert "library's range 1.5-6 s" in err[0]
+
+
+def test_beyond_the_library_the_delayed_extremal_is_the_floor(tmp_path):
+    delayed_j, _ = shipped_library().bound(10.0, (1, -1))  # the 6 s extremal, started late
+    out = tmp_path / "s.json"
+    # 10 s is beyond 1.5 x 6 s: the extremal refined on 9 s, started late (--tf 30 likewise,
+    # timed in benchmarks/bench_solve_bounds.py).
+    assert main(["solve", "--tf", "10", "--winding", "1,-1", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["J_optimal"] <= delayed_j and summary["method"] == "delayed"
+    assert summary["starts"]["library"]["beyond_longest_tf"] == 6.0
+    assert summary["starts"]["inversion"] == "not run: beyond the library's range"
+
+
+def test_progress_only_on_a_terminal(capsys, monkeypatch):
+    assert main(["solve", "--tf", "2.2", "--winding", "1,1"]) == 0
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert main(["solve", "--tf", "2.2", "--winding", "1,1"]) == 0
+    assert "winding 1,1: library" in capsys.readouterr().err

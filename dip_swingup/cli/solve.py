@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import warnings
 
 from dip_swingup.cli._common import PENDULUM_HELP, fail, write_json
 
@@ -23,24 +24,60 @@ def _add_solve_parser(sub):
     p.add_argument("--starts", default=None,
                    help="comma-separated starts (default: all of swingup.DEFAULT_STARTS: "
                         "library, inversion, monotone, preswing, counterswing, delayed)")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="time budget in s (default swingup.DEFAULT_TIME_LIMIT, 300): when it "
+                        "runs out, the cheapest extremal found so far, with a warning")
     return p
+
+
+class _Progress:
+    """The winding, step and best J so far on one live line of stderr (a terminal only)."""
+
+    def __init__(self):
+        from tqdm import tqdm
+
+        self.bar = tqdm(bar_format="{desc} [{elapsed}]", file=sys.stderr, leave=False)
+
+    def __call__(self, winding, step, best):
+        best = "none yet" if best is None else f"{best:.4f}"
+        self.bar.set_description_str(f"winding {winding}: {step} (best J {best})")
+
+    def close(self):
+        self.bar.close()
 
 
 def _run_solve(args) -> int:
     from controllers.errors import SolverDidNotConverge
-    from controllers.optimal.swingup import DEFAULT_STARTS, report
+    from controllers.optimal.swingup import DEFAULT_STARTS, DEFAULT_TIME_LIMIT, report
     from dip_env.model import resolve_pendulum
 
+    time_limit = DEFAULT_TIME_LIMIT if args.time_limit is None else args.time_limit
+    if not time_limit > 0:
+        return fail("solve", f"--time-limit must be positive, got {args.time_limit}")
+    progress = _Progress() if sys.stderr.isatty() else None
     try:
         params = resolve_pendulum(args.pendulum)
         text = ",".join(DEFAULT_STARTS) if args.starts is None else args.starts
         starts = [s.strip() for s in text.split(",") if s.strip()]
-        summary, optimum, inversion, _ = report(args.tf, params, winding=args.winding,
-                                                starts=starts)
+        # A warning (a time limit that ran out, an extremal above the stored bound) is one
+        # line, as the errors are.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            summary, optimum, inversion, _ = report(args.tf, params, winding=args.winding,
+                                                    starts=starts, time_limit=time_limit,
+                                                    progress=progress)
     except (SolverDidNotConverge, ValueError, TypeError) as exc:
         return fail("solve", exc)
+    finally:
+        if progress is not None:
+            progress.close()
+    for warning in caught:
+        print(f"dip-swingup solve: warning: {warning.message}", file=sys.stderr)
     winding = ",".join(str(v) for v in summary["winding"])
-    print(f"t_f = {summary['tf']:g} s, winding {winding}, optimal extremal from the "
+    what = ("optimal extremal" if optimum.method != "delayed" else
+            f"the extremal for {optimum.extra['delayed_from']:g} s started late (beyond the "
+            f"library's range)")
+    print(f"t_f = {summary['tf']:g} s, winding {winding}, {what} from the "
           f"'{summary['start']}' start ({summary['solve_seconds']:.2f} s, "
           f"{summary['mesh_nodes']} nodes, residual {summary['max_residual']:.1e})")
     for key, result in summary["windings"].items():

@@ -1,0 +1,81 @@
+"""The swing-up pipeline's bounds: a time budget, one line when it fails, the delayed extremal
+beyond the library's range, progress reports (the command's side: tests/test_cli_solve.py)."""
+
+import time
+
+import pytest
+
+from controllers.errors import SolverDidNotConverge
+from controllers.optimal.library import shipped_library
+from controllers.optimal.swingup import DEFAULT_TIME_LIMIT, solve
+from dip_swingup.cli import main
+
+
+def test_the_error_keeps_its_attributes_and_the_detail():
+    with pytest.raises(SolverDidNotConverge) as info:
+        solve(0.3, starts=("inversion",), library=False, winding=(1, 1))
+    exc = info.value
+    assert str(exc) == exc.summary and "\n" not in exc.summary
+    assert exc.tf == 0.3 and exc.method == "swing-up pipeline"
+    assert "inversion" in exc.detail and "inversion" in exc.solver_message
+
+
+def test_a_tiny_time_limit_returns_the_best_so_far():
+    t0 = time.perf_counter()
+    with pytest.warns(RuntimeWarning, match="time limit of 1e-09 s ran out"):
+        best = solve(2.2, time_limit=1e-9)
+    assert time.perf_counter() - t0 < 10
+    # The first winding's library start runs whatever the budget; the second is not tried.
+    assert best.extra["winding"] == [1, 1] and f"{best.cost:.4f}" == "57.0898"
+    assert best.extra["windings"]["1,-1"] == {"error": "not tried: time limit"}
+    assert best.extra["time_limit"]["not_tried"] == ["winding 1,-1"]
+
+
+def test_a_tiny_time_limit_without_an_extremal_is_one_line():
+    t0 = time.perf_counter()
+    with pytest.raises(SolverDidNotConverge) as info:
+        solve(0.3, library=False, winding=(1, 1), time_limit=1e-9)
+    assert time.perf_counter() - t0 < 10
+    line = str(info.value)
+    assert "\n" not in line and "time limit of 1e-09 s ran out" in line
+    assert "--time-limit" in line and "tried 1 of 1 winding(s), 1 start(s)" in line
+
+
+def test_time_limit_is_checked():
+    with pytest.raises(ValueError, match="time_limit"):
+        solve(2.2, time_limit=0)
+    assert main(["solve", "--time-limit", "-1"]) == 2
+    assert DEFAULT_TIME_LIMIT == 300
+
+
+def test_far_beyond_the_library_the_stored_extremal_starts_late():
+    bound, index = shipped_library().bound(30.0, (1, -1))
+    # With no time left for the refinement, the stored 6 s extremal, started late, is the
+    # answer (at its stored J), costates and all.
+    with pytest.warns(RuntimeWarning, match="time limit"):
+        best = solve(30.0, winding=(1, -1), time_limit=1e-9)
+    assert best.method == "delayed" and best.extra["delayed_from"] == 6.0 and best.tf == 30.0
+    assert best.cost == bound and best.extra["starts"]["library"]["attempts"][-1] == (
+        "refinement from t_f = 6 started late not run: time limit")
+    assert best.x[0].tolist() == [0.0] * 6 and best.u[0] == 0.0 and best.t[-1] == 30.0
+    assert best.costate.shape == best.x.shape
+
+
+def test_the_refinement_horizon_is_bounded(monkeypatch):
+    import controllers.optimal.swingup as swingup
+
+    # Refined on BEYOND_REFINE_FACTOR x 6 s at most (9 s; here 6 s, to be quick), then
+    # started late.
+    monkeypatch.setattr(swingup, "BEYOND_REFINE_FACTOR", 1.0)
+    bound, _ = shipped_library().bound(20.0, (1, -1))
+    best = solve(20.0, winding=(1, -1))
+    assert best.method == "delayed" and best.extra["delayed_from"] == 6.0
+    assert best.cost <= bound * (1 + 1e-7)
+
+
+def test_progress_reports_each_step():
+    steps = []
+    solve(2.2, progress=lambda *a: steps.append(a))
+    # The best J so far is the cheapest of the windings finished.
+    assert [s[:2] for s in steps] == [("1,1", "library"), ("1,-1", "library")]
+    assert steps[0][2] is None and f"{steps[1][2]:.4f}" == "57.0898"

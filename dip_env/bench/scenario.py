@@ -60,7 +60,8 @@ middle (:func:`nominal_scenario`).
 
 A trial's concrete settings come from :func:`trial_scenario`, its parameter errors
 from :func:`trial_scales`, its push from :func:`trial_pulse`, and the environment that
-realises them from :func:`env_kwargs`.
+realises them from :func:`env_kwargs`. :func:`scaled_scenario` carries a scenario to a
+pendulum of another size, its forces, torques, cart noise and push duration scaled to it.
 """
 
 from __future__ import annotations
@@ -75,9 +76,11 @@ import numpy as np
 from dip_env.env import RATE_MEASUREMENTS
 from dip_env.model import (DEFAULT_PENDULUM, PendulumFileError, PendulumParams, pendulum_record,
                            resolve_pendulum)
+from dip_env.model.scales import pendulum_scales
 
 __all__ = ["SCENARIO_DEFAULTS", "RANGE_KEYS", "scenario_names", "validate_scenario",
            "load_scenario", "has_ranges", "trial_scenario", "nominal_scenario", "with_pendulum",
+           "scaled_scenario",
            "scenario_params", "parameter_symbols", "trial_scales", "trial_pulse", "env_kwargs",
            "episode_steps", "window_steps"]
 
@@ -294,6 +297,71 @@ def with_pendulum(scenario: dict, pendulum) -> dict:
     if isinstance(pendulum, PendulumParams):
         pendulum = pendulum.to_dict()
     return validate_scenario({**scenario, "pendulum": pendulum})
+
+
+def _times(value, factor):
+    """A number, a range [lo, hi] or a pair of them times ``factor``."""
+    if _is_range(value):
+        return [_times(v, factor) for v in value]
+    return float(value) * factor
+
+
+def scaled_scenario(scenario: dict, params, name: str | None = None) -> dict:
+    """The scenario carried to another pendulum, its physical magnitudes scaled to it.
+
+    Every magnitude is multiplied by the ratio of one scale of ``params`` to the same scale
+    of the scenario's own pendulum (:func:`dip_env.model.scales.pendulum_scales`), so the
+    new pendulum meets the same imperfections in proportion to its size:
+
+    - forces (``cart_friction``, ``action_noise``, ``pulse_force``, N) by the weight
+      (M + sum m_i) g: Coulomb friction grows with the load on the rail, and a push or a
+      ripple of the same fraction of the weight accelerates the cart alike;
+    - ``joint_friction`` (N m) by the links' gravity moment sum m_i a_i g;
+    - ``extra_cart_damping`` (N s/m) by weight / (track x frequency),
+      ``extra_joint_damping`` (N m s/rad) by moment / frequency;
+    - the cart's position noise and quantization (m) by the track's half length, its rate
+      noise (m/s) by track x frequency; angle noise and quantization (rad) unchanged, angle
+      rate noise (rad/s) by the frequency (a single number for cart and angles becomes a
+      [cart, angle] pair);
+    - ``pulse_duration`` (s) by the time scale 1 / frequency.
+
+    The rest is the scenario's: t_f, hold and success windows (the benchmark's choices; the
+    push window is a part of the swing of t_f), the control period, delay and motor lag
+    (the rig's electronics), the start noise, and the parameter errors (fractions).
+
+    Parameters
+    ----------
+    scenario : dict
+        A scenario (:func:`validate_scenario`); its ``pendulum`` is the reference.
+    params : PendulumParams, str or mapping
+        The new pendulum (as :func:`with_pendulum` takes it).
+    name : str, optional
+        The new scenario's name; default ``<name>-scaled``.
+
+    Returns
+    -------
+    dict
+        The validated scenario with ``pendulum`` the new one.
+    """
+    scenario = validate_scenario(scenario)
+    new = resolve_pendulum(params) if not isinstance(params, PendulumParams) else params
+    a, b = pendulum_scales(new), pendulum_scales(scenario_params(scenario))
+    force, moment = a.force / b.force, a.moment / b.moment
+    length, rate = a.length / b.length, a.rate / b.rate
+    out = dict(scenario)
+    for key in ("cart_friction", "action_noise", "pulse_force"):
+        out[key] = _times(scenario[key], force)
+    out["joint_friction"] = _times(scenario["joint_friction"], moment)
+    out["extra_cart_damping"] = _times(scenario["extra_cart_damping"], force / (length * rate))
+    out["extra_joint_damping"] = _times(scenario["extra_joint_damping"], moment / rate)
+    for key, cart, angle in (("position_noise", length, 1.0), ("quantization", length, 1.0),
+                             ("velocity_noise", length * rate, rate)):
+        out[key] = [_times(scenario[key][0], cart), _times(scenario[key][1], angle)]
+    out["pulse_duration"] = _times(scenario["pulse_duration"], 1.0 / rate)
+    out["name"] = name or f"{scenario['name']}-scaled"
+    out["description"] = (f"{scenario['description']} Scaled to another pendulum "
+                          f"(dip_env.bench.scenario.scaled_scenario).").strip()
+    return with_pendulum(out, params)
 
 
 def scenario_params(scenario: dict) -> PendulumParams:

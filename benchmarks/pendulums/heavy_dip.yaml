@@ -1,0 +1,16 @@
+# A heavy long double pendulum (the issue's): uniform rods, com at half length, inertia
+# m L^2 / 12 about the com, joint distance = the first rod's length. SI units.
+name: heavy_dip
+description: heavy long DIP, cart 1.5 kg, uniform rods 0.5 kg / 0.5 m and 0.75 kg / 0.75 m
+source: "benchmarks/pendulums: an experiment pendulum, not tuned"
+cart_mass: 1.5
+link_masses: [0.5, 0.75]
+com_distances: [0.25, 0.375]
+joint_distances: [0.5]
+inertias: [0.0104166666666667, 0.03515625]
+joint_damping: [0.005, 0.005]
+link_lengths: [0.5, 0.75]
+cart_damping: 0.0
+gravity: 9.81
+force_limit: 80.0
+track_half_length: 1.0

@@ -2,7 +2,7 @@
 
 A controller's or solver's tuned choices (weights, excursions, leads, identification times,
 dither, balance, mesh spacing) live in a frozen settings dataclass of its own module, with
-defaults for a pendulum nobody tuned. The values tuned for a shipped pendulum live in
+defaults for a shipped pendulum without a file. The values tuned for a shipped pendulum live in
 ``controllers/tuned/<pendulum>/<topic>.yaml``, each file saying what the values were tuned on
 and with which command::
 
@@ -12,10 +12,16 @@ and with which command::
     values:
       excursions: {e_x: 0.4311, e_th: 0.05, ...}
 
-:func:`load_settings` builds the settings object of a pendulum: from its own file when the
-pendulum is a shipped one (by content, not by name), else from the file of the shipped
-pendulum with the same number of links, else the dataclass defaults.
-:func:`tuned_values` says which file, if any, that was.
+:func:`load_settings` builds the settings object of a pendulum. A shipped pendulum (by
+content, not by name) gets its own file, or the dataclass defaults for a topic it has no file
+of. Any other pendulum gets its settings *derived* from those of the *reference*, the shipped
+pendulum closest in number of links (the more links on a tie): the settings class's
+``derived(params, reference, tuned)`` classmethod scales the reference's settings by the rules
+of :mod:`controllers.derived` (forces by the weight, rates by the natural frequency, times by
+its inverse, cart distances by the track); a class without one takes the reference's settings
+unchanged. :func:`tuned_values` says which file the values come from and
+:func:`settings_with_origin` how they were obtained (``"own file"``, ``"derived from dip's by
+rule"``, ...).
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from typing import Any, Mapping, TypeVar
 from dip_env.model import PendulumParams, load_pendulum, pendulum_names
 
 __all__ = ["TunedValues", "SettingsError", "tuned_values", "load_settings", "settings_from_mapping",
-           "tuned_topics"]
+           "settings_with_origin", "reference_pendulum", "tuned_topics"]
 
 S = TypeVar("S")
 
@@ -57,8 +63,8 @@ class TunedValues:
     why : str
         What was tried and why these values won ("" if the file says nothing).
     own : bool
-        True when the file is the pendulum's own; False when it was borrowed from the shipped
-        pendulum with the same number of links.
+        True when the file is the pendulum's own; False when it is the reference's
+        (:func:`reference_pendulum`), from which the pendulum's settings are derived.
     """
 
     values: Mapping
@@ -109,27 +115,40 @@ def tuned_topics(pendulum: str) -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
+def reference_pendulum(params: PendulumParams) -> tuple[str, PendulumParams]:
+    """The shipped pendulum a pendulum's settings are derived from, by name and parameters.
+
+    The shipped pendulum itself for a shipped one; else the one closest in number of links,
+    the one with more links on a tie (a four-link pendulum: the triple's; any two-link: the
+    DIP's).
+    """
+    shipped = _shipped()
+    for name, other in shipped:
+        if other == params:
+            return name, other
+    return min(shipped, key=lambda item: (abs(item[1].n_links - params.n_links),
+                                          -item[1].n_links))
+
+
 def tuned_values(params: PendulumParams, topic: str) -> TunedValues | None:
-    """The tuned values of ``topic`` that apply to a pendulum, or None.
+    """The tuned file of ``topic`` that applies to a pendulum, or None.
 
     Parameters
     ----------
     params : PendulumParams
-        The pendulum. A shipped pendulum (equal in every parameter) gets its own file; any
-        other gets the file of the shipped pendulum with as many links, if there is one.
+        The pendulum. A shipped pendulum (equal in every parameter) gets its own file, or
+        None if it has none; any other the file of its :func:`reference_pendulum` (``own``
+        False: the values the pendulum's settings are derived from), or None.
     topic : str
         The file's stem.
     """
-    own = [name for name, shipped in _shipped() if shipped == params]
-    same_links = [name for name, shipped in _shipped() if shipped.n_links == params.n_links]
-    for names, is_own in ((own, True), (same_links, False)):
-        for name in names:
-            data = _read(name, topic)
-            if data is not None:
-                return TunedValues(values=data["values"], pendulum=name, topic=topic,
-                                   tuned_on=str(data["tuned_on"]), command=str(data["command"]),
-                                   why=str(data.get("why", "")), own=is_own)
-    return None
+    name, reference = reference_pendulum(params)
+    data = _read(name, topic)
+    if data is None:
+        return None
+    return TunedValues(values=data["values"], pendulum=name, topic=topic,
+                       tuned_on=str(data["tuned_on"]), command=str(data["command"]),
+                       why=str(data.get("why", "")), own=reference == params)
 
 
 def _frozen(value):
@@ -159,20 +178,63 @@ def settings_from_mapping(cls: type[S], data: Mapping[str, Any], where: str = "s
         raise SettingsError(f"{where}: {exc}") from exc
 
 
+def _reference_settings(cls: type[S], name: str, topic: str) -> tuple[S, str]:
+    """A shipped pendulum's settings of ``topic`` and where they come from."""
+    data = _read(name, topic)
+    if data is None:
+        return cls(), f"{name}'s defaults"
+    where = f"controllers/tuned/{name}/{topic}.yaml"
+    return settings_from_mapping(cls, data["values"], where), where
+
+
+def settings_with_origin(cls: type[S], params: PendulumParams, topic: str) -> tuple[S, str]:
+    """The settings of ``topic`` for a pendulum (:func:`load_settings`) and how they were made.
+
+    Parameters
+    ----------
+    cls : type
+        A frozen settings dataclass whose fields the file's ``values`` set; if it has a
+        classmethod ``derived(params, reference, tuned)``, that derives the settings of a
+        pendulum nobody tuned from the reference's.
+    params : PendulumParams
+        The pendulum.
+    topic : str
+        The file's stem.
+
+    Returns
+    -------
+    settings : cls
+    origin : str
+        ``"own file controllers/tuned/<name>/<topic>.yaml"`` or ``"defaults (<name> has no
+        <topic> file)"`` for a shipped pendulum; ``"derived from <name>'s by rule (<file>)"``
+        or ``"<name>'s, unchanged (<cls> has no rule)"`` for any other.
+    """
+    name, reference = reference_pendulum(params)
+    tuned, where = _reference_settings(cls, name, topic)
+    if reference == params:
+        if where.endswith(".yaml"):
+            return tuned, f"own file {where}"
+        return tuned, f"defaults ({name} has no {topic} file)"
+    derive = getattr(cls, "derived", None)
+    if derive is None:
+        return tuned, f"{name}'s, unchanged ({cls.__name__} has no rule) ({where})"
+    return derive(params, reference, tuned), f"derived from {name}'s by rule ({where})"
+
+
 def load_settings(cls: type[S], params: PendulumParams, topic: str) -> S:
-    """The settings of ``topic`` for a pendulum: its tuned file's values, else the defaults.
+    """The settings of ``topic`` for a pendulum: its own, or derived from the reference's.
+
+    A shipped pendulum gets its tuned file's values, else the defaults; any other the
+    settings derived from its :func:`reference_pendulum`'s by ``cls.derived`` (see
+    :func:`settings_with_origin`, which also says which it was).
 
     Parameters
     ----------
     cls : type
         A frozen settings dataclass whose fields the file's ``values`` set.
     params : PendulumParams
-        The pendulum (see :func:`tuned_values` for which file applies).
+        The pendulum.
     topic : str
         The file's stem.
     """
-    tuned = tuned_values(params, topic)
-    if tuned is None:
-        return cls()
-    return settings_from_mapping(cls, tuned.values,
-                                 f"controllers/tuned/{tuned.pendulum}/{topic}.yaml")
+    return settings_with_origin(cls, params, topic)[0]

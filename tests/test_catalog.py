@@ -224,15 +224,18 @@ def test_the_dip_and_the_triple_get_their_own_files():
     assert SwingupSettings.for_pendulum(tip) == SwingupSettings.for_pendulum(dip)
 
 
-def test_a_modified_dip_gets_the_dips_files_and_a_four_link_chain_the_defaults():
+def test_a_modified_dip_derives_from_the_dips_files_and_a_four_link_chain_from_the_triples():
     modified = PendulumParams().scaled(m1=1.1)
     tuned = tuned_values(modified, "tvlqr")
     assert tuned.pendulum == "dip" and not tuned.own
-    assert TVLQRSettings.for_pendulum(modified) == TVLQRSettings.for_pendulum(PendulumParams())
+    derived = TVLQRSettings.for_pendulum(modified)
+    assert derived.e_th == TVLQRSettings().e_th and derived.u > TVLQRSettings().u
+    assert SwingupSettings.for_pendulum(modified) == SwingupSettings.for_pendulum(PendulumParams())
     chain = PendulumParams.chain(4)
-    assert all(tuned_values(chain, topic) is None for topic in ("tvlqr", "adaptive", "swingup"))
-    assert TVLQRSettings.for_pendulum(chain) == TVLQRSettings()
-    assert AdaptiveSettings.for_pendulum(chain) == AdaptiveSettings()
+    assert all(tuned_values(chain, topic).pendulum == "tip" for topic in ("tvlqr", "adaptive"))
+    assert tuned_values(chain, "swingup") is None
+    assert TVLQRSettings.for_pendulum(chain).e_th == 0.05
+    assert AdaptiveSettings.for_pendulum(chain).replan_interval != AdaptiveSettings().replan_interval
     assert SwingupSettings.for_pendulum(chain) == SwingupSettings()
 
 

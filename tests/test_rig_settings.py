@@ -77,19 +77,26 @@ def test_the_dip_gets_its_tuned_file_and_says_so():
                                dither=DitherSettings()) == RigSettings()
 
 
-def test_another_two_link_pendulum_gets_the_dips_values():
+def test_another_two_link_pendulum_gets_settings_derived_from_the_dips():
     other = dataclasses.replace(resolve_pendulum("dip"), cart_mass=1.3)
     tuned = tuned_values(other, "rig")
     assert not tuned.own and tuned.pendulum == "dip"
-    assert (RigSettings.for_pendulum(other, tf=2.2, dt=0.005)
-            == RigSettings.for_pendulum(resolve_pendulum("dip"), tf=2.2, dt=0.005))
+    derived = RigSettings.for_pendulum(other, tf=2.2, dt=0.005)
+    dip = RigSettings.for_pendulum(resolve_pendulum("dip"), tf=2.2, dt=0.005)
+    # A heavier cart: a stronger dither (tests/test_derived_settings.py has the rules).
+    assert derived.dither.amplitude > dip.dither.amplitude
+    assert derived.balance.delay == dip.balance.delay and derived.lag_model
 
 
 @pytest.mark.parametrize("params", [PendulumParams.chain(4), resolve_pendulum("tip")],
                          ids=["chain4", "tip"])
-def test_a_pendulum_without_a_rig_file_of_its_links_gets_the_defaults(params):
+def test_a_pendulum_whose_reference_has_no_rig_file_gets_the_defaults(params):
     assert tuned_values(params, "rig") is None
-    assert RigSettings.for_pendulum(params, tf=3.0, dt=0.005) == RigSettings()
+    settings = RigSettings.for_pendulum(params, tf=3.0, dt=0.005)
+    if params == resolve_pendulum("tip"):
+        assert settings == RigSettings()
+    else:  # the triple's defaults, their times and forces scaled to the four-link chain
+        assert settings.dither == RigSettings().dither and not settings.balance.actuator
 
 
 def _ablation():

@@ -37,6 +37,7 @@ import numpy as np
 from dip_env.model import ChainDynamics, PendulumParams, params_from_lumped, wrap_angle_error
 from dip_env.observation import observation_from_state, state_from_observation
 
+from controllers.derived import scaling
 from controllers.errors import SolverDidNotConverge
 from controllers.estimation.identification import momentum_regressor, identify_lumped
 from controllers.optimal.replan import replan, replan_problem, shifted_guess
@@ -51,9 +52,9 @@ __all__ = ["ReplanningTVLQRController", "AdaptiveSettings"]
 class AdaptiveSettings:
     """The tuned times and mesh of :class:`ReplanningTVLQRController`.
 
-    The defaults are the DIP's, for a pendulum nobody tuned; :meth:`for_pendulum` loads the
-    values tuned for a pendulum (``controllers/tuned/<pendulum>/adaptive.yaml``; why these
-    values: ``docs/design/tracking_tuning.md``).
+    The defaults are the DIP's; :meth:`for_pendulum` loads the values tuned for a shipped
+    pendulum (``controllers/tuned/<pendulum>/adaptive.yaml``; why these values:
+    ``docs/design/tracking_tuning.md``), or :meth:`derived` for any other.
 
     Attributes
     ----------
@@ -91,8 +92,24 @@ class AdaptiveSettings:
 
     @classmethod
     def for_pendulum(cls, params: PendulumParams) -> "AdaptiveSettings":
-        """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
+        """The settings of a pendulum (:func:`controllers.tuning.load_settings`): its tuned
+        file's, or those :meth:`derived` from the reference's."""
         return load_settings(cls, params, "adaptive")
+
+    @classmethod
+    def derived(cls, params: PendulumParams, reference: PendulumParams,
+                tuned: "AdaptiveSettings") -> "AdaptiveSettings":
+        """The settings of a pendulum nobody tuned, from those tuned for ``reference``.
+
+        The times (``identify_at``, ``replan_lead``, ``replan_interval``) by the time scale,
+        1 / natural frequency; ``friction_smoothing`` (m/s) by track x natural frequency
+        (:mod:`controllers.derived`).
+        """
+        s = scaling(params, reference)
+        interval = tuned.replan_interval
+        return cls(identify_at=tuned.identify_at * s.time, replan_lead=tuned.replan_lead * s.time,
+                   replan_interval=None if interval is None else interval * s.time,
+                   friction_smoothing=tuned.friction_smoothing * s.speed)
 
 
 class ReplanningTVLQRController:

@@ -30,6 +30,7 @@ from dip_env.observation import state_from_observation
 from dip_env.protocols import ReferenceTrajectory
 
 from controllers._batched import dot_rows, matvec_rows
+from controllers.derived import scaled_excursions, scaling
 from controllers.estimation.kalman import Estimator
 from controllers.tracking.lqr import (BalanceLQR, balance_lqr, damping_robust_gain,
                                       finite_horizon_dlqr)
@@ -105,9 +106,9 @@ def _positive(owner: str, name: str, value, per_link: bool = False):
 class TVLQRSettings:
     """The tuned choices of the TVLQR design: Bryson excursions and the balance's robustness.
 
-    The defaults are the DIP's, for a pendulum nobody tuned; :meth:`for_pendulum` loads the
-    values tuned for a pendulum (``controllers/tuned/<pendulum>/tvlqr.yaml``, see
-    :mod:`controllers.tuning`; why these values: ``docs/design/tracking_tuning.md``).
+    The defaults are the DIP's; :meth:`for_pendulum` loads the values tuned for a shipped
+    pendulum (``controllers/tuned/<pendulum>/tvlqr.yaml``, see :mod:`controllers.tuning`; why
+    these values: ``docs/design/tracking_tuning.md``), or :meth:`derived` for any other.
 
     Attributes
     ----------
@@ -147,8 +148,25 @@ class TVLQRSettings:
 
     @classmethod
     def for_pendulum(cls, params: PendulumParams) -> "TVLQRSettings":
-        """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
+        """The settings of a pendulum (:func:`controllers.tuning.load_settings`): its tuned
+        file's, or those :meth:`derived` from the reference's."""
         return load_settings(cls, params, "tvlqr")
+
+    @classmethod
+    def derived(cls, params: PendulumParams, reference: PendulumParams,
+                tuned: "TVLQRSettings") -> "TVLQRSettings":
+        """The settings of a pendulum nobody tuned, from those tuned for ``reference``.
+
+        The excursions by :func:`controllers.derived.scaled_excursions` (``e_x`` by the
+        track, ``e_th`` unchanged, ``e_xd`` by track x natural frequency, ``e_thd`` by the
+        natural frequency, ``u`` by the weight); ``friction_robust_joint`` the same joint
+        counted from the top (the triple's 3 is a four-link pendulum's 4).
+        """
+        s = scaling(params, reference)
+        joint = tuned.friction_robust_joint
+        if joint is not None:
+            joint = max(1, joint + params.n_links - reference.n_links)
+        return cls(**scaled_excursions(tuned.excursions, s), friction_robust_joint=joint)
 
     @property
     def excursions(self) -> dict:

@@ -4,10 +4,12 @@
 (:class:`ReplanSettings`), the disturbance filter of the swing (:class:`EstimationSettings`),
 the cart friction compensation (:class:`FrictionSettings`), the balance after t_f
 (:class:`BalanceSettings`) and its dither (:class:`DitherSettings`). The defaults are the
-settings of a pendulum nobody tuned; the values tuned for a shipped pendulum are data,
-``controllers/tuned/<pendulum>/rig.yaml`` (read by :func:`controllers.tuning.load_settings`;
-the tuning itself is told in ``docs/design/rig_tuning.md``).
-:meth:`RigSettings.for_pendulum` is the settings of a pendulum for a swing of a given t_f.
+settings of a shipped pendulum without a file; the values tuned for a shipped pendulum are
+data, ``controllers/tuned/<pendulum>/rig.yaml`` (read by
+:func:`controllers.tuning.load_settings`; the tuning itself is told in
+``docs/design/rig_tuning.md``); any other pendulum's are :meth:`RigSettings.derived` from
+them (``docs/design/derived_settings.md``). :meth:`RigSettings.for_pendulum` is the settings
+of a pendulum for a swing of a given t_f.
 
 What a rig is (its delay, motor lag and encoders) is not a setting: those are arguments of
 :class:`controllers.tracking.rig.controller.RigController`.
@@ -23,6 +25,7 @@ from typing import Any, Mapping
 
 from dip_env.model import PendulumParams
 
+from controllers.derived import scaled_excursions, scaling
 from controllers.estimation.identification import identify_lumped
 from controllers.tuning import load_settings
 
@@ -40,6 +43,12 @@ _EXCURSIONS = ("e_x", "e_th", "e_xd", "e_thd", "u")
 _IDENTIFICATION_KEYS = tuple(
     name for name, p in inspect.signature(identify_lumped).parameters.items()
     if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in ("instruments", "pulse_duration"))
+
+#: The identification's priors in N (scaled by the weight in :meth:`RigSettings.derived`)
+#: and identify_lumped's defaults for them.
+_FORCE_PRIORS = {name: p.default
+                 for name, p in inspect.signature(identify_lumped).parameters.items()
+                 if name in ("coulomb_prior_std", "pulse_prior_std")}
 
 
 def _number(owner: str, name: str, value, *, low: float = 0.0, strict: bool = False,
@@ -346,7 +355,8 @@ class RigSettings:
     """Every setting of the rig controller, by mechanism.
 
     A group may be given as a mapping of its fields (as a settings file has it); the
-    defaults are those of a pendulum nobody tuned.
+    defaults are those of a shipped pendulum without a file (:meth:`derived` gives any other
+    pendulum's).
 
     Attributes
     ----------
@@ -391,9 +401,9 @@ class RigSettings:
     def for_pendulum(cls, params: PendulumParams, *, tf: float, dt: float) -> RigSettings:
         """The settings of ``tvlqr-rig`` for a pendulum and a swing of t_f.
 
-        Those tuned for it (:func:`controllers.tuning.load_settings`, topic ``"rig"``: its
-        own file, else that of the shipped pendulum with as many links, else the defaults),
-        :meth:`fitted` to the swing.
+        Those of :func:`controllers.tuning.load_settings`, topic ``"rig"`` (a shipped
+        pendulum's own file or the defaults; any other's :meth:`derived` from the reference
+        pendulum's), :meth:`fitted` to the swing.
 
         Parameters
         ----------
@@ -405,6 +415,69 @@ class RigSettings:
             Control period (s).
         """
         return load_settings(cls, params, "rig").fitted(tf, dt)
+
+    @classmethod
+    def derived(cls, params: PendulumParams, reference: PendulumParams,
+                tuned: RigSettings) -> RigSettings:
+        """The settings of a pendulum nobody tuned, from those tuned for ``reference``.
+
+        Each value in N, s, m or rad/s times the ratio of the pendulum's scale to the
+        reference's (:mod:`controllers.derived`: force = weight, time = 1 / natural
+        frequency, length = track); switches, counts of periods and angles unchanged:
+
+        - times by the time scale: ``replan.identify_at``, ``lead``, ``push_duration``,
+          ``balance.compensation_lag``, ``delay_after``;
+        - forces by the weight: ``dither.amplitude`` (a joint's friction grows with the
+          link's m a g and the torque the cart's acceleration puts on it with m a, so the
+          dither must give the cart the same acceleration), ``friction.level``,
+          ``balance.friction``, the identification's ``coulomb_prior_std`` and
+          ``pulse_prior_std`` (identify_lumped's 2 and 20 N where not set);
+        - the observers' ``disturbance_std`` (N / sqrt(s)) by weight / sqrt(time);
+          ``accel_std`` by the frequency squared, ``joint_disturbance_std`` by its power 2.5;
+          ``command_rate`` (N/s) by weight x frequency;
+        - cart rates (m/s: ``friction_smoothing``) by track x frequency, ``cart_limit`` by
+          the track;
+        - the balance's excursions by :func:`controllers.derived.scaled_excursions`.
+        """
+        s = scaling(params, reference)
+
+        def times(value):
+            return None if value is None else value * s.time
+
+        def forces(value):
+            return None if value is None else value * s.force
+
+        replan = tuned.replan
+        identification = dict(replan.identification)
+        for name, default in _FORCE_PRIORS.items():
+            identification[name] = identification.get(name, default) * s.force
+        est, fr, bal = tuned.estimation, tuned.friction, tuned.balance
+        return dataclasses.replace(
+            tuned,
+            replan=dataclasses.replace(
+                replan, identify_at=tuple(t * s.time for t in replan.identify_at),
+                lead=replan.lead * s.time, push_duration=times(replan.push_duration),
+                cart_limit=None if replan.cart_limit is None else replan.cart_limit * s.length,
+                identification=identification),
+            estimation=dataclasses.replace(
+                est, disturbance_std=est.disturbance_std * s.force_intensity,
+                joint_disturbance_std=est.joint_disturbance_std * s.rate ** 2.5,
+                accel_std=est.accel_std * s.acceleration),
+            friction=dataclasses.replace(fr, smoothing=fr.smoothing * s.speed,
+                                         level=forces(fr.level)),
+            balance=dataclasses.replace(
+                bal, excursions=(None if bal.excursions is None
+                                 else scaled_excursions(bal.excursions, s)),
+                accel_std=None if bal.accel_std is None else bal.accel_std * s.acceleration,
+                disturbance_std=(None if bal.disturbance_std is None
+                                 else bal.disturbance_std * s.force_intensity),
+                command_rate=(None if bal.command_rate is None
+                              else bal.command_rate * s.force_rate),
+                compensation_lag=bal.compensation_lag * s.time, friction=bal.friction * s.force,
+                friction_smoothing=bal.friction_smoothing * s.speed,
+                delay_after=bal.delay_after * s.time),
+            dither=dataclasses.replace(tuned.dither,
+                                       amplitude=tuned.dither.amplitude * s.force))
 
     def fitted(self, tf: float, dt: float) -> RigSettings:
         """These settings with only the identifications whose switch fits a swing of t_f.

@@ -1,0 +1,182 @@
+"""Settings derived by rule for a pendulum nobody tuned, and scenarios scaled to a pendulum."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from controllers.derived import per_link, scaling
+from controllers.optimal.swingup import SwingupSettings
+from controllers.tracking.adaptive import AdaptiveSettings
+from controllers.tracking.rig import RigSettings
+from controllers.tracking.tvlqr import TVLQRSettings
+from controllers.tuning import (load_settings, reference_pendulum, settings_with_origin,
+                                tuned_values)
+from dip_env.bench.scenario import load_scenario, scaled_scenario
+from dip_env.model import PendulumParams, load_pendulum, resolve_pendulum
+from dip_env.model.scales import pendulum_scales
+
+ROOT = Path(__file__).resolve().parents[1]
+LIGHT = ROOT / "benchmarks" / "pendulums" / "light_dip.yaml"
+SQRT2 = math.sqrt(2.0)
+
+
+def _twice(p: PendulumParams) -> PendulumParams:
+    """The pendulum twice the size: lengths and masses x 2, so inertias x 8, and the joint
+    damping x 8 / sqrt(2) (N m s/rad: mass x length^2 / time, time x sqrt(2))."""
+    return dataclasses.replace(
+        p, cart_mass=2 * p.cart_mass, link_masses=[2 * m for m in p.link_masses],
+        com_distances=[2 * a for a in p.com_distances],
+        joint_distances=[2 * d for d in p.joint_distances],
+        inertias=[8 * i for i in p.inertias],
+        joint_damping=[8 / SQRT2 * c for c in p.joint_damping],
+        link_lengths=[2 * d for d in p.link_lengths], track_half_length=2 * p.track_half_length)
+
+
+@pytest.fixture(scope="module")
+def dip():
+    return load_pendulum("dip")
+
+
+@pytest.fixture(scope="module")
+def big(dip):
+    return _twice(dip)
+
+
+def test_a_pendulum_twice_the_size_has_the_scales_of_its_size(dip, big):
+    s = scaling(big, dip)
+    assert s.force == pytest.approx(2.0) and s.moment == pytest.approx(4.0)
+    assert s.length == pytest.approx(2.0)
+    assert s.rate == pytest.approx(1 / SQRT2, rel=1e-9) and s.time == pytest.approx(SQRT2)
+    assert pendulum_scales(dip).time == pytest.approx(1 / pendulum_scales(dip).rate)
+
+
+def test_the_tvlqr_rule_on_a_pendulum_twice_the_size(dip, big):
+    tuned = TVLQRSettings.for_pendulum(dip)
+    derived, origin = settings_with_origin(TVLQRSettings, big, "tvlqr")
+    assert origin == "derived from dip's by rule (controllers/tuned/dip/tvlqr.yaml)"
+    assert derived.e_x == pytest.approx(2 * tuned.e_x)
+    assert derived.e_th == tuned.e_th
+    assert derived.e_xd == pytest.approx(SQRT2 * tuned.e_xd)
+    assert derived.e_thd == pytest.approx(tuned.e_thd / SQRT2)
+    assert derived.u == pytest.approx(2 * tuned.u)
+    assert derived.friction_robust_joint is None
+
+
+def test_the_adaptive_rule_on_a_pendulum_twice_the_size(dip, big):
+    tuned, derived = AdaptiveSettings.for_pendulum(dip), AdaptiveSettings.for_pendulum(big)
+    assert derived.identify_at == pytest.approx(SQRT2 * tuned.identify_at)
+    assert derived.replan_lead == pytest.approx(SQRT2 * tuned.replan_lead)
+    assert derived.replan_interval is None
+    assert derived.friction_smoothing == pytest.approx(SQRT2 * tuned.friction_smoothing)
+
+
+def test_the_rig_rule_on_a_pendulum_twice_the_size(dip, big):
+    tuned = load_settings(RigSettings, dip, "rig")
+    derived = load_settings(RigSettings, big, "rig")
+    assert derived.replan.identify_at == pytest.approx([SQRT2 * t for t in (0.5, 1.1)])
+    assert derived.replan.lead == pytest.approx(SQRT2 * tuned.replan.lead)
+    assert derived.replan.push_duration == pytest.approx(SQRT2 * tuned.replan.push_duration)
+    assert derived.replan.identification == pytest.approx(
+        {"coulomb_prior_std": 4.0, "pulse_prior_std": 40.0})
+    assert derived.dither.amplitude == pytest.approx(2 * tuned.dither.amplitude)
+    assert derived.dither.period == tuned.dither.period
+    assert derived.estimation.disturbance_std == pytest.approx(
+        2 * tuned.estimation.disturbance_std / 2 ** 0.25)
+    assert derived.estimation.accel_std == pytest.approx(tuned.estimation.accel_std / 2)
+    assert derived.balance.accel_std == pytest.approx(tuned.balance.accel_std / 2)
+    assert derived.balance.delay_after == pytest.approx(SQRT2 * tuned.balance.delay_after)
+    assert derived.balance.delay == tuned.balance.delay == "identified"
+    ex, ex0 = derived.balance.excursions, tuned.balance.excursions
+    assert ex["e_thd"] == pytest.approx([v / SQRT2 for v in ex0["e_thd"]])
+    assert ex["u"] == pytest.approx(2 * ex0["u"]) and ex["e_th"] == ex0["e_th"]
+    # Derived settings are fitted to the swing like tuned ones.
+    assert RigSettings.for_pendulum(big, tf=1.6, dt=0.005).replan.identify_at == pytest.approx(
+        [SQRT2 * 0.5])
+
+
+def test_the_shipped_pendulums_keep_their_own_files(dip):
+    tip = load_pendulum("tip")
+    for params, name, topics in ((dip, "dip", ("tvlqr", "adaptive", "rig", "swingup")),
+                                 (tip, "tip", ("tvlqr", "adaptive"))):
+        assert reference_pendulum(params) == (name, params)
+        for topic in topics:
+            tuned = tuned_values(params, topic)
+            assert tuned.own and tuned.pendulum == name
+    assert settings_with_origin(TVLQRSettings, dip, "tvlqr") == (
+        TVLQRSettings(), "own file controllers/tuned/dip/tvlqr.yaml")
+    assert settings_with_origin(RigSettings, tip, "rig") == (
+        RigSettings(), "defaults (tip has no rig file)")
+    assert TVLQRSettings.for_pendulum(tip) == TVLQRSettings(e_th=0.05, e_thd=5.0,
+                                                            friction_robust_joint=3)
+
+
+def test_the_light_dip_gets_derived_settings_and_says_so(dip):
+    light = load_pendulum(LIGHT)
+    tuned = tuned_values(light, "rig")
+    assert not tuned.own and tuned.pendulum == "dip"
+    settings, origin = settings_with_origin(RigSettings, light, "rig")
+    assert origin.startswith("derived from dip's by rule")
+    assert settings == load_settings(RigSettings, light, "rig")
+    s = scaling(light, dip)
+    assert s.force == pytest.approx((0.5 + 0.3) / (0.8 + 0.853 + 0.510))
+    assert settings.dither.amplitude == pytest.approx(10.0 * s.force)
+    assert settings.dither.amplitude < 4.0
+    assert TVLQRSettings.for_pendulum(light).u == pytest.approx(2.2144 * s.force)
+    assert TVLQRSettings.for_pendulum(light) != TVLQRSettings.for_pendulum(dip)
+    # Without a rule, the reference's values unchanged (the solver's numerics).
+    swingup, origin = settings_with_origin(SwingupSettings, light, "swingup")
+    assert swingup == SwingupSettings.for_pendulum(dip)
+    assert origin.startswith("dip's, unchanged")
+
+
+def test_a_four_link_pendulum_derives_from_the_triple():
+    chain, tip = PendulumParams.chain(4), load_pendulum("tip")
+    assert reference_pendulum(chain)[0] == "tip"
+    assert reference_pendulum(PendulumParams.chain(1))[0] == "dip"
+    derived = TVLQRSettings.for_pendulum(chain)
+    assert derived.e_th == 0.05 and derived.friction_robust_joint == 4
+    assert derived.e_thd == pytest.approx(5.0 * scaling(chain, tip).rate)
+    assert AdaptiveSettings.for_pendulum(chain).replan_interval == pytest.approx(
+        0.02 * scaling(chain, tip).time)
+    assert settings_with_origin(RigSettings, chain, "rig")[1] == (
+        "derived from tip's by rule (tip's defaults)")
+
+
+def test_per_link_values_are_carried_from_the_top(dip):
+    s4 = scaling(PendulumParams.chain(4), dip)
+    assert per_link((0.25, 0.7), 2.0, s4) == (0.5, 0.5, 0.5, 1.4)
+    s1 = scaling(PendulumParams.chain(1), dip)
+    assert per_link((0.25, 0.7), 1.0, s1) == (0.7,)
+    assert per_link(0.3, 2.0, s1) == 0.6
+
+
+def test_a_scenario_scaled_to_a_pendulum_twice_the_size(dip, big):
+    lab = load_scenario("lab")
+    scaled = scaled_scenario(lab, big, "lab-big")
+    assert scaled["name"] == "lab-big"
+    assert scaled["cart_friction"] == pytest.approx([2 * v for v in lab["cart_friction"]])
+    assert scaled["pulse_force"] == pytest.approx([2 * v for v in lab["pulse_force"]])
+    assert scaled["action_noise"] == pytest.approx([2 * v for v in lab["action_noise"]])
+    assert scaled["joint_friction"] == pytest.approx([4 * v for v in lab["joint_friction"]])
+    assert scaled["extra_cart_damping"] == pytest.approx(
+        [2 / (2 / SQRT2) * v for v in lab["extra_cart_damping"]])
+    assert scaled["quantization"][0] == pytest.approx([2 * v for v in lab["quantization"][0]])
+    assert scaled["quantization"][1] == lab["quantization"][1]
+    assert scaled["pulse_duration"] == pytest.approx(SQRT2 * lab["pulse_duration"])
+    for key in ("tf", "delay", "force_lag", "control_period", "param_spread", "pulse_window"):
+        assert scaled[key] == lab[key]
+    assert resolve_pendulum(scaled["pendulum"]) == big
+    realistic = load_scenario("realistic")
+    rates = scaled_scenario(realistic, big)["velocity_noise"]
+    assert rates == pytest.approx([0.02 * SQRT2, 0.02 / SQRT2])
+
+
+def test_a_scenario_scaled_to_its_own_pendulum_is_unchanged(dip):
+    lab = load_scenario("lab")
+    same = scaled_scenario(lab, "dip", "lab")
+    assert {k: v for k, v in same.items() if k != "description"} == {
+        k: v for k, v in lab.items() if k != "description"}

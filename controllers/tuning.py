@@ -152,7 +152,8 @@ def tuned_values(params: PendulumParams, topic: str) -> TunedValues | None:
 
 
 def _frozen(value):
-    """Lists from YAML become tuples and mappings read-only copies, so settings stay hashable."""
+    """Lists from YAML become tuples (and mappings copies), so a settings object compares equal
+    to one written in Python and shares nothing with the cached file."""
     if isinstance(value, Mapping):
         return {k: _frozen(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

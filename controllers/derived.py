@@ -25,7 +25,7 @@ from typing import Mapping
 from dip_env.model import PendulumParams
 from dip_env.model.scales import pendulum_scales
 
-__all__ = ["Scaling", "scaling", "per_link", "scaled_excursions"]
+__all__ = ["Scaling", "scaling", "per_link", "scaled_excursions", "scaled_replan_interval"]
 
 
 @dataclass(frozen=True)
@@ -129,3 +129,23 @@ def scaled_excursions(excursions: Mapping, s: Scaling) -> dict:
             "e_xd": float(excursions["e_xd"]) * s.speed,
             "e_thd": per_link(excursions["e_thd"], s.rate, s),
             "u": float(excursions["u"]) * s.force}
+
+
+def scaled_replan_interval(interval: float | None, s: Scaling) -> float | None:
+    """A re-planning mesh's collocation interval (s) carried to another pendulum.
+
+    Times (n_state / n_state_ref)^3, n_state = 2(N + 1), the growth of a re-plan's work per
+    node and iteration with the state dimension
+    (:func:`controllers.optimal.replan.default_interval`), and not by the time scale: the
+    horizon and the lead both follow the time scale, so at the same interval the re-plan
+    fills the same part of its lead. None (the default mesh of the pendulum's N) stays None.
+
+    Parameters
+    ----------
+    interval : float or None
+        The reference's interval (s).
+    s : Scaling
+    """
+    if interval is None:
+        return None
+    return float(interval) * ((s.n_links + 1) / (s.reference_links + 1)) ** 3

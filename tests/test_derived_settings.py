@@ -80,6 +80,7 @@ def test_the_rig_rule_on_a_pendulum_twice_the_size(dip, big):
     assert derived.replan.identify_at == pytest.approx([SQRT2 * t for t in (0.5, 1.1)])
     assert derived.replan.lead == pytest.approx(SQRT2 * tuned.replan.lead)
     assert derived.replan.push_duration == pytest.approx(SQRT2 * tuned.replan.push_duration)
+    assert derived.replan.interval is tuned.replan.interval is None  # N's default mesh
     assert derived.replan.identification == pytest.approx(
         {"coulomb_prior_std": 4.0, "pulse_prior_std": 40.0})
     assert derived.dither.amplitude == pytest.approx(2 * tuned.dither.amplitude)
@@ -140,8 +141,10 @@ def test_a_four_link_pendulum_derives_from_the_triple():
     derived = TVLQRSettings.for_pendulum(chain)
     assert derived.e_th == 0.05 and derived.friction_robust_joint == 4
     assert derived.e_thd == pytest.approx(5.0 * scaling(chain, tip).rate)
+    # The re-plan's work per node grows with the cube of the state dimension, 10 against 8.
     assert AdaptiveSettings.for_pendulum(chain).replan_interval == pytest.approx(
-        0.02 * scaling(chain, tip).time)
+        0.02 * (5 / 4) ** 3)
+    assert load_settings(RigSettings, chain, "rig").replan.interval is None
     assert settings_with_origin(RigSettings, chain, "rig")[1] == (
         "derived from tip's by rule (tip's defaults)")
 

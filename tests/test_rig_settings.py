@@ -24,6 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (ReplanSettings, {"push_duration": float("nan")}, "ReplanSettings.push_duration"),
     (ReplanSettings, {"smoother": "kalman"}, "ReplanSettings.smoother"),
     (ReplanSettings, {"cart_limit": -0.5}, "ReplanSettings.cart_limit"),
+    (ReplanSettings, {"interval": 0.0}, "ReplanSettings.interval"),
+    (ReplanSettings, {"interval": float("inf")}, "ReplanSettings.interval"),
     (ReplanSettings, {"identification": {"pulse_duration": 0.1}}, "ReplanSettings.identification"),
     (EstimationSettings, {"filter": False}, "EstimationSettings.disturbance_compensation"),
     (EstimationSettings, {"disturbance_std": -1.0}, "EstimationSettings.disturbance_std"),

@@ -9,7 +9,7 @@ import pytest
 
 from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
 from controllers.tracking.lqr import DAMPING_RADIUS_BOUND, balance_lqr, damping_robust_gain, discretize
-from controllers.optimal.replan import replan_problem
+from controllers.optimal.replan import REFERENCE_INTERVAL, default_interval, mesh_intervals, replan_problem
 from controllers.tracking.tvlqr import TVLQRSettings, bryson_weights, with_balance
 from dip_env.env import DIPSwingUpEnv
 from dip_env.model import ChainDynamics, resolve_pendulum, upright_error
@@ -76,9 +76,19 @@ def test_replan_keeps_the_cart_bound_and_mesh_it_is_given_at_n3(tip_adaptive):
 
 def test_the_dip_keeps_the_10_ms_replan_mesh(nominal):
     controller = make_controller("tvlqr-adaptive", nominal)
-    assert controller.params.n_links == 2 and controller.replan_intervals is None
     horizon = controller.trajectory.tf - controller.k_switch * controller.dt
+    assert controller.params.n_links == 2
+    assert controller.replan_intervals == int(round(horizon / 0.01))
     assert replan_problem(controller.params, horizon).n_intervals == int(round(horizon / 0.01))
+
+
+def test_the_default_replan_mesh_coarsens_with_the_cube_of_the_state_dimension():
+    assert default_interval(2) == REFERENCE_INTERVAL == 0.01
+    assert default_interval(3) == pytest.approx(0.01 * (8 / 6) ** 3)
+    assert default_interval(4) == pytest.approx(0.01 * (10 / 6) ** 3)
+    assert mesh_intervals(2.25, 3) == int(round(2.25 / default_interval(3)))
+    assert mesh_intervals(0.1, 4) == 20  # never fewer than 20
+    assert mesh_intervals(1.5, 3, 0.03) == 50
 
 
 def test_adaptive_settings_for_the_triple_are_checked(tip_adaptive):
@@ -189,3 +199,11 @@ def test_the_dip_keeps_its_lqr_balance_gain(nominal):
     expected = balance_lqr(ChainDynamics(), *TVLQRSettings().weights(2),
                            design.dt)
     np.testing.assert_allclose(design.balance.K, expected.K, rtol=1e-9)
+
+
+def test_the_rig_replans_the_triple_on_its_coarser_default_mesh():
+    rig = make_controller("tvlqr-rig", load_scenario("tip-realistic"))
+    dip_rig = make_controller("tvlqr-rig", load_scenario("realistic"))
+    for controller, interval in ((rig, default_interval(3)), (dip_rig, 0.01)):
+        horizons = [controller.trajectory.tf - t for t in controller.diagnostics()["switch_times"]]
+        assert controller.replan_intervals == tuple(int(round(h / interval)) for h in horizons)

@@ -27,7 +27,8 @@ from controllers.optimal._hermite_simpson import HermiteSimpsonMesh
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, winding_of
 
-__all__ = ["MAX_ITERATIONS", "ReplanProblem", "replan", "replan_problem", "shifted_guess"]
+__all__ = ["MAX_ITERATIONS", "REFERENCE_INTERVAL", "ReplanProblem", "default_interval",
+           "mesh_intervals", "replan", "replan_problem", "shifted_guess"]
 
 #: IPOPT's iteration limit for a re-plan, which bounds its time. Warm-started from the plan
 #: being tracked, every re-plan that converged took at most 13 iterations (281 re-plans of
@@ -37,6 +38,37 @@ __all__ = ["MAX_ITERATIONS", "ReplanProblem", "replan", "replan_problem", "shift
 #: infeasible re-plans of ``tvlqr-rig`` ran 38 to 200 iterations, up to 1.2 s, before IPOPT
 #: gave up; past 50 a re-plan would not be ready within its lead anyway.
 MAX_ITERATIONS = 50
+
+#: Collocation interval (s) of the two-link pendulum's re-planning mesh, on which the DIP's
+#: re-plans fit their leads at the 99th percentile with half of the lead to spare
+#: (docs/design/realtime.md).
+REFERENCE_INTERVAL = 0.01
+
+
+def default_interval(n_links: int) -> float:
+    """The re-planning mesh's collocation interval (s) for N links when none is set.
+
+    :data:`REFERENCE_INTERVAL` times (n_state / 6)^3, n_state = 2(N + 1): the work of an
+    IPOPT iteration per mesh node grows with the cube of the state dimension (the KKT
+    system's band; measured 2.3-2.9x from N = 2 to N = 3, the cube's ratio is 2.37), so a
+    pendulum of N links gets as many nodes per unit of that work as the DIP, and a re-plan
+    that costs what the DIP's does. The leads and horizons follow the pendulum's time scale
+    together, so the interval does not (:mod:`controllers.derived`). N = 2: 10 ms; N = 3:
+    23.7 ms; N = 4: 46.3 ms.
+
+    Parameters
+    ----------
+    n_links : int
+        N.
+    """
+    return REFERENCE_INTERVAL * ((2 * int(n_links) + 2) / 6.0) ** 3
+
+
+def mesh_intervals(horizon: float, n_links: int, interval: float | None = None) -> int:
+    """K, the collocation intervals of a re-plan over ``horizon`` (s): one per ``interval``
+    (s; default :func:`default_interval` of N), at least 20."""
+    h = default_interval(n_links) if interval is None else float(interval)
+    return max(20, int(round(float(horizon) / h)))
 
 
 class ReplanProblem:
@@ -228,7 +260,7 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
     guess : callable
         See :meth:`ReplanProblem.solve`; :func:`shifted_guess` gives one.
     n_intervals : int, optional
-        Default: one interval per 10 ms of horizon, at least 20.
+        Default :func:`mesh_intervals` (one interval per :func:`default_interval` of N).
     cart_limit : float, optional
         Default 90% of ``params.track_half_length``.
     force_limit : float, optional
@@ -250,6 +282,6 @@ def replan_problem(params: PendulumParams, horizon: float, n_intervals: int | No
                    ) -> ReplanProblem:
     """The cached NLP :func:`replan` uses for this N, g and horizon (s); building it takes ~0.2 s,
     so a controller builds it before the episode."""
-    K = int(n_intervals) if n_intervals is not None else max(20, int(round(horizon / 0.01)))
+    K = int(n_intervals) if n_intervals is not None else mesh_intervals(horizon, params.n_links)
     return _problem(params.n_links, float(params.gravity), K)
 

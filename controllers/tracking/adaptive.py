@@ -36,12 +36,12 @@ import numpy as np
 from dip_env.model import ChainDynamics, PendulumParams, params_from_lumped, wrap_angle_error
 from dip_env.observation import observation_from_state, state_from_observation
 
-from controllers.derived import scaling
+from controllers.derived import scaled_replan_interval, scaling
 from controllers.errors import SolverDidNotConverge
 from controllers.estimation.identification import momentum_regressor, identify_lumped
 from controllers.optimal.lumped import LumpedDynamics
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
-from controllers.optimal.replan import replan, replan_problem, shifted_guess
+from controllers.optimal.replan import mesh_intervals, replan, replan_problem, shifted_guess
 from controllers.tracking.tvlqr import (_SUBSTEPS, TVLQRController, bryson_weights, design_tvlqr,
                                        with_balance, with_balance_gain)
 from controllers.tuning import load_settings
@@ -68,9 +68,9 @@ class AdaptiveSettings:
         Time (s) from the identification to the switch to the re-planned TVLQR: what the
         identification, prediction, re-plan and design may take on a real rig.
     replan_interval : float or None
-        Length (s) of the re-planning mesh's collocation intervals; None for that of
-        :func:`controllers.optimal.replan.replan_problem` (10 ms). A coarser mesh solves
-        faster, to fit the re-plan into ``replan_lead``.
+        Length (s) of the re-planning mesh's collocation intervals; None for
+        :func:`controllers.optimal.replan.default_interval` of the pendulum's N (10 ms for
+        two links). A coarser mesh solves faster, to fit the re-plan into ``replan_lead``.
     friction_smoothing : float
         v_s (m/s) of the cart friction compensation F_c tanh(x' / v_s).
     """
@@ -105,14 +105,14 @@ class AdaptiveSettings:
                 tuned: "AdaptiveSettings") -> "AdaptiveSettings":
         """The settings of a pendulum nobody tuned, from those tuned for ``reference``.
 
-        The times (``identify_at``, ``replan_lead``, ``replan_interval``) by the time scale,
-        1 / natural frequency; ``friction_smoothing`` (m/s) by track x natural frequency
-        (:mod:`controllers.derived`).
+        The times ``identify_at`` and ``replan_lead`` by the time scale, 1 / natural
+        frequency; ``replan_interval`` by the re-plan's work per node
+        (:func:`controllers.derived.scaled_replan_interval`); ``friction_smoothing`` (m/s) by track
+        x natural frequency (:mod:`controllers.derived`).
         """
         s = scaling(params, reference)
-        interval = tuned.replan_interval
         return cls(identify_at=tuned.identify_at * s.time, replan_lead=tuned.replan_lead * s.time,
-                   replan_interval=None if interval is None else interval * s.time,
+                   replan_interval=scaled_replan_interval(tuned.replan_interval, s),
                    friction_smoothing=tuned.friction_smoothing * s.speed)
 
 
@@ -224,8 +224,7 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         if replan_interval is not None and not replan_interval <= horizon / 20:
             raise ValueError(f"AdaptiveSettings.replan_interval must be at most 1/20 of the "
                              f"re-planned horizon {horizon:.3f} s, got {replan_interval}")
-        self.replan_intervals = (None if replan_interval is None else
-                                 max(20, int(round(horizon / float(replan_interval)))))
+        self.replan_intervals = mesh_intervals(horizon, self.params.n_links, replan_interval)
         self.background = BackgroundWork(self.dt)
         self._prepare()
         self.reset()

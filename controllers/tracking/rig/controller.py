@@ -51,7 +51,7 @@ from controllers.estimation.disturbance import DisturbanceKalmanEstimator
 from controllers.estimation.identification import identify_lumped, momentum_regressor
 from controllers.estimation.smoothing import smoothed_states
 from controllers.optimal.lumped import LumpedDynamics
-from controllers.optimal.replan import replan, replan_problem
+from controllers.optimal.replan import mesh_intervals, replan, replan_problem
 from controllers.optimal.trajectory import Trajectory
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
 from controllers.tracking.rig.actuator import Dither, actuator_forces
@@ -156,6 +156,9 @@ class RigController(RunsBackgroundWork):
     pushes : list of tuple
         The push (force N, start s, end s) each identification took out of its
         record (``replan.push_duration``).
+    replan_intervals : tuple of int
+        K, the collocation intervals of each scheduled re-plan's mesh (one per
+        ``replan.interval`` of its horizon, :func:`controllers.optimal.replan.mesh_intervals`).
 
     Raises
     ------
@@ -230,6 +233,9 @@ class RigController(RunsBackgroundWork):
                                  f"identify_at + lead < t_f - 10 dt; got identify_at={times}, "
                                  f"lead={s.replan.lead}, t_f={trajectory.tf}")
             previous = k_sw
+        self.replan_intervals = tuple(
+            mesh_intervals(trajectory.tf - k_sw * dt, self.params.n_links, s.replan.interval)
+            for _, k_sw in self._schedule)
         self.background = BackgroundWork(dt)
         self._prepare()
         self.reset()
@@ -268,9 +274,9 @@ class RigController(RunsBackgroundWork):
         model = LumpedDynamics(self.params)
         x = self.trajectory.state(0.0)
         model.rk4(x, np.zeros(2 * _PREDICT_SUBSTEPS + 1), dt / _PREDICT_SUBSTEPS)
-        for _, k_sw in self._schedule:
+        for (_, k_sw), intervals in zip(self._schedule, self.replan_intervals):
             horizon = self.trajectory.tf - k_sw * dt
-            replan_problem(self.params, horizon)
+            replan_problem(self.params, horizon, intervals)
             stages = int(round(horizon / dt)) * 2 * _DESIGN_SUBSTEPS + 1  # design_tvlqr's points
             model.linearisations(np.repeat(x[None, :], stages, axis=0), np.zeros(stages))
         momentum_regressor(self.params.n_links, float(self.params.gravity))
@@ -543,7 +549,9 @@ class RigController(RunsBackgroundWork):
         cart_limit = min(max(self.cart_limit, abs(x_switch[0]), float(np.abs(path).max())),
                          self.params.track_half_length)
         try:
-            new = replan(x_switch, horizon, model, guess, cart_limit=cart_limit)
+            new = replan(x_switch, horizon, model, guess, cart_limit=cart_limit,
+                         n_intervals=mesh_intervals(horizon, self.params.n_links,
+                                                    self.settings.replan.interval))
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", push)
         design = design_tvlqr(new, dt=self.dt, Q=self.design.Q, R=self.design.R, dynamics=dynamics,

@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 from dip_env.model import PendulumParams
 
-from controllers.derived import scaled_excursions, scaling
+from controllers.derived import scaled_excursions, scaled_replan_interval, scaling
 from controllers.estimation.identification import identify_lumped
 from controllers.tuning import load_settings
 
@@ -91,6 +91,10 @@ class ReplanSettings:
         differenced rates.
     cart_limit : float or None
         ``|x|`` bound (m) of the re-planned cart path; None for 0.8 of the track.
+    interval : float or None
+        Length (s) of the re-planning mesh's collocation intervals; None for
+        :func:`controllers.optimal.replan.default_interval` of the pendulum's N (10 ms for
+        two links, 23.7 ms for three), on which a re-plan costs about what the DIP's does.
     identification : mapping
         Other keyword arguments of
         :func:`controllers.estimation.identification.identify_lumped` (``window``,
@@ -102,6 +106,7 @@ class ReplanSettings:
     push_duration: float | None = 0.05
     smoother: str = "savgol"
     cart_limit: float | None = None
+    interval: float | None = None
     identification: Mapping = field(default_factory=dict)
 
     def __post_init__(self):
@@ -123,6 +128,7 @@ class ReplanSettings:
                              f"got {self.smoother!r}")
         _number(owner, "cart_limit", self.cart_limit, strict=True, optional=True,
                 what="distance (m)")
+        _number(owner, "interval", self.interval, strict=True, optional=True, what="time (s)")
         if not isinstance(self.identification, Mapping):
             raise ValueError(f"{owner}.identification must be a mapping of identify_lumped "
                              f"keywords, got {self.identification!r}")
@@ -437,6 +443,8 @@ class RigSettings:
           ``command_rate`` (N/s) by weight x frequency;
         - cart rates (m/s: ``friction_smoothing``) by track x frequency, ``cart_limit`` by
           the track;
+        - ``replan.interval`` by the re-plan's work per node
+          (:func:`controllers.derived.scaled_replan_interval`);
         - the balance's excursions by :func:`controllers.derived.scaled_excursions`.
         """
         s = scaling(params, reference)
@@ -458,6 +466,7 @@ class RigSettings:
                 replan, identify_at=tuple(t * s.time for t in replan.identify_at),
                 lead=replan.lead * s.time, push_duration=times(replan.push_duration),
                 cart_limit=None if replan.cart_limit is None else replan.cart_limit * s.length,
+                interval=scaled_replan_interval(replan.interval, s),
                 identification=identification),
             estimation=dataclasses.replace(
                 est, disturbance_std=est.disturbance_std * s.force_intensity,

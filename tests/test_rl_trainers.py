@@ -200,3 +200,40 @@ print("ok")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["ok"]
+
+
+def test_rl_seeds_chooses_evaluates_and_aggregates_every_seed(tmp_path):
+    """benchmarks/rl_seeds.py: one chosen snapshot per seed, the same evaluation trials for
+    each, the mean and std of their success rates, the median seed, one figure of all."""
+    _require_sbx()
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "rl_seeds.py"
+    spec = importlib.util.spec_from_file_location("rl_seeds", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    runs = []
+    for seed in (3, 4):
+        runs.append(tmp_path / f"seed{seed}")
+        rl.train("sbx-sac", steps=300, seed=seed, out=runs[-1], hyperparams=_tiny("sbx-sac"),
+                 progress_bar=False)
+    out, figure = tmp_path / "seeds.json", tmp_path / "seeds.png"
+    assert script.main([*map(str, runs), "--select-scenario", "nominal", "--select-trials", "2",
+                        "--top", "1", "--evaluate", "nominal:2,realistic:1", "--json", str(out),
+                        "--figure", str(figure)]) == 0
+    result = json.loads(out.read_text())
+    assert [s["seed"] for s in result["seeds"]] == [3, 4]
+    for s in result["seeds"]:
+        assert s["evaluation"]["nominal"]["trials"] == 2
+        assert s["selection"][0]["policy"] == s["chosen"]
+    rates = [s["evaluation"]["nominal"]["success_rate"] for s in result["seeds"]]
+    row = result["summary"]["nominal"]
+    assert row["success_rate_mean"] == pytest.approx(np.mean(rates))
+    assert row["success_rate_std"] == pytest.approx(np.std(rates, ddof=1))
+    assert result["median_seed"] in (3, 4)
+    assert figure.stat().st_size > 0
+    with pytest.raises(SystemExit):
+        script.main([str(tmp_path), "--evaluate", "nominal:2"])  # not a run directory
+    with pytest.raises(SystemExit):
+        script.main([*map(str, runs), "--evaluate", "nominal"])  # no trial count

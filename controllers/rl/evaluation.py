@@ -8,13 +8,21 @@ links within 0.1 rad of upright with rates below 1 rad/s over the last 2 s of a
 
 from __future__ import annotations
 
+import csv
+import math
 import os
+from pathlib import Path
+
+import numpy as np
 
 from dip_env.bench import load_scenario, run_trials, summarise, validate_scenario
 
 from .policy import PolicyController, load_policy_controller
 
-__all__ = ["evaluate"]
+__all__ = ["TUNING_SEED", "evaluate", "rank_snapshots", "snapshot_candidates"]
+
+#: Run seed of the tuning trials snapshots are chosen on; the benchmark evaluates with 0.
+TUNING_SEED = 1000
 
 
 def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="nominal",
@@ -82,3 +90,98 @@ def evaluate(controller=None, *, episodes: int = 100, seed: int = 0, scenario="n
                          progress=progress)
     return {"scenario": sc["name"], "pendulum": sc["pendulum"]["name"], "seed": seed,
             **summarise(results)}
+
+
+def snapshot_candidates(run_dir, top: int) -> list[tuple[str, Path, int | None]]:
+    """(label, directory, check successes) of a training run's policies worth comparing.
+
+    A run of ``dip-swingup train-rl`` checks its policy every ``eval.eval_freq`` steps
+    (``benchmark_evals.csv``) and saves each snapshot with a success to
+    ``benchmark_successes/<timesteps>/``, the best check so far to ``best_benchmark/``,
+    EvalCallback's best to ``eval/`` and the last policy to the run directory itself.
+    These are the ``top`` saved snapshots with the most check successes (ties: the later;
+    label: their timesteps), then ``best_benchmark``, ``eval`` and ``last`` where the run
+    wrote them (check successes None: not recorded per directory).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A training run's output directory.
+    top : int
+        How many saved snapshots to take.
+
+    Raises
+    ------
+    ValueError
+        When the run has no ``benchmark_evals.csv``, or no policy at all.
+    """
+    run_dir = Path(run_dir)
+    evals = run_dir / "benchmark_evals.csv"
+    if not evals.is_file():
+        raise ValueError(f"{run_dir} has no benchmark_evals.csv: not a train-rl run directory")
+    with evals.open() as fh:
+        rows = [(int(r["timesteps"]), int(r["success"])) for r in csv.DictReader(fh)]
+    saved = [(t, k) for t, k in rows
+             if (run_dir / "benchmark_successes" / f"{t:08d}" / "model.zip").is_file()]
+    out = [(str(t), run_dir / "benchmark_successes" / f"{t:08d}", k)
+           for t, k in sorted(saved, key=lambda r: (r[1], r[0]), reverse=True)[:top]]
+    for label, directory in (("best_benchmark", run_dir / "best_benchmark"),
+                             ("eval", run_dir / "eval"), ("last", run_dir)):
+        if (directory / "model.zip").is_file() and (directory / "rl_config.json").is_file():
+            out.append((label, directory, None))
+    if not out:
+        raise ValueError(f"{run_dir} has no policy")
+    return out
+
+
+def rank_snapshots(run_dir, scenario="lab", *, trials: int = 100, top: int = 6,
+                   n_jobs: int = 1, echo=None) -> list[dict]:
+    """A run's :func:`snapshot_candidates` ranked on tuning trials (run seed
+    :data:`TUNING_SEED`, never the benchmark's evaluation seed 0).
+
+    Each candidate runs ``trials`` trials of ``scenario``; they are ranked by successes,
+    then by the median final angle error over all trials (a failed trial's counted as
+    infinite when it left no finite error).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A training run's output directory.
+    scenario : str or dict
+        The scenario to choose on (name, file or validated dictionary).
+    trials : int
+        Tuning trials per candidate.
+    top : int
+        Saved snapshots to compare (:func:`snapshot_candidates`).
+    n_jobs : int
+        joblib workers.
+    echo : callable, optional
+        Called with one line of text per candidate as it finishes.
+
+    Returns
+    -------
+    list of dict
+        Best first: ``policy`` (label), ``check_successes``, ``directory``,
+        ``final_angle_error_median`` (rad) and the benchmark's summary
+        (:func:`dip_env.bench.summarise`).
+    """
+    sc = (validate_scenario(dict(scenario)) if isinstance(scenario, dict)
+          else load_scenario(scenario))
+    table = []
+    for label, directory, check in snapshot_candidates(run_dir, top):
+        controller = load_policy_controller(directory)
+        controller.check_scenario(sc)
+        results = run_trials(controller, sc, trials=trials, seed=TUNING_SEED, n_jobs=n_jobs)
+        errors = [r.final_angle_error if math.isfinite(r.final_angle_error) else math.inf
+                  for r in results]
+        stats = summarise(results)
+        table.append({"policy": label, "check_successes": check, "directory": str(directory),
+                      "final_angle_error_median": float(np.median(errors)), **stats})
+        if echo is not None:
+            residual = stats["residual_rms_median"]
+            echo(f"{label:>14} (check {check}): {stats['successes']}/{stats['trials']} "
+                 f"[{stats['ci_low']:.3f}, {stats['ci_high']:.3f}], median final angle error "
+                 f"{table[-1]['final_angle_error_median']:.3f} rad, residual "
+                 + (f"{residual:.4f} rad" if residual is not None else "-"))
+    table.sort(key=lambda r: (-r["successes"], r["final_angle_error_median"]))
+    return table

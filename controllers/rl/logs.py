@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_monitor_logs", "plot_learning_curve"]
+__all__ = ["read_monitor_logs", "read_benchmark_checks", "plot_learning_curve", "plot_seed_curves"]
 
 
 def read_monitor_logs(directory) -> dict:
@@ -111,6 +111,99 @@ def plot_learning_curve(run_dir, path, title: str = "learning curve", selected=N
             ax2.legend(loc="lower right", fontsize=8)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def read_benchmark_checks(run_dir) -> dict:
+    """The benchmark checks of a training run (``benchmark_evals.csv``).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A directory written by :func:`controllers.rl.train`.
+
+    Returns
+    -------
+    dict
+        ``timesteps`` (int) and ``success_fraction`` (successes / trials of each check),
+        ndarrays of shape (checks,); ``trials`` (int, the trials per check).
+
+    Raises
+    ------
+    ValueError
+        When the run has no such file, or it has no check.
+    """
+    path = Path(run_dir) / "benchmark_evals.csv"
+    if not path.is_file():
+        raise ValueError(f"{run_dir} has no benchmark_evals.csv: not a train-rl run directory")
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{path} has no benchmark check")
+    trials = [int(r.get("trials") or 1) for r in rows]
+    return {"timesteps": np.array([int(r["timesteps"]) for r in rows]),
+            "success_fraction": np.array([int(r["success"]) / n for r, n in zip(rows, trials)]),
+            "trials": max(trials)}
+
+
+def plot_seed_curves(runs, path, title: str = "learning curves", selected=None):
+    """The learning curves of several seeds of one configuration, in one figure.
+
+    Top: the running mean (over 50 episodes) of the training reward per step against env
+    steps, one line per seed. Bottom: the fraction of each benchmark check's tuning trials
+    won, per seed, with the kept snapshot of each seed marked.
+
+    Parameters
+    ----------
+    runs : mapping
+        Label (e.g. ``"seed 0"``) to run directory (:func:`controllers.rl.train`'s ``out``).
+    path : str or Path
+        PNG to write.
+    title : str
+        Figure title.
+    selected : mapping, optional
+        Label to the timesteps of the snapshot kept for that seed.
+
+    Returns
+    -------
+    str or Path
+        ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    selected = dict(selected or {})
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for i, (label, run_dir) in enumerate(runs.items()):
+        color = f"C{i}"
+        logs = read_monitor_logs(Path(run_dir) / "monitor")
+        per_step = logs["reward"] / np.maximum(logs["length"], 1)
+        window = max(1, min(50, len(per_step)))
+        smooth = np.convolve(per_step, np.ones(window) / window, mode="valid")
+        top.plot(logs["timesteps"][window - 1:], smooth, color=color, label=label)
+        checks = read_benchmark_checks(run_dir)
+        bottom.step(checks["timesteps"], checks["success_fraction"], where="post",
+                    color=color, label=label)
+        if label in selected:
+            at = int(selected[label])
+            bottom.axvline(at, color=color, ls="--", lw=1)
+    top.set_ylabel("training reward per step\n(running mean of 50 episodes)")
+    top.grid(alpha=0.3)
+    top.legend(fontsize=8, loc="upper left")
+    bottom.set_ylabel(f"benchmark check:\nfraction of {checks['trials']} tuning trials won")
+    bottom.set_xlabel("environment steps")
+    bottom.set_ylim(-0.05, 1.05)
+    bottom.grid(alpha=0.3)
+    if selected:
+        bottom.plot([], [], color="k", ls="--", lw=1, label="kept snapshot")
+    bottom.legend(fontsize=8, loc="upper left")
+    top.set_title(title)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import importlib
+import json
 import importlib.metadata
 import inspect
 import warnings
@@ -46,7 +47,7 @@ __all__ = ["CONTROLLER_NAMES", "CONTROLLERS", "ControllerInfo", "ControllerUnava
            "ENTRY_POINT_GROUP", "register", "controller_info", "controller_names",
            "entry_point_controllers",
            "make_controller", "reference_trajectory", "controller_reference",
-           "scenario_winding"]
+           "resolve_winding", "scenario_winding", "winding_choice"]
 
 #: The entry point group through which installed packages add controllers.
 ENTRY_POINT_GROUP = "dip_swingup.controllers"
@@ -221,9 +222,58 @@ def _tvlqr_design(kind: str, tf: float, dt: float, params: PendulumParams, windi
 
 def scenario_winding(scenario: dict):
     """The scenario's reference winding as :func:`reference_trajectory` takes it (a tuple, or
-    ``"paper"``/``"best"``)."""
+    ``"paper"``/``"best"``); ``"robust"`` is the winding
+    :func:`dip_swingup.winding_choice.choose_winding` chooses for the scenario."""
     winding = scenario["winding"]
+    if winding == "robust":
+        return winding_choice(scenario).winding
     return winding if isinstance(winding, str) else tuple(winding)
+
+
+def winding_choice(scenario: dict, trials: int | None = None):
+    """The winding ``"robust"`` stands for in a scenario, with its figures.
+
+    :func:`dip_swingup.winding_choice.choose_winding` with the catalog's references, TVLQR
+    designs and ``tvlqr`` as the screening's tracker; computed once per process for each
+    scenario (its content, the winding aside) and number of screening trials.
+
+    Parameters
+    ----------
+    scenario : dict
+        A validated scenario or family.
+    trials : int, optional
+        Screening trials per reference (default
+        :data:`dip_swingup.winding_choice.SCREENING_TRIALS`).
+
+    Returns
+    -------
+    dip_swingup.winding_choice.WindingChoice
+    """
+    from dip_swingup.winding_choice import SCREENING_TRIALS
+
+    key = json.dumps({k: v for k, v in scenario.items() if k != "winding"}, sort_keys=True,
+                     default=str)
+    return _winding_choice(key, SCREENING_TRIALS if trials is None else trials)
+
+
+@lru_cache(maxsize=32)
+def _winding_choice(key: str, trials: int):
+    from dip_env.bench import validate_scenario
+    from dip_swingup.winding_choice import choose_winding
+
+    return choose_winding(
+        validate_scenario(json.loads(key)), trials=trials,
+        reference=lambda tf, params, winding: reference_trajectory("optimal", tf, params, winding),
+        design=lambda tf, dt, params, winding: _tvlqr_design("optimal", tf, dt, params, winding),
+        tracker=lambda pinned: make_controller("tvlqr", pinned))
+
+
+def resolve_winding(scenario: dict) -> dict:
+    """The scenario with ``winding: robust`` replaced by the chosen winding
+    (:func:`winding_choice`); any other scenario as it is."""
+    if scenario.get("winding") != "robust":
+        return scenario
+    return {**scenario, "winding": list(winding_choice(scenario).winding)}
 
 
 def _design_inputs(scenario: dict, kind: str = "optimal", initial_weights: bool = False):
@@ -518,6 +568,8 @@ def make_controller(name: str, scenario: dict) -> Controller:
         When a catalog controller that needs no extra fails to import its own code (a bug).
     """
     entry = _entry(name)
+    # "robust" is chosen on the family itself (its screening draws trials), before its middle.
+    scenario = resolve_winding(scenario)
     # A family's ranges are drawn per trial; a controller is designed for their middle.
     scenario = nominal_scenario(scenario)
     try:

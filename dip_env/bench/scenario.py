@@ -18,10 +18,13 @@ pendulum               the pendulum: a shipped name (``dip``, the default, or ``
                        a YAML/JSON parameter file, or a mapping of its fields
 tf                     swing-up time of the reference (s)
 winding                the reference's upright end state: "best" (the default: the
-                       cheapest swing-up over the windings), "paper" (every link at
-                       pi, as the paper's method finds it from its cold starts) or
-                       one pinned, [w_1, ..., w_N] with odd w_i (th_i(t_f) = pi w_i),
-                       the cheapest of that winding
+                       cheapest swing-up over the windings), "robust" (the winding
+                       whose closed loop strays least under this scenario's
+                       imperfections, kept only where a screening shows it wins
+                       more trials: ``dip_swingup.winding_choice``), "paper" (every
+                       link at pi, as the paper's method finds it from its cold
+                       starts) or one pinned, [w_1, ..., w_N] with odd w_i
+                       (th_i(t_f) = pi w_i), the cheapest of that winding
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)
 control_period         controller sample period (s)
@@ -220,13 +223,13 @@ def validate_scenario(data: dict) -> dict:
 
 
 def _checked_winding(winding, n_links: int):
-    if winding in ("paper", "best"):
+    if winding in ("paper", "best", "robust"):
         return winding
     if (isinstance(winding, (list, tuple)) and len(winding) == n_links
             and all(isinstance(w, int) and not isinstance(w, bool) and w % 2 for w in winding)):
         return [int(w) for w in winding]
-    raise ValueError(f"scenario key 'winding' must be \"paper\", \"best\" or {n_links} odd "
-                     f"integers (th_i(t_f) = pi w_i), got {winding!r}")
+    raise ValueError(f"scenario key 'winding' must be \"paper\", \"best\", \"robust\" or "
+                     f"{n_links} odd integers (th_i(t_f) = pi w_i), got {winding!r}")
 
 
 def has_ranges(scenario: dict) -> bool:

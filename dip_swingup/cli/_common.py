@@ -7,7 +7,9 @@ import math
 import sys
 
 
-REFERENCE_WINDING_HELP = ("the reference's upright end state: best (the cheapest), paper (every "
+REFERENCE_WINDING_HELP = ("the reference's upright end state: best (the cheapest), robust (the "
+                           "one whose closed loop strays least under the scenario's imperfections, "
+                           "where a screening confirms it), paper (every "
                            "link at pi, as the paper's method finds it) or a pinned winding such "
                            "as 1,-1, written --winding=-1,1 when it starts with a minus "
                            "(default: the scenario's; best unless it says)")
@@ -22,9 +24,11 @@ def with_options(scenario: dict, args) -> dict:
         return scenario
     text = args.winding.strip()
     try:
-        winding = text if text in ("paper", "best") else [int(w) for w in text.split(",")]
+        winding = (text if text in ("paper", "best", "robust")
+                   else [int(w) for w in text.split(",")])
     except ValueError as exc:
-        raise ValueError(f"--winding must be 'paper', 'best' or comma-separated odd integers, "
+        raise ValueError(f"--winding must be 'paper', 'best', 'robust' or comma-separated odd "
+                         f"integers, "
                          f"got {args.winding!r}") from exc
     return validate_scenario({**scenario, "winding": winding})
 

@@ -14,7 +14,7 @@ def _add_track_parser(sub):
                    help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=PENDULUM_HELP + " (default: the scenario's)")
-    p.add_argument("--winding", metavar="best|W1,W2,..", help=REFERENCE_WINDING_HELP)
+    p.add_argument("--winding", metavar="best|robust|W1,W2,..", help=REFERENCE_WINDING_HELP)
     p.add_argument("--controller", default="tvlqr",
                    help="a name from `dip-swingup controllers` (default tvlqr)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
@@ -22,6 +22,17 @@ def _add_track_parser(sub):
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--plots", metavar="DIR", help="write reference-vs-actual plots here")
     return p
+
+
+def _chosen_winding(scenario: dict) -> dict:
+    """The scenario with ``winding: robust`` resolved, the choice and its figures printed."""
+    if scenario["winding"] != "robust":
+        return scenario
+    from dip_swingup.catalog import winding_choice
+
+    choice = winding_choice(scenario)
+    print(choice.summary(), flush=True)
+    return {**scenario, "winding": list(choice.winding)}
 
 
 def _run_track(args) -> int:
@@ -34,7 +45,7 @@ def _run_track(args) -> int:
 
     start = time.perf_counter()
     try:
-        scenario = with_options(load_scenario(args.scenario), args)
+        scenario = _chosen_winding(with_options(load_scenario(args.scenario), args))
         controller = make_controller(args.controller, scenario)
         reference = controller_reference(args.controller, scenario)
     except (SolverDidNotConverge, ValueError, ImportError) as exc:
@@ -108,7 +119,7 @@ def _add_robustness_parser(sub):
     what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=PENDULUM_HELP + " (default: the scenario's; for --criteria, dip)")
-    p.add_argument("--winding", metavar="best|W1,W2,..", help=REFERENCE_WINDING_HELP)
+    p.add_argument("--winding", metavar="best|robust|W1,W2,..", help=REFERENCE_WINDING_HELP)
     p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
     p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
                    help="comma-separated controller names")
@@ -161,7 +172,8 @@ def _run_robustness(args) -> int:
         if args.criteria:
             base = with_options(load_scenario("nominal"), args)
         else:
-            scenario = with_options(load_scenario(args.scenario or "realistic"), args)
+            scenario = _chosen_winding(with_options(load_scenario(args.scenario or "realistic"),
+                                                    args))
         if args.merge:
             try:
                 earlier = json.loads(Path(args.merge).read_text())

@@ -122,14 +122,12 @@ def closed_loop_sensitivity(design, params: PendulumParams,
     -------
     Sensitivity
     """
-    from dip_env.bench.scenario import parameter_symbols
-
     dt, steps = float(design.dt), design.steps
     n = design.Ad.shape[1]
     nq = n // 2
     x, u = np.asarray(design.x_ref[:-1]), np.asarray(design.u_ref, float)
     f0 = LumpedDynamics(params).f(x.T, u)
-    symbols = parameter_symbols(params.n_links)
+    symbols = sorted(params.symbols())
     G = np.stack([(LumpedDynamics(params.scaled(**{s: 1.0 + _PARAMETER_STEP})).f(x.T, u) - f0).T
                   * (dt / _PARAMETER_STEP) for s in symbols], axis=2)   # (steps, n, p)
     p = len(symbols)

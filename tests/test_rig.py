@@ -355,3 +355,25 @@ def test_a_delay_assumed_two_periods_too_long_is_identified_after_the_catch():
     json.dumps(d, allow_nan=False)
     after = shipped.settings.balance.delay_after + shipped.settings.replan.lead
     assert after < lab["hold_seconds"] - lab["success_window"]
+
+
+def test_an_identification_without_a_physical_realisation_keeps_the_plan(lab, monkeypatch):
+    """A fit whose lumped parameters no physical pendulum has (here a negative inertia) is
+    rejected like one identify_lumped refuses: the episode goes on with the plan it has."""
+    import controllers.tracking.rig.controller as rig_module
+
+    real = rig_module.identify_lumped
+
+    def unphysical(*args, **kwargs):
+        result = real(*args, **kwargs)
+        theta = np.array(result.theta, float)
+        theta[1 + 2 * 2] = -1.0  # the lumped inertia of link 1: I_1 + m_1 a_1^2 + l_1^2 m_2 < 0
+        return replace(result, theta=theta)
+
+    monkeypatch.setattr(rig_module, "identify_lumped", unphysical)
+    rig = make_controller("tvlqr-rig", lab)
+    run_trial(rig, lab, 1000, 19)
+    events = rig.diagnostics()["events"]
+    assert len(events) == 2
+    assert all(e.startswith("identification rejected: the lumped parameters have no physical")
+               for e in events)

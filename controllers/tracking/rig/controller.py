@@ -496,10 +496,11 @@ class RigController(RunsBackgroundWork):
         try:
             result = identify_lumped(states, forces, dt, self.params,
                                      instruments=record.references, **self.identification)
+            # A fit without a physical realisation (a negative inertia) is rejected alike.
+            model = params_from_lumped(result.theta, self.params)
         except ValueError as exc:
             return None, f"identification rejected: {exc}", None
-        return (params_from_lumped(result.theta, self.params), max(result.cart_coulomb, 0.0),
-                result.pulse)
+        return model, max(result.cart_coulomb, 0.0), result.pulse
 
     def _predict(self, dynamics, record: "_Record", k_to):
         """The state at step k_to from the estimate at step k, under the plan tracked then."""

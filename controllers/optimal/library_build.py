@@ -343,7 +343,7 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
         The model (default the shipped pendulum).
     grid : sequence of float
         Increasing swing-up times (s).
-    windings : sequence of winding, optional
+    windings : sequence of tuple of int, optional
         Default :func:`controllers.optimal.winding.canonical_windings` (every ``|w_i| = 1``).
     tol : float
         Indirect tolerance.

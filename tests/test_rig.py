@@ -118,6 +118,7 @@ def test_the_filter_finds_a_constant_cart_force_from_positions(design):
     ({"replan": {"cart_limit": 1.2}}, {}, "cart_limit"),
     ({"replan": {"identify_at": (0.5, 0.6)}}, {}, "previous switch"),
     ({"replan": {"lead": 0.001}}, {}, "lead"),
+    ({"replan": {"interval": 0.1}}, {}, "ReplanSettings.interval must be at most 1/20"),
     ({}, {"force_lag": -0.01}, "force_lag"),
     ({}, {"delay_steps": 1.5}, "delay_steps"),
 ])

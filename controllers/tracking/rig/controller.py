@@ -164,7 +164,8 @@ class RigController(RunsBackgroundWork):
     ------
     ValueError
         For a negative or fractional delay, a negative lag, a cart limit outside the track,
-        or identifications that do not fit the swing: each after 0.1 s and after the
+        a re-planning interval over 1/20 of a re-planned horizon, or identifications that do
+        not fit the swing: each after 0.1 s and after the
         previous switch, each switch a lead of at least a period later and more than 10
         periods before t_f.
     """
@@ -233,9 +234,12 @@ class RigController(RunsBackgroundWork):
                                  f"identify_at + lead < t_f - 10 dt; got identify_at={times}, "
                                  f"lead={s.replan.lead}, t_f={trajectory.tf}")
             previous = k_sw
-        self.replan_intervals = tuple(
-            mesh_intervals(trajectory.tf - k_sw * dt, self.params.n_links, s.replan.interval)
-            for _, k_sw in self._schedule)
+        horizons = [trajectory.tf - k_sw * dt for _, k_sw in self._schedule]
+        if s.replan.interval is not None and not s.replan.interval <= min(horizons) / 20:
+            raise ValueError(f"ReplanSettings.interval must be at most 1/20 of the shortest "
+                             f"re-planned horizon {min(horizons):.3f} s, got {s.replan.interval}")
+        self.replan_intervals = tuple(mesh_intervals(h, self.params.n_links, s.replan.interval)
+                                      for h in horizons)
         self.background = BackgroundWork(dt)
         self._prepare()
         self.reset()

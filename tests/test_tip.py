@@ -106,7 +106,8 @@ def test_tvlqr_swings_up_and_holds_the_triple(tip_scenario, optimum):
 
 @pytest.mark.parametrize("winding", [[1, 1], [1, 2, 1], [1, True, 1], "1,1,1"])
 def test_a_scenario_winding_needs_one_odd_integer_per_link(winding):
-    with pytest.raises(ValueError, match="'winding' must be \"paper\", \"best\" or 3 odd integers"):
+    with pytest.raises(ValueError, match="'winding' must be \"paper\", \"best\", \"robust\" or 3 "
+                                         "odd integers"):
         validate_scenario({"name": "x", "pendulum": "tip", "winding": winding})
 
 

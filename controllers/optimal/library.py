@@ -19,6 +19,7 @@ command that rebuilt it.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from functools import lru_cache
@@ -32,8 +33,9 @@ from controllers.errors import LibraryFileError
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding
 
-__all__ = ["ExtremalLibrary", "shipped_library", "SHIPPED_PATH", "SAMPLES", "FORMAT_NAME",
-           "FORMAT_VERSION", "REFINE_INTERVALS", "refine_intervals"]
+__all__ = ["ExtremalLibrary", "shipped_library", "library_for", "user_library_path",
+           "SHIPPED_PATH", "SAMPLES", "FORMAT_NAME", "FORMAT_VERSION", "REFINE_INTERVALS",
+           "refine_intervals"]
 
 FORMAT_NAME = "dip-swingup-extremal-library"
 FORMAT_VERSION = 1
@@ -192,6 +194,57 @@ def shipped_library(params: PendulumParams | None = None) -> ExtremalLibrary | N
     """
     params = PendulumParams() if params is None else params
     return next((lib for lib in _shipped_libraries() if lib.applies_to(params)), None)
+
+
+def user_library_path(params: PendulumParams) -> Path:
+    """Where ``dip-swingup library`` keeps the library it built for a pendulum.
+
+    ``extremals/<N>link-<hash>.npz`` in the cache folder of the compiled functions
+    (:func:`controllers.optimal._bvp.jit_cache_directory`: ``$DIP_SWINGUP_CACHE``, else
+    ``$XDG_CACHE_HOME/dip-swingup`` or ``~/.cache/dip-swingup``). The hash is of every
+    parameter, so an edited pendulum file never finds the library of the old one.
+
+    Parameters
+    ----------
+    params : PendulumParams
+    """
+    from controllers.optimal._bvp import jit_cache_directory
+
+    content = json.dumps(params.to_dict(), sort_keys=True).encode()
+    digest = hashlib.sha256(content).hexdigest()[:16]
+    return Path(jit_cache_directory()) / "extremals" / f"{params.n_links}link-{digest}.npz"
+
+
+def library_for(params: PendulumParams | None = None) -> ExtremalLibrary | None:
+    """The library :func:`controllers.optimal.swingup.solve` starts from for a pendulum.
+
+    The shipped one (:func:`shipped_library`), else the one ``dip-swingup library`` built for
+    exactly this pendulum (:func:`user_library_path`), else None.
+
+    Parameters
+    ----------
+    params : PendulumParams, optional
+        The pendulum (default: the paper's DIP).
+
+    Raises
+    ------
+    LibraryFileError
+        When the built library's file is there but unreadable (corrupt, another format).
+    """
+    params = PendulumParams() if params is None else params
+    shipped = shipped_library(params)
+    if shipped is not None:
+        return shipped
+    path = user_library_path(params)
+    if not path.is_file():
+        return None
+    lib = _user_library(str(path), path.stat().st_mtime_ns)
+    return lib if lib.applies_to(params) else None
+
+
+@lru_cache(maxsize=8)
+def _user_library(path: str, mtime_ns: int) -> ExtremalLibrary:
+    return ExtremalLibrary.load(path)
 
 
 def refine_intervals(tf: float) -> int:

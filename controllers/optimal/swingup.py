@@ -75,7 +75,7 @@ from controllers.optimal._bvp import check_tf
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import link_rise, solve_inversion
-from controllers.optimal.library import refine_intervals, shipped_library
+from controllers.optimal.library import library_for, refine_intervals
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import (canonical, canonical_windings, check_winding,
                                          format_winding, mirrored, paper_winding, parse_winding)
@@ -228,7 +228,7 @@ def _guess_for(tf, params, start, seed, winding, solve_kwargs):
 def _library_for(params, use_library):
     if not use_library:
         return None
-    lib = shipped_library(params) if use_library is True else use_library
+    lib = library_for(params) if use_library is True else use_library
     return lib if lib is not None and lib.applies_to(params) else None
 
 

@@ -18,7 +18,8 @@ from dip_swingup.cli.bench import (_add_robustness_parser, _add_track_parser, _r
 from dip_swingup.cli.info import (_add_controllers_parser, _add_info_parser, _run_controllers,
                                   _run_info)
 from dip_swingup.cli.rl import _add_eval_rl_parser, _add_train_rl_parser, _run_eval_rl, _run_train_rl
-from dip_swingup.cli.solve import _add_solve_parser, _add_sweep_parser, _run_solve, _run_sweep
+from dip_swingup.cli.solve import (_add_library_parser, _add_solve_parser, _add_sweep_parser,
+                                   _run_library, _run_solve, _run_sweep)
 
 __all__ = ["main", "build_parser"]
 
@@ -30,6 +31,7 @@ _COMMANDS = {
     "robustness": (_add_robustness_parser, _run_robustness),
     "solve": (_add_solve_parser, _run_solve),
     "sweep": (_add_sweep_parser, _run_sweep),
+    "library": (_add_library_parser, _run_library),
     "train-rl": (_add_train_rl_parser, _run_train_rl),
     "eval-rl": (_add_eval_rl_parser, _run_eval_rl),
 }

@@ -197,3 +197,58 @@ def _run_sweep(args) -> int:
         print(f"dip-swingup sweep: no extremal found for t_f = {failed}", file=sys.stderr)
         return 2
     return 0
+
+
+def _add_library_parser(sub):
+    p = sub.add_parser("library", help="build the extremal library of a pendulum (the offline "
+                                       "search behind the shipped ones), for solve to start from")
+    p.add_argument("--pendulum", metavar="NAME|FILE", required=True, help=PENDULUM_HELP)
+    p.add_argument("--tf-min", type=float, default=1.5, help="shortest t_f in s (default 1.5)")
+    p.add_argument("--tf-max", type=float, default=6.0, help="longest t_f in s (default 6.0)")
+    p.add_argument("--step", type=float, default=0.1, help="grid step in s (default 0.1)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="worker processes, one winding each (default 1)")
+    p.add_argument("--out", metavar="NPZ",
+                   help="where to write it (default: the cache, where solve looks for it: "
+                        "controllers.optimal.library.user_library_path)")
+    return p
+
+
+def _run_library(args) -> int:
+    import numpy as np
+
+    from controllers.optimal.library import shipped_library, user_library_path
+    from controllers.optimal.library_build import build_library
+    from controllers.optimal.winding import format_winding
+    from dip_env.model import resolve_pendulum
+
+    if args.jobs < 1:
+        return fail("library", f"--jobs must be at least 1, got {args.jobs}")
+    if not (0 < args.tf_min <= args.tf_max and args.step > 0):
+        return fail("library", f"need 0 < --tf-min <= --tf-max and --step > 0, got "
+                               f"{args.tf_min}, {args.tf_max}, {args.step}")
+    try:
+        params = resolve_pendulum(args.pendulum)
+    except ValueError as exc:
+        return fail("library", exc)
+    if args.out is None and shipped_library(params) is not None:
+        return fail("library", f"{args.pendulum} has a shipped library, which solve uses; give "
+                               f"--out to build another")
+    n = int(round((args.tf_max - args.tf_min) / args.step))
+    grid = np.round(args.tf_min + args.step * np.arange(n + 1), 10)
+    out = args.out or str(user_library_path(params))
+    print(f"building the library of {args.pendulum} ({params.n_links} links) over "
+          f"{grid[0]:g}-{grid[-1]:g} s in {grid.size} times, {args.jobs} worker(s); "
+          f"progress on stderr", flush=True)
+    lib = build_library(params, grid=grid, jobs=args.jobs,
+                        command="dip-swingup library " + " ".join(
+                            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+                            if k not in ("command",) and v is not None))
+    path = lib.save(out)
+    print(f"{path}: {lib.tf.size} extremals in {lib.metadata['build_seconds']:.0f} s")
+    for w in lib.windings:
+        idx = lib.indices(w)
+        cheapest = min(idx, key=lambda i: lib.cost[i])
+        print(f"  winding {format_winding(w)}: {idx.size} extremals, J*({lib.tf[cheapest]:g}) = "
+              f"{lib.cost[cheapest]:.4f} N^2 s the cheapest")
+    return 0

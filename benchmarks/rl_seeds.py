@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from controllers.rl import load_policy_controller
-from controllers.rl.evaluation import TUNING_SEED, rank_snapshots
+from controllers.rl.evaluation import TUNING_SEED, rank_snapshots, snapshot_timesteps
 from controllers.rl.logs import plot_seed_curves
 from dip_env.bench import load_scenario, run_trials, summarise
 
@@ -53,7 +53,6 @@ def run_seed(run_dir: Path, args) -> dict:
                             echo=lambda line: print(f"  {run_dir.name}: {line}", flush=True))
     chosen = ranked[0]
     policy_dir = Path(chosen["directory"])
-    chosen_config = json.loads((policy_dir / "rl_config.json").read_text())
     controller = load_policy_controller(policy_dir)
     evaluation = {}
     for name, trials in args.evaluate:
@@ -70,19 +69,9 @@ def run_seed(run_dir: Path, args) -> dict:
             "wall_seconds_trained": float(config["wall_seconds"]),
             "steps_per_second": float(config["steps_per_second"]),
             "chosen": chosen["policy"], "chosen_directory": str(policy_dir),
-            "chosen_timesteps": _snapshot_timesteps(chosen["policy"], chosen_config),
+            "chosen_timesteps": snapshot_timesteps(run_dir, chosen["policy"]),
             "selection": ranked, "evaluation": evaluation,
             "seconds": round(time.perf_counter() - start, 1)}
-
-
-def _snapshot_timesteps(label: str, config: dict) -> int | None:
-    """The env steps of a chosen snapshot: its label for a saved one; None where the label
-    names a directory (best_benchmark, eval) whose step count the run does not record."""
-    if label.isdigit():
-        return int(label)
-    if label == "last":
-        return int(config["timesteps"])
-    return None
 
 
 def aggregate(seeds: list[dict], scenarios: list[tuple[str, int]]) -> dict:
@@ -142,8 +131,7 @@ def main(argv=None) -> int:
     if args.figure:
         plot_seed_curves({f"seed {s['seed']}": s["run"] for s in seeds}, args.figure,
                          title=args.title or f"{seeds[0]['algo']}, {len(seeds)} seeds",
-                         selected={f"seed {s['seed']}": s["chosen_timesteps"] for s in seeds
-                                   if s["chosen_timesteps"] is not None})
+                         selected={f"seed {s['seed']}": s["chosen_timesteps"] for s in seeds})
         print(f"figure: {args.figure}")
     if args.json:
         Path(args.json).write_text(json.dumps(

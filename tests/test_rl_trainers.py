@@ -227,6 +227,7 @@ def test_rl_seeds_chooses_evaluates_and_aggregates_every_seed(tmp_path):
     for s in result["seeds"]:
         assert s["evaluation"]["nominal"]["trials"] == 2
         assert s["selection"][0]["policy"] == s["chosen"]
+        assert isinstance(s["chosen_timesteps"], int) and 0 < s["chosen_timesteps"] <= 300
     rates = [s["evaluation"]["nominal"]["success_rate"] for s in result["seeds"]]
     row = result["summary"]["nominal"]
     assert row["success_rate_mean"] == pytest.approx(np.mean(rates))
@@ -237,3 +238,21 @@ def test_rl_seeds_chooses_evaluates_and_aggregates_every_seed(tmp_path):
         script.main([str(tmp_path), "--evaluate", "nominal:2"])  # not a run directory
     with pytest.raises(SystemExit):
         script.main([*map(str, runs), "--evaluate", "nominal"])  # no trial count
+
+
+def test_snapshot_timesteps_reads_the_step_each_kept_policy_was_saved_at(tmp_path):
+    from controllers.rl.evaluation import snapshot_timesteps
+
+    (tmp_path / "benchmark_evals.csv").write_text(
+        "timesteps,success,trials,final_angle_error\n10,0,20,2.0\n20,3,20,0.5\n"
+        "30,3,20,0.4\n40,3,20,0.4\n50,1,20,0.1\n")
+    (tmp_path / "eval").mkdir()
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=np.array([10, 20, 30]),
+             results=np.array([[1.0, 2.0], [5.0, 5.0], [4.0, 6.0]]))
+    (tmp_path / "rl_config.json").write_text(json.dumps({"timesteps": 55}))
+    assert snapshot_timesteps(tmp_path, "00000040") == 40
+    assert snapshot_timesteps(tmp_path, "best_benchmark") == 30  # first of the best
+    assert snapshot_timesteps(tmp_path, "eval") == 20            # first of the highest mean
+    assert snapshot_timesteps(tmp_path, "last") == 55
+    with pytest.raises(ValueError, match="unknown snapshot label"):
+        snapshot_timesteps(tmp_path, "median")

@@ -19,7 +19,8 @@ from dip_env.bench import load_scenario, run_trials, summarise, validate_scenari
 
 from .policy import PolicyController, load_policy_controller
 
-__all__ = ["TUNING_SEED", "evaluate", "rank_snapshots", "snapshot_candidates"]
+__all__ = ["TUNING_SEED", "evaluate", "rank_snapshots", "snapshot_candidates",
+           "snapshot_timesteps"]
 
 #: Run seed of the tuning trials snapshots are chosen on; the benchmark evaluates with 0.
 TUNING_SEED = 1000
@@ -185,3 +186,51 @@ def rank_snapshots(run_dir, scenario="lab", *, trials: int = 100, top: int = 6,
                  + (f"{residual:.4f} rad" if residual is not None else "-"))
     table.sort(key=lambda r: (-r["successes"], r["final_angle_error_median"]))
     return table
+
+
+def snapshot_timesteps(run_dir, label: str) -> int:
+    """The env steps at which a training run saved one of its :func:`snapshot_candidates`.
+
+    A saved snapshot's label is its step count; ``"last"`` is the run's final count
+    (``rl_config.json``); ``"best_benchmark"`` is the first check with the most successes,
+    then the least median final angle error, as the benchmark check keeps it
+    (``benchmark_evals.csv``); ``"eval"`` the first evaluation of the highest mean reward,
+    as EvalCallback keeps it (``eval/evaluations.npz``).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A training run's output directory.
+    label : str
+        A candidate's label.
+
+    Raises
+    ------
+    ValueError
+        For an unknown label, or a run without the log that records it.
+    """
+    run_dir = Path(run_dir)
+    if label.isdigit():
+        return int(label)
+    if label == "last":
+        import json
+
+        return int(json.loads((run_dir / "rl_config.json").read_text())["timesteps"])
+    if label == "best_benchmark":
+        evals = run_dir / "benchmark_evals.csv"
+        if not evals.is_file():
+            raise ValueError(f"{run_dir} has no benchmark_evals.csv")
+        with evals.open() as fh:
+            rows = list(csv.DictReader(fh))
+        best = max(range(len(rows)), key=lambda i: (int(rows[i]["success"]),
+                                                    -float(rows[i]["final_angle_error"]), -i))
+        return int(rows[best]["timesteps"])
+    if label == "eval":
+        path = run_dir / "eval" / "evaluations.npz"
+        if not path.is_file():
+            raise ValueError(f"{run_dir} has no eval/evaluations.npz")
+        with np.load(path) as data:
+            means = data["results"].mean(axis=1)
+            return int(data["timesteps"][int(np.argmax(means))])
+    raise ValueError(f"unknown snapshot label {label!r}: a step count, 'last', "
+                     f"'best_benchmark' or 'eval'")

@@ -388,16 +388,16 @@ def _policy(directory: str, scenario: dict):
     return controller
 
 
-@register("rl", summary="the committed Stable-Baselines3 SAC policy",
+@register("rl", summary="the committed Stable-Baselines3 SAC policy (nominal pendulum)",
           reads=("encoders", "rates"), extra="rl", reference=None)
 def _rl(scenario):
     return _policy("sac_dip", scenario)
 
 
-@register("rl-lab", summary="SAC policy trained with domain randomisation on lab, "
+@register("rl-lab", summary="SBX CrossQ policy trained with domain randomisation on lab, "
           "encoder-only", reads=("encoders",), extra="rl", reference=None)
 def _rl_lab(scenario):
-    return _policy("sac_dip_lab", scenario)
+    return _policy("crossq_dip_lab", scenario)
 
 
 #: The catalog's controllers, in the order the README's tables list them.

@@ -46,7 +46,7 @@ DEFAULT_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "sac_dip"
 
 #: The committed policy trained with domain randomisation on the ``lab`` family,
 #: observing the encoders only (its README.md says how it was made).
-LAB_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "sac_dip_lab"
+LAB_POLICY_DIR = Path(__file__).resolve().parent / "policies" / "crossq_dip_lab"
 
 
 class PolicyController:

@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import copy
 import importlib
-import json
 import importlib.metadata
 import inspect
+import json
 import warnings
 from dataclasses import asdict, dataclass
 from functools import lru_cache

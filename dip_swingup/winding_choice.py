@@ -145,7 +145,7 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
         A validated scenario or family; its ``winding`` is ignored.
     reference : callable
         ``reference(tf, params, winding)``: the cheapest extremal of a winding (a
-        Trajectory), warning when its cart leaves the track.
+        Trajectory); one whose cart leaves the track is no candidate.
     design : callable
         ``design(tf, dt, params, winding)``: the TVLQR design along it.
     tracker : callable
@@ -180,13 +180,14 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
     for winding in canonical_windings(params.n_links):
         winding = tuple(int(w) for w in winding)
         try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # off the track: said below
                 extremal = reference(tf, params, winding)
         except SolverDidNotConverge as exc:
             candidates.append(Candidate(winding, math.inf, excluded=f"no extremal ({exc})"))
             continue
-        if any("off the track" in str(w.message) for w in caught):
+        cart = np.abs(np.asarray(extremal.x)[:, 0]).max()
+        if cart > params.track_half_length:
             candidates.append(Candidate(winding, float(extremal.cost),
                                         excluded="its extremal leaves the track"))
             continue

@@ -170,7 +170,8 @@ def _run_robustness(args) -> int:
                unavailable=(ControllerUnavailable, SolverDidNotConverge))
     try:
         if args.criteria:
-            base = with_options(load_scenario("nominal"), args)
+            # One reference for every level of the sweep, chosen on its base.
+            base = _chosen_winding(with_options(load_scenario("nominal"), args))
         else:
             scenario = _chosen_winding(with_options(load_scenario(args.scenario or "realistic"),
                                                     args))

@@ -111,11 +111,7 @@ def plot_learning_curve(run_dir, path, title: str = "learning curve", selected=N
             ax2.legend(loc="lower right", fontsize=8)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _saved(fig, path)
 
 
 def read_benchmark_checks(run_dir) -> dict:
@@ -204,6 +200,13 @@ def plot_seed_curves(runs, path, title: str = "learning curves", selected=None):
         bottom.plot([], [], color="k", ls="--", lw=1, label="kept snapshot")
     bottom.legend(fontsize=8, loc="upper left")
     top.set_title(title)
+    return _saved(fig, path)
+
+
+def _saved(fig, path):
+    """Write a figure to ``path`` (its folder made) at 120 dpi, close it, return ``path``."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)

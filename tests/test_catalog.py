@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from controllers.derived import scaling
 from controllers.optimal.swingup import SwingupSettings
 from controllers.tracking.adaptive import AdaptiveSettings
 from controllers.tracking.tvlqr import TVLQRSettings
@@ -230,13 +231,19 @@ def test_a_modified_dip_derives_from_the_dips_files_and_a_four_link_chain_from_t
     assert tuned.pendulum == "dip" and not tuned.own
     derived = TVLQRSettings.for_pendulum(modified)
     assert derived.e_th == TVLQRSettings().e_th and derived.u > TVLQRSettings().u
-    assert SwingupSettings.for_pendulum(modified) == SwingupSettings.for_pendulum(PendulumParams())
+    swingup, dip_swingup = (SwingupSettings.for_pendulum(modified),
+                            SwingupSettings.for_pendulum(PendulumParams()))
+    assert swingup.library_newton_iterations == dip_swingup.library_newton_iterations
+    assert swingup.delay_from_tf == pytest.approx(
+        dip_swingup.delay_from_tf * scaling(modified, PendulumParams()).time)
     chain = PendulumParams.chain(4)
     assert all(tuned_values(chain, topic).pendulum == "tip" for topic in ("tvlqr", "adaptive"))
     assert tuned_values(chain, "swingup") is None
     assert TVLQRSettings.for_pendulum(chain).e_th == 0.05
     assert AdaptiveSettings.for_pendulum(chain).replan_interval != AdaptiveSettings().replan_interval
-    assert SwingupSettings.for_pendulum(chain) == SwingupSettings()
+    # The triple has no swing-up file: the defaults, scaled to the chain's time.
+    assert SwingupSettings.for_pendulum(chain) == SwingupSettings.derived(
+        chain, load_pendulum("tip"), SwingupSettings())
 
 
 @pytest.mark.parametrize("cls, field, bad", [

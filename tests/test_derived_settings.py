@@ -128,10 +128,16 @@ def test_the_light_dip_gets_derived_settings_and_says_so(dip):
     assert settings.dither.amplitude < 4.0
     assert TVLQRSettings.for_pendulum(light).u == pytest.approx(2.2144 * s.force)
     assert TVLQRSettings.for_pendulum(light) != TVLQRSettings.for_pendulum(dip)
-    # Without a rule, the reference's values unchanged (the solver's numerics).
+    # The solver's times follow the time scale; its counts stay.
     swingup, origin = settings_with_origin(SwingupSettings, light, "swingup")
-    assert swingup == SwingupSettings.for_pendulum(dip)
-    assert origin.startswith("dip's, unchanged")
+    tuned = SwingupSettings.for_pendulum(dip)
+    assert origin.startswith("derived from dip's by rule")
+    assert swingup.delay_from_tf == pytest.approx(tuned.delay_from_tf * s.time)
+    assert swingup.delay_from_tf < tuned.delay_from_tf  # the light DIP is faster
+    assert swingup.library_intervals_per_second * swingup.delay_from_tf == pytest.approx(
+        tuned.library_intervals_per_second * tuned.delay_from_tf)
+    assert (swingup.library_newton_iterations, swingup.direct_fallback_intervals) == (
+        tuned.library_newton_iterations, tuned.direct_fallback_intervals)
 
 
 def test_a_four_link_pendulum_derives_from_the_triple():

@@ -7,7 +7,8 @@ from controllers.errors import SolverDidNotConverge
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import IndirectProblem, fit_costate, solve_indirect
 from controllers.optimal.inversion import solve_inversion
-from controllers.optimal.swingup import SwingupSettings, delayed, solve
+from controllers.optimal.guesses import delayed
+from controllers.optimal.swingup import SwingupSettings, solve
 from dip_env.model import ChainDynamics
 
 TF = 2.2

@@ -8,6 +8,8 @@
   the cross-check;
 * :mod:`controllers.optimal.swingup`: the pipeline (starts, refinement, the best extremal over
   windings, the sweep over t_f);
+* :mod:`controllers.optimal.guesses`: guesses that need no library;
+* :mod:`controllers.optimal.transfer`: a shipped pendulum's extremals carried over to another;
 * :mod:`controllers.optimal.winding`: windings of the upright end state;
 * :mod:`controllers.optimal.library`: stored extremals (reading and writing), and
   :mod:`controllers.optimal.library_build`, the offline search that builds them;

@@ -60,6 +60,7 @@ class ExtremalLibrary:
     """
 
     def __init__(self, arrays: dict, metadata: dict):
+        self.source = None  # the file it was read from (set by :meth:`load`)
         self.metadata = dict(metadata)
         self.params = PendulumParams.from_dict(self.metadata["params"])
         self.tf = np.asarray(arrays["tf"], float)
@@ -160,9 +161,11 @@ class ExtremalLibrary:
             raise LibraryFileError(f"{path}: not a {FORMAT_NAME} file of version "
                                    f"{FORMAT_VERSION}")
         try:
-            return cls(arrays, meta)
+            library = cls(arrays, meta)
         except (KeyError, TypeError, ValueError) as exc:
             raise LibraryFileError(f"{path}: invalid contents: {exc}") from exc
+        library.source = path
+        return library
 
     def save(self, path) -> str:
         """Write the library to ``path`` (compressed NPZ); returns the path."""

@@ -51,7 +51,8 @@ from controllers.optimal.library import (FORMAT_NAME, FORMAT_VERSION, REFINE_INT
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import solve_inversion
-from controllers.optimal.swingup import SHAPE_STARTS, delayed, shape_guess, solve
+from controllers.optimal.guesses import SHAPE_STARTS, delayed, shape_guess
+from controllers.optimal.swingup import solve
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import canonical_windings, check_winding, format_winding
 

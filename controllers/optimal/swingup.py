@@ -12,7 +12,9 @@ continuation, each checked to be a minimum), rescaled to the asked t_f and refin
 indirect solver in tens of milliseconds. Its result is accepted when it costs no more than
 the cheapest stored extremal of any shorter time (waiting while hanging is free, so that
 one, started late, is feasible: the returned J* cannot rise with t_f); then the cold starts
-do not run. For another model, or when the library start fails, the cold starts run.
+do not run. For another model, or when the library start fails, the cold starts run; a model
+with no library of its own first gets the ``"transfer"`` start, the nearest shipped
+pendulum's extremals carried over to it.
 
 Why the direct method sits, by default, between a cold guess and the indirect solve: the
 TPBVP is violently unstable (the costate equations run the linearised dynamics backwards). A
@@ -29,16 +31,21 @@ distinct direct optima -> indirect):
 
 ``"library"``
     The stored extremals nearest t_f (see above); skipped for another model.
+``"transfer"``
+    For a model with no library of its own: the stored extremals of the nearest shipped
+    pendulum with as many links, at nearby times in its own time scale, carried over
+    (:mod:`controllers.optimal.transfer`: time, cart path and force scaled) and refined by
+    the indirect solver; every one that converges is a candidate.
 ``"inversion"``
     Graichen's inversion-based trajectory (the paper's start).
 ``"monotone"``, ``"preswing"``, ``"counterswing"``
-    Smooth shape guesses, see :func:`shape_guess`.
+    Smooth shape guesses, see :func:`controllers.optimal.guesses.shape_guess`.
 ``"delayed"``
     For t_f > :attr:`SwingupSettings.delay_from_tf` (2.5 s): the optimum for 2.5 s
-    (solved with the other cold starts), started late by t_f - 2.5 s (:func:`delayed`).
+    (solved with the other cold starts), started late by t_f - 2.5 s (:func:`~controllers.optimal.guesses.delayed`).
     Waiting while hanging is free, so J*(t_f) <= J*(2.5).
 ``"continuation"``
-    A given solution for a shorter time, started late (:func:`delayed`: free
+    A given solution for a shorter time, started late (:func:`~controllers.optimal.guesses.delayed`: free
     waiting while hanging), or for a longer time, squeezed; used by :func:`sweep`.
 
 ``solve(tf)`` is the robust call; the paper's fast path (what ``benchmarks/bench_solver.py``
@@ -69,31 +76,32 @@ import numpy as np
 
 from dip_env.model import PendulumParams
 
+from controllers.derived import scaling
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal._budget import SolveBudget, failure_line
 from controllers.optimal._bvp import check_tf
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
-from controllers.optimal.inversion import link_rise, solve_inversion
+from controllers.optimal.guesses import SHAPE_STARTS, delayed, shape_guess
+from controllers.optimal.inversion import solve_inversion
 from controllers.optimal.library import library_for, refine_intervals
 from controllers.optimal.trajectory import Trajectory
+from controllers.optimal.transfer import transfer_start
 from controllers.optimal.winding import (canonical, canonical_windings, check_winding,
                                          format_winding, mirrored, paper_winding, parse_winding)
 from controllers.tuning import load_settings
 
-__all__ = ["solve", "solve_windings", "sweep", "report", "shape_guess", "delayed",
-           "windings_to_solve", "SHAPE_STARTS", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
+__all__ = ["solve", "solve_windings", "sweep", "report",
+           "windings_to_solve", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
            "KNOWN_STARTS", "SwingupSettings", "library_intervals", "DEFAULT_TIME_LIMIT",
            "BEYOND_REFINE_FACTOR"]
 
-#: Shape guesses: the offset added to every link's monotone rise, per link.
-SHAPE_STARTS = ("monotone", "preswing", "counterswing")
 #: The starts that need no library: the paper's, the shape guesses, a delayed shorter solution.
 COLD_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
 #: Starts tried by :func:`solve` by default, in order.
-DEFAULT_STARTS = ("library",) + COLD_STARTS
+DEFAULT_STARTS = ("library", "transfer") + COLD_STARTS
 #: Starts of :func:`sweep`: its continuation from the previous optimum replaces "delayed".
-SWEEP_STARTS = ("library", "inversion") + SHAPE_STARTS
+SWEEP_STARTS = ("library", "transfer", "inversion") + SHAPE_STARTS
 #: Relative slack of the bound check (the cheapest stored extremal of a shorter time): the
 #: same extremal re-solved to the tolerance differs from the stored J far below this.
 BOUND_SLACK = 1e-7
@@ -149,55 +157,22 @@ class SwingupSettings:
                                  f"got {value!r}")
 
     @classmethod
+    def derived(cls, params: PendulumParams, reference: PendulumParams,
+                tuned: "SwingupSettings") -> "SwingupSettings":
+        """The settings of a pendulum nobody tuned, from those of ``reference``
+        (:func:`controllers.tuning.load_settings`): the delayed start's time by the ratio of
+        the time scales (:func:`controllers.derived.scaling`), the intervals per second of
+        t_f by its inverse (the same intervals per unit of the pendulum's own time); the
+        iteration and interval counts unchanged."""
+        time_ratio = scaling(params, reference).time
+        return replace(tuned, delay_from_tf=tuned.delay_from_tf * time_ratio,
+                       library_intervals_per_second=tuned.library_intervals_per_second
+                       / time_ratio)
+
+    @classmethod
     def for_pendulum(cls, params: PendulumParams) -> "SwingupSettings":
         """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
         return load_settings(cls, params, "swingup")
-
-
-def shape_guess(tf: float, params: PendulumParams, kind: str = "monotone",
-                n_nodes: int = 81, winding=None) -> Trajectory:
-    """A smooth, model-independent guess trajectory (cart at rest, u = 0), with the link
-    angles of :func:`controllers.optimal.inversion.link_rise` of the given ``kind``, ending
-    upright in ``winding`` (default (1, ..., 1)).
-
-    Returns
-    -------
-    Trajectory
-        ``method="guess"``, with analytic state derivatives.
-    """
-    if kind not in SHAPE_STARTS:
-        raise ValueError(f"kind must be one of {SHAPE_STARTS}, got {kind!r}")
-    t = np.linspace(0.0, tf, n_nodes)
-    th, thd, thdd = link_rise(t, tf, params.n_links, kind, winding)
-    zeros = np.zeros((1, t.size))
-    x = np.vstack([zeros, th, zeros, thd])
-    x_dot = np.vstack([zeros, thd, zeros, thdd])
-    return Trajectory(t=t, x=x.T, u=np.zeros(t.size), x_dot=x_dot.T, params=params, tf=tf,
-                      cost=0.0, max_residual=float("nan"), method="guess",
-                      extra={"shape": kind})
-
-
-def delayed(trajectory: Trajectory, tf: float) -> Trajectory:
-    """A swing-up of time ``trajectory.tf`` started late so that it ends at ``tf``.
-
-    Waiting hanging at rest costs nothing (u = 0 holds the equilibrium), so the result is
-    feasible for swing-up time ``tf`` with the same effort: a continuation start that makes
-    J*(t_f) found by :func:`sweep` non-increasing.
-    """
-    delay = tf - trajectory.tf
-    if delay < 0:
-        raise ValueError(f"cannot delay a {trajectory.tf:g} s swing-up to end at {tf:g} s")
-    if delay == 0:
-        return trajectory
-    n_wait = max(2, int(np.ceil(delay / trajectory.tf * trajectory.t.size)))
-    t_wait = np.linspace(0.0, delay, n_wait)[:-1]
-    rest = np.zeros((t_wait.size, trajectory.x.shape[1]))
-    return Trajectory(t=np.concatenate([t_wait, trajectory.t + delay]),
-                      x=np.vstack([rest, trajectory.x]),
-                      u=np.concatenate([np.zeros(t_wait.size), trajectory.u]),
-                      x_dot=np.vstack([rest, trajectory.x_dot]), params=trajectory.params,
-                      tf=tf, cost=trajectory.cost, max_residual=float("nan"), method="guess",
-                      extra={"delayed_from": trajectory.tf})
 
 
 class _NotApplicable(Exception):
@@ -331,7 +306,7 @@ def _beyond_library(tf, lib, winding, tol, max_nodes, outcomes, settings, budget
 
 
 def _started_late(extremal: Trajectory, tf: float) -> Trajectory:
-    """:func:`delayed` keeping the extremal's costates (zero while waiting), mesh and
+    """:func:`~controllers.optimal.guesses.delayed` keeping the extremal's costates (zero while waiting), mesh and
     residual: ``method="delayed"``, since the costate jumps where the swing begins."""
     late, dot = delayed(extremal, tf), extremal.costate_dot
     pad = np.zeros((late.t.size - extremal.t.size, extremal.costate.shape[1]))
@@ -395,6 +370,14 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
             continue
         if budget.spent(f"start {start} (winding {format_winding(winding)})"):
             outcomes[start] = "not run: time limit"
+            continue
+        if start == "transfer":
+            found = transfer_start(tf, params, winding, tol=tol, max_nodes=max_nodes,
+                                   outcomes=outcomes, budget=budget,
+                                   own_library=lib, library=library)
+            extremals += found
+            if found:
+                budget.found(min(tr.cost for tr in found))
             continue
         budget.step(start)
         from_guess = None

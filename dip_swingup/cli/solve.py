@@ -23,7 +23,7 @@ def _add_solve_parser(sub):
     # load CasADi for every subcommand).
     p.add_argument("--starts", default=None,
                    help="comma-separated starts (default: all of swingup.DEFAULT_STARTS: "
-                        "library, inversion, monotone, preswing, counterswing, delayed)")
+                        "library, transfer, inversion, monotone, preswing, counterswing, delayed)")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="time budget in s (default swingup.DEFAULT_TIME_LIMIT, 300): when it "
                         "runs out, the cheapest extremal found so far, with a warning")

@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +16,8 @@ from controllers.optimal.library import (ExtremalLibrary, library_for, shipped_l
 from controllers.optimal.swingup import solve
 from dip_env.model import PendulumParams
 from dip_swingup.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -67,3 +71,26 @@ def test_the_command_refuses_what_it_cannot_build(cache, capsys):
     assert main(["library", "--pendulum", "dip", "--jobs", "0"]) == 2
     assert main(["library", "--pendulum", "dip", "--tf-min", "3", "--tf-max", "2"]) == 2
     assert main(["library", "--pendulum", "no_such_pendulum.yaml", "--out", "x.npz"]) == 2
+
+
+def test_a_library_built_from_what_solve_finds_is_used_by_solve(cache):
+    """``dip-swingup library``'s default search: each time's first extremal is what solve
+    finds (here the DIP's extremals carried over to the heavy DIP), then the continuation
+    and the minimum check; afterwards solve starts from it."""
+    from controllers.optimal.library_build import build_library
+    from dip_env.model import load_pendulum
+
+    heavy = load_pendulum(ROOT / "benchmarks" / "pendulums" / "heavy_dip.yaml")
+    lib = build_library(heavy, grid=[2.9, 3.0], windings=[(1, -1)], log=False, search="solve")
+    assert lib.metadata["search"] == "solve" and lib.tf.tolist() == [2.9, 3.0]
+    assert lib.cost[1] <= lib.cost[0] * (1 + 1e-9)  # waiting is free: J* cannot rise
+    assert lib.cost[1] <= 130.815  # at least what the transfer start alone finds at 3 s
+    assert np.all(lib.direct_cost >= lib.cost * (1 - 1e-4))  # minima, not saddles
+    lib.save(user_library_path(heavy))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        again = solve(3.0, heavy, winding=(1, -1))
+    assert again.extra["start"] == "library"
+    assert again.cost == pytest.approx(lib.cost[1], rel=1e-6)
+    with pytest.raises(ValueError, match="search must be one of"):
+        build_library(heavy, grid=[3.0], search="exhaustive")

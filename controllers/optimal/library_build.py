@@ -52,7 +52,7 @@ from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import solve_inversion
 from controllers.optimal.guesses import SHAPE_STARTS, delayed, shape_guess
-from controllers.optimal.swingup import solve
+from controllers.optimal.swingup import COLD_STARTS, solve
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import canonical_windings, check_winding, format_winding
 
@@ -68,6 +68,8 @@ SINE_AMPLITUDES, SINE_HARMONICS = (-2.0, -1.0, 0.0, 1.0, 2.0), (1, 2)
 REFINED_PER_TF = 3
 #: A direct solve from an extremal that ends this much lower (relative) counts as a descent.
 DESCENT_TOLERANCE = 1e-4
+#: Step 1's kinds (:func:`build_library`'s ``search``).
+SEARCHES = ("multistart", "solve")
 
 
 def search_guesses(tf: float, params: PendulumParams, winding) -> list:
@@ -135,9 +137,20 @@ def _say(log, winding, text):
         print(f"[{format_winding(winding)}] {text}", file=sys.stderr, flush=True)
 
 
-def _search(params, winding, grid, tol, log):
-    """Step 1: the multi-start search at every t_f; {tf: extremal}."""
+def _search(params, winding, grid, tol, log, search="multistart"):
+    """Step 1: the search at every t_f; {tf: extremal}."""
     best = {}
+    if search == "solve":
+        for tf in grid:
+            try:
+                tr = solve(tf, params, winding=winding, starts=("transfer",) + COLD_STARTS,
+                           tol=tol, time_limit=None)
+            except SolverDidNotConverge:
+                _say(log, winding, f"tf={tf:.2f} solve: no start converged")
+                continue
+            _keep(best, tf, tr, f"search (solve, {tr.extra['start']} start)")
+            _say(log, winding, f"tf={tf:.2f} solve: {tr.cost:.4f} ({tr.extra['start']} start)")
+        return best
     for tf in grid:
         optima = []
         for label, guess in search_guesses(tf, params, winding):
@@ -283,10 +296,10 @@ def densified(lib: ExtremalLibrary, times, *, tol: float = 1e-6, log: bool = Tru
 def _build_winding(args):
     """All grid entries of one winding (run in a worker process): search, continuation,
     check; or, given ``start`` entries ({tf: Trajectory}), continuation and check only."""
-    params_dict, winding, grid, tol, log, start = args
+    params_dict, winding, grid, tol, log, start, search = args
     params = PendulumParams.from_dict(params_dict)
     if start is None:
-        best = _search(params, winding, grid, tol, log)
+        best = _search(params, winding, grid, tol, log, search)
     else:
         best = {}
         for tf, tr in start.items():
@@ -335,7 +348,8 @@ def resampled(lib: ExtremalLibrary, samples: int = SAMPLES, *, tol: float = 1e-6
 
 def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windings=None, *,
                   tol: float = 1e-6, jobs: int = 1, log: bool = True, command: str = "",
-                  start: ExtremalLibrary | None = None) -> ExtremalLibrary:
+                  start: ExtremalLibrary | None = None,
+                  search: str = "multistart") -> ExtremalLibrary:
     """Search, continue and check the extremals of every winding over ``grid`` (module docstring).
 
     Parameters
@@ -358,7 +372,15 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
         Skip the search: continue and check from this library's extremals (same
         model), e.g. after a change of the refinement. Its build history is kept
         in the metadata (``"previous"``).
+    search : {"multistart", "solve"}
+        Step 1: the multi-start search of the module docstring (how the shipped libraries
+        were built), or what :func:`controllers.optimal.swingup.solve` finds at each t_f from
+        its ``"transfer"`` and cold starts (the nearest shipped pendulum's extremals carried
+        over: tens of times cheaper, and as good where they carry over well), both followed
+        by steps 2 and 3.
     """
+    if search not in SEARCHES:
+        raise ValueError(f"search must be one of {SEARCHES}, got {search!r}")
     params = params if params is not None else (start.params if start is not None
                                                 else PendulumParams())
     if start is not None and not start.applies_to(params):
@@ -370,7 +392,7 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
                 else [check_winding(w, params.n_links) for w in windings])
     t0 = time.perf_counter()
     tasks = [(params.to_dict(), tuple(w), grid, tol, log, None if start is None else
-              {float(start.tf[i]): start.trajectory(i) for i in start.indices(w)})
+              {float(start.tf[i]): start.trajectory(i) for i in start.indices(w)}, search)
              for w in windings]
     if jobs > 1:
         import multiprocessing
@@ -387,7 +409,7 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
             "samples": SAMPLES, "search_intervals": SEARCH_INTERVALS,
             "refine_intervals": REFINE_INTERVALS, "sine_amplitudes": list(SINE_AMPLITUDES),
             "sine_harmonics": list(SINE_HARMONICS), "refined_per_tf": REFINED_PER_TF,
-            "found_by": [r["found_by"] for r in rows], "command": command,
+            "search": search, "found_by": [r["found_by"] for r in rows], "command": command,
             "build_seconds": time.perf_counter() - t0}
     if start is not None:
         previous = {k: v for k, v in start.metadata.items() if k not in ("params", "found_by")}

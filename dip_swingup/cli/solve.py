@@ -211,6 +211,10 @@ def _add_library_parser(sub):
     p.add_argument("--out", metavar="NPZ",
                    help="where to write it (default: the cache, where solve looks for it: "
                         "controllers.optimal.library.user_library_path)")
+    p.add_argument("--search", choices=("solve", "multistart"), default="solve",
+                   help="each time's first extremal: what solve finds (the shipped pendulum's "
+                        "extremals carried over, and the cold starts; the default) or the "
+                        "shipped libraries' multi-start search (tens of times slower)")
     return p
 
 
@@ -240,7 +244,7 @@ def _run_library(args) -> int:
     print(f"building the library of {args.pendulum} ({params.n_links} links) over "
           f"{grid[0]:g}-{grid[-1]:g} s in {grid.size} times, {args.jobs} worker(s); "
           f"progress on stderr", flush=True)
-    lib = build_library(params, grid=grid, jobs=args.jobs,
+    lib = build_library(params, grid=grid, jobs=args.jobs, search=args.search,
                         command="dip-swingup library " + " ".join(
                             f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
                             if k not in ("command",) and v is not None))

@@ -9,7 +9,7 @@ stretched by the ratio of the time scales, its cart motion by the ratio of the c
 lengths and its force by the ratio of the weights, is an extremal of the other. For a
 pendulum of other proportions it is not, but it is a start whose motion has the right shape:
 the indirect solver (:func:`controllers.optimal.indirect.solve_indirect`, least-squares
-costates) refines it in tens of milliseconds, or fails as fast.
+costates) refines it, or gives up, in 0.04-0.2 s.
 
 The shipped library holds every winding's extremals over a grid of t_f, sometimes several
 per time (the local minima the offline search kept). :func:`transfer_guesses` carries over those
@@ -21,10 +21,9 @@ an extremal, and stretches both to t_f) and stretched to t_f first (costates fit
 stretched motion). The two fits lead Newton to different extremals, and neither is always the
 cheaper.
 
-The window and spacing were chosen on five two-link pendulums that are not in the repository
-at five swing-up times each (1.5-2.6 times the DIP's mass, 0.4-2.3 times its chain length;
-``benchmarks/transfer_search.py``), and checked on other pendulums and times
-(docs/guide/solving.md).
+The window and spacing were chosen on five two-link pendulums at five swing-up times each
+(0.4-2.5 times the DIP's mass, 0.7-1.8 times its chain length), and checked on them and two
+more at other times with ``benchmarks/transfer_search.py`` (docs/guide/solving.md).
 """
 
 from __future__ import annotations
@@ -51,7 +50,8 @@ __all__ = ["TRANSFER_WINDOW", "TRANSFER_SPACING", "reference_library", "transfer
 #: on came from up to 0.2 away.
 TRANSFER_WINDOW = 0.25
 #: Smallest distance (log t_f) between the stored times carried over: 3.5 %, about 0.1 s at
-#: 3 s. Denser sampling found no cheaper extremal on those pendulums, at twice the work.
+#: 3 s. On the pendulums it was chosen on, denser sampling found nothing cheaper; on the
+#: check's 21 cases, every stored time finds 2 cheaper, at 2.6 times the work.
 TRANSFER_SPACING = 0.035
 
 

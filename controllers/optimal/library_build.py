@@ -16,7 +16,13 @@ a grid:
    J*(t_f) cannot rise along the grid;
 3. the check that each is a minimum, not only a stationary point: a direct
    solve on :func:`refine_intervals` intervals seeded from it must not descend
-   (``direct_cost``; a descent is refined by the indirect solver and taken).
+   (``direct_cost``; a descent is refined by the indirect solver and taken);
+4. every entry that still costs more than the one before it is re-solved from the
+   library's own start (whose fallback starts the shorter one late), kept if cheaper.
+
+``search="solve"`` (``dip-swingup library``'s default) replaces step 1 by what
+:func:`controllers.optimal.swingup.solve` finds at each t_f from its ``"transfer"`` and cold
+starts: tens of times cheaper for a pendulum close enough to a shipped one.
 
 ``--improve FILE`` runs steps 2 and 3 only, from the extremals of FILE;
 ``--resample FILE`` only stores FILE's extremals with ``SAMPLES`` samples.
@@ -275,22 +281,35 @@ def densified(lib: ExtremalLibrary, times, *, tol: float = 1e-6, log: bool = Tru
             _say(log, w, f"tf={tf:.3f}: J = {rows[-1]['cost']:.5f}")
     meta = dict(lib.metadata, grid=sorted({r["tf"] for r in rows}))
     merged = _with_rows(lib, rows, meta)
-    rows = _library_rows(merged)
-    for w in merged.windings:
-        idx = merged.indices(w)
-        for prev, i in zip(idx[:-1], idx[1:]):
-            if rows[i]["cost"] <= rows[prev]["cost"] * (1 + 1e-9):
-                continue
-            tf = float(merged.tf[i])
-            tr = solve(tf, params, winding=w, starts=("library",), library=merged, tol=tol)
-            if tr.cost < rows[i]["cost"]:
-                tr.extra["found_by"] = f"re-solved below the entry at {merged.tf[prev]:g}"
-                rows[i] = _checked_row(params, w, tf, tr, tol, log)
-                _say(log, w, f"tf={tf:.3f}: rising entry re-solved, J = {rows[i]['cost']:.5f}")
+    rows = _rises_resolved(merged, tol, log)
     previous = {k: v for k, v in lib.metadata.items() if k not in ("params", "found_by")}
     meta = dict(lib.metadata, grid=sorted({r["tf"] for r in rows}), command=command,
                 build_seconds=time.perf_counter() - t0, previous=previous)
     return _with_rows(merged, rows, meta)
+
+
+def _rises_resolved(lib: ExtremalLibrary, tol: float, log: bool) -> list:
+    """The rows of ``lib`` with every entry that costs more than the one before it (per
+    winding, up the grid) re-solved from the library start, whose fallback starts the
+    shorter one late (waiting while hanging is free, so J* cannot rise); kept if cheaper."""
+    rows = _library_rows(lib)
+    for w in lib.windings:
+        idx = lib.indices(w)
+        for prev, i in zip(idx[:-1], idx[1:]):
+            if rows[i]["cost"] <= rows[prev]["cost"] * (1 + 1e-9):
+                continue
+            tf = float(lib.tf[i])
+            try:
+                tr = solve(tf, lib.params, winding=w, starts=("library",), library=lib, tol=tol,
+                           time_limit=None)
+            except SolverDidNotConverge:
+                _say(log, w, f"tf={tf:.3f}: rising entry kept, re-solving it failed")
+                continue
+            if tr.cost < rows[i]["cost"]:
+                tr.extra["found_by"] = f"re-solved below the entry at {lib.tf[prev]:g}"
+                rows[i] = _checked_row(lib.params, w, tf, tr, tol, log)
+                _say(log, w, f"tf={tf:.3f}: rising entry re-solved, J = {rows[i]['cost']:.5f}")
+    return rows
 
 
 def _build_winding(args):
@@ -414,7 +433,10 @@ def build_library(params: PendulumParams | None = None, grid=DEFAULT_GRID, windi
     if start is not None:
         previous = {k: v for k, v in start.metadata.items() if k not in ("params", "found_by")}
         meta["previous"] = previous
-    return ExtremalLibrary(arrays, meta)
+    built = ExtremalLibrary(arrays, meta)
+    rows = _rises_resolved(built, tol, log)
+    meta["build_seconds"] = time.perf_counter() - t0
+    return _with_rows(built, rows, meta)
 
 
 def main(argv=None) -> int:

@@ -215,11 +215,10 @@ def transfer_start(tf: float, params: PendulumParams, winding, *, tol: float, ma
     list of Trajectory
         Every extremal that converged (possibly none).
     """
-    lib = own_library
     if library is False:
         outcomes["transfer"] = "skipped: library=False"
         return []
-    if lib is not None:
+    if own_library is not None:
         outcomes["transfer"] = "skipped: the pendulum's own library applies"
         return []
     reference = reference_library(params)

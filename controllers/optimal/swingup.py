@@ -41,12 +41,13 @@ distinct direct optima -> indirect):
 ``"monotone"``, ``"preswing"``, ``"counterswing"``
     Smooth shape guesses, see :func:`controllers.optimal.guesses.shape_guess`.
 ``"delayed"``
-    For t_f > :attr:`SwingupSettings.delay_from_tf` (2.5 s): the optimum for 2.5 s
-    (solved with the other cold starts), started late by t_f - 2.5 s (:func:`~controllers.optimal.guesses.delayed`).
-    Waiting while hanging is free, so J*(t_f) <= J*(2.5).
+    For t_f > :attr:`SwingupSettings.delay_from_tf` (2.5 s for the DIP, scaled by the time
+    scale for another pendulum): the optimum for that time (solved with the other cold
+    starts), started late (:func:`~controllers.optimal.guesses.delayed`). Waiting while
+    hanging is free, so J*(t_f) <= J*(delay_from_tf).
 ``"continuation"``
-    A given solution for a shorter time, started late (:func:`~controllers.optimal.guesses.delayed`: free
-    waiting while hanging), or for a longer time, squeezed; used by :func:`sweep`.
+    A given solution for a shorter time, started late (waiting while hanging is free), or
+    for a longer time, squeezed; used by :func:`sweep`.
 
 ``solve(tf)`` is the robust call; the paper's fast path (what ``benchmarks/bench_solver.py``
 times as (a)) is ``solve(tf, winding=(1, 1), starts=("inversion",), direct_seed=False)``:
@@ -306,8 +307,9 @@ def _beyond_library(tf, lib, winding, tol, max_nodes, outcomes, settings, budget
 
 
 def _started_late(extremal: Trajectory, tf: float) -> Trajectory:
-    """:func:`~controllers.optimal.guesses.delayed` keeping the extremal's costates (zero while waiting), mesh and
-    residual: ``method="delayed"``, since the costate jumps where the swing begins."""
+    """:func:`~controllers.optimal.guesses.delayed` keeping the extremal's costates (zero
+    while waiting), mesh and residual: ``method="delayed"``, since the costate jumps where
+    the swing begins."""
     late, dot = delayed(extremal, tf), extremal.costate_dot
     pad = np.zeros((late.t.size - extremal.t.size, extremal.costate.shape[1]))
     return replace(late, costate=np.vstack([pad, extremal.costate]),

@@ -45,8 +45,8 @@ from controllers.optimal.winding import format_winding
 __all__ = ["TRANSFER_WINDOW", "TRANSFER_SPACING", "reference_library", "transferred",
            "transfer_guesses", "chain_length", "mapped_time", "transfer_start"]
 
-#: Largest |log(t_f,ref / (t_f rate / rate_ref))| of a stored extremal carried over: +-28 %
-#: in the dimensionless swing-up time. The cheapest extremals of the pendulums it was chosen
+#: Largest distance ``abs(log(tf_ref / (tf rate / rate_ref)))`` of a stored extremal carried
+#: over: +-28 % in the dimensionless swing-up time. The cheapest extremals of the pendulums it was chosen
 #: on came from up to 0.2 away.
 TRANSFER_WINDOW = 0.25
 #: Smallest distance (log t_f) between the stored times carried over: 3.5 %, about 0.1 s at

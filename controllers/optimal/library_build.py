@@ -78,6 +78,13 @@ DESCENT_TOLERANCE = 1e-4
 SEARCHES = ("multistart", "solve")
 
 
+def time_grid(tf_min: float, tf_max: float, step: float) -> np.ndarray:
+    """Swing-up times from ``tf_min`` to ``tf_max`` (s) in steps of ``step``, rounded to
+    1e-10 s so that they match the stored times exactly."""
+    n = int(round((tf_max - tf_min) / step))
+    return np.round(tf_min + step * np.arange(n + 1), 10)
+
+
 def search_guesses(tf: float, params: PendulumParams, winding) -> list:
     """The guesses of the multi-start search for one t_f and winding.
 
@@ -457,8 +464,7 @@ def main(argv=None) -> int:
                         help="add extremals to this library at the times of --tf-min, --tf-max "
                              "and --step it does not hold")
     args = parser.parse_args(argv)
-    n_steps = int(round((args.tf_max - args.tf_min) / args.step))
-    grid = np.round(args.tf_min + args.step * np.arange(n_steps + 1), 10)
+    grid = time_grid(args.tf_min, args.tf_max, args.step)
     windings = None
     if args.windings:
         windings = [tuple(int(v) for v in w.split(",")) for w in args.windings.split(";")]

@@ -28,11 +28,10 @@ def _chosen_winding(scenario: dict) -> dict:
     """The scenario with ``winding: robust`` resolved, the choice and its figures printed."""
     if scenario["winding"] != "robust":
         return scenario
-    from dip_swingup.catalog import winding_choice
+    from dip_swingup.catalog import resolve_winding, winding_choice
 
-    choice = winding_choice(scenario)
-    print(choice.summary(), flush=True)
-    return {**scenario, "winding": list(choice.winding)}
+    print(winding_choice(scenario).summary(), flush=True)  # cached: resolving reuses it
+    return resolve_winding(scenario)
 
 
 def _run_track(args) -> int:

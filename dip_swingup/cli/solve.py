@@ -219,10 +219,8 @@ def _add_library_parser(sub):
 
 
 def _run_library(args) -> int:
-    import numpy as np
-
     from controllers.optimal.library import shipped_library, user_library_path
-    from controllers.optimal.library_build import build_library
+    from controllers.optimal.library_build import build_library, time_grid
     from controllers.optimal.winding import format_winding
     from dip_env.model import resolve_pendulum
 
@@ -238,8 +236,7 @@ def _run_library(args) -> int:
     if args.out is None and shipped_library(params) is not None:
         return fail("library", f"{args.pendulum} has a shipped library, which solve uses; give "
                                f"--out to build another")
-    n = int(round((args.tf_max - args.tf_min) / args.step))
-    grid = np.round(args.tf_min + args.step * np.arange(n + 1), 10)
+    grid = time_grid(args.tf_min, args.tf_max, args.step)
     out = args.out or str(user_library_path(params))
     print(f"building the library of {args.pendulum} ({params.n_links} links) over "
           f"{grid[0]:g}-{grid[-1]:g} s in {grid.size} times, {args.jobs} worker(s); "

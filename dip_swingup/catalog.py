@@ -230,20 +230,26 @@ def scenario_winding(scenario: dict):
     return winding if isinstance(winding, str) else tuple(winding)
 
 
-def winding_choice(scenario: dict, trials: int | None = None):
+def winding_choice(scenario: dict, trials: int | None = None, *, recorded: bool = True):
     """The winding ``"robust"`` stands for in a scenario, with its figures.
 
     :func:`dip_swingup.winding_choice.choose_winding` with the catalog's references, TVLQR
-    designs and ``tvlqr`` as the screening's tracker; computed once per process for each
-    scenario (its content, the winding aside) and number of screening trials.
+    designs and ``tvlqr`` as the screening's tracker. Made once per scenario content (the
+    winding, name and description aside) and number of screening trials: a shipped
+    scenario's choice is read from the shipped record, any other is made on first use and
+    kept in the cache folder (:func:`dip_swingup.winding_choice.recorded_choice`), and once
+    per process it is held in memory.
 
     Parameters
     ----------
     scenario : dict
         A validated scenario or family.
     trials : int, optional
-        Screening trials per reference (default
+        Screening trials per reference, at most (default
         :data:`dip_swingup.winding_choice.SCREENING_TRIALS`).
+    recorded : bool
+        Use and keep recorded choices (default). False makes the choice afresh and records
+        nothing.
 
     Returns
     -------
@@ -253,19 +259,29 @@ def winding_choice(scenario: dict, trials: int | None = None):
 
     key = json.dumps({k: v for k, v in scenario.items() if k != "winding"}, sort_keys=True,
                      default=str)
-    return _winding_choice(key, SCREENING_TRIALS if trials is None else trials)
+    return _winding_choice(key, SCREENING_TRIALS if trials is None else trials, recorded)
 
 
 @lru_cache(maxsize=32)
-def _winding_choice(key: str, trials: int):
+def _winding_choice(key: str, trials: int, recorded: bool):
     from dip_env.bench import validate_scenario
-    from dip_swingup.winding_choice import choose_winding
+    from dip_swingup.winding_choice import (SCREENING_LOOK, choice_key, choose_winding,
+                                            record_choice, recorded_choice)
 
-    return choose_winding(
-        validate_scenario(json.loads(key)), trials=trials,
+    scenario = validate_scenario(json.loads(key))
+    digest = choice_key(scenario, trials, SCREENING_LOOK)
+    if recorded:
+        choice = recorded_choice(digest)
+        if choice is not None:
+            return choice
+    choice = choose_winding(
+        scenario, trials=trials, look=SCREENING_LOOK,
         reference=lambda tf, params, winding: reference_trajectory("optimal", tf, params, winding),
         design=lambda tf, dt, params, winding: _tvlqr_design("optimal", tf, dt, params, winding),
         tracker=lambda pinned: make_controller("tvlqr", pinned))
+    if recorded:
+        record_choice(digest, choice, scenario["name"])
+    return choice
 
 
 def resolve_winding(scenario: dict) -> dict:

@@ -13,29 +13,58 @@ both on the scenario itself:
    spread, Coulomb friction, sensor and force noise, start spread). The references share
    the design's weights, so their costs compare.
 2. **A screening that confirms it.** When the candidate of least expected cost is not also
-   the cheapest swing-up, both run ``SCREENING_TRIALS`` tuning trials of the scenario (run
-   seed 1000, never the benchmark's evaluation seed 0) under plain ``tvlqr``. The robust
-   one is chosen only if it wins significantly more of them (one-sided two-proportion z
-   test at the 5% level); otherwise the cheaper one is kept, as ``"best"`` would.
+   the cheapest swing-up, both run up to ``SCREENING_TRIALS`` tuning trials of the scenario
+   (run seed 1000, never the benchmark's evaluation seed 0) under plain ``tvlqr``, in looks
+   of ``SCREENING_LOOK`` trials each. The robust one is chosen only if it wins
+   significantly more of them (one-sided two-proportion z test at the 5% level); otherwise
+   the cheaper one is kept, as ``"best"`` would.
+
+   The screening stops early, for futility, at a look where the robust reference is not
+   ahead (z <= 0). Under the trend observed there, the chance that the full screening would
+   still show it better is below 5% (the conditional power 1 - Phi(1.645 / sqrt(1 - t)) at
+   the information fraction t). Stopping for futility only ever keeps the cheaper reference,
+   so the test's level stays at most 5%. Where both references hold every trial, as on the
+   paper's DIP, the screening costs one look instead of the whole.
 
 So a measure that is only a linearisation never costs effort without a measured gain.
+
+A choice is recorded under a key of the scenario's content (:func:`choice_key`: everything
+but its name, description and winding, with the screening's size and seed and
+:data:`CHOICE_RULE`). The shipped scenarios' choices are data, ``reference_choices.json``
+beside this module, made by ``benchmarks/reference_choices.py``; any other scenario's is
+made once and kept in the cache folder (:func:`user_choice_path`), so a scenario is screened
+once per machine, not once per command.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 import warnings
 from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["SCREENING_SEED", "SCREENING_TRIALS", "Candidate", "WindingChoice",
-           "choose_winding", "imperfections_of"]
+__all__ = ["CHOICE_RULE", "SCREENING_LOOK", "SCREENING_SEED", "SCREENING_TRIALS", "Candidate",
+           "WindingChoice", "choice_key", "choose_winding", "imperfections_of",
+           "recorded_choice", "record_choice", "shipped_choices", "user_choice_path"]
 
-#: Tuning trials each of the two screened references runs.
+#: Tuning trials each of the two screened references runs at most.
 SCREENING_TRIALS = 50
+#: Trials each screened reference runs between two looks at the counts (the futility stop).
+SCREENING_LOOK = 10
 #: Run seed of the screening: tuning trials, disjoint from the evaluation seed 0.
 SCREENING_SEED = 1000
+#: The version of the rule: a choice recorded under another is not used. Raise it when the
+#: measure, the screening or the references it compares change.
+CHOICE_RULE = 2
+#: The shipped scenarios' choices (data made by ``benchmarks/reference_choices.py``).
+SHIPPED_CHOICES = "reference_choices.json"
 #: One-sided 5% critical value of the standard normal (the screening's z test).
 _Z_CRITICAL = 1.6448536269514722
 
@@ -70,6 +99,17 @@ class Candidate:
     screened: tuple | None = None
     excluded: str | None = None
 
+    def to_dict(self) -> dict:
+        """A JSON-ready record (lists for tuples)."""
+        return {key: list(value) if isinstance(value, tuple) else value
+                for key, value in self.__dict__.items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Candidate":
+        """The candidate :meth:`to_dict` recorded."""
+        return cls(**{key: tuple(value) if isinstance(value, list) else value
+                      for key, value in data.items()})
+
 
 @dataclass(frozen=True)
 class WindingChoice:
@@ -86,6 +126,27 @@ class WindingChoice:
     winding: tuple
     reason: str
     candidates: tuple
+
+    def to_dict(self) -> dict:
+        """A JSON-ready record of the choice and its figures."""
+        return {"winding": list(self.winding), "reason": self.reason,
+                "candidates": [c.to_dict() for c in self.candidates]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "WindingChoice":
+        """The choice :meth:`to_dict` recorded.
+
+        Raises
+        ------
+        ValueError
+            If ``data`` is not such a record.
+        """
+        try:
+            return cls(tuple(int(w) for w in data["winding"]), str(data["reason"]),
+                       tuple(Candidate.from_dict(c) for c in data["candidates"]))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ValueError(f"not a recorded winding choice ({type(exc).__name__}: {exc})") \
+                from exc
 
     def summary(self) -> str:
         """One line per candidate and the choice, for a command's output."""
@@ -133,7 +194,7 @@ def imperfections_of(scenario: dict):
 
 
 def choose_winding(scenario: dict, *, reference, design, tracker,
-                   trials: int = SCREENING_TRIALS) -> WindingChoice:
+                   trials: int = SCREENING_TRIALS, look: int = SCREENING_LOOK) -> WindingChoice:
     """The winding of the reference to track on a scenario, chosen for robustness.
 
     :func:`dip_swingup.catalog.winding_choice` calls it with the catalog's own references,
@@ -152,7 +213,10 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
         ``tracker(scenario)``: the screening's controller for the scenario with a pinned
         winding.
     trials : int
-        Screening trials per reference.
+        Screening trials per reference, at most.
+    look : int
+        Trials per reference between two looks (the futility stop; ``look >= trials``
+        screens all of them at once).
 
     Returns
     -------
@@ -162,16 +226,16 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
     ------
     ValueError
         When no winding has an extremal on the track at the scenario's t_f, or ``trials``
-        is not a positive integer.
+        or ``look`` is not a positive integer.
     """
     from controllers.errors import SolverDidNotConverge
     from controllers.optimal.winding import canonical_windings
     from controllers.tracking.sensitivity import closed_loop_sensitivity
-    from dip_env.bench import run_trials, summarise
     from dip_env.bench.scenario import nominal_scenario, scenario_params
 
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    for name, value in (("trials", trials), ("look", look)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
     nominal = nominal_scenario(scenario)
     params = scenario_params(nominal)
     tf, dt = float(nominal["tf"]), float(nominal["control_period"])
@@ -203,22 +267,44 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
     if robust is cheapest:
         return WindingChoice(cheapest.winding, "the cheapest swing-up also strays least",
                              tuple(candidates))
-    screened = {}
-    for c in (cheapest, robust):
-        pinned = {**scenario, "winding": list(c.winding)}
-        stats = summarise(run_trials(tracker(pinned), pinned, trials=trials, seed=SCREENING_SEED))
-        screened[c.winding] = (int(stats["successes"]), int(stats["trials"]))
+    screened, z = _screen(scenario, robust.winding, cheapest.winding, tracker, trials, look)
     candidates = [Candidate(**{**c.__dict__, "screened": screened.get(c.winding)})
                   for c in candidates]
-    z = _two_proportion_z(screened[robust.winding], screened[cheapest.winding])
     ratio = cheapest.expected_cost / robust.expected_cost
     if z > _Z_CRITICAL:
         reason = (f"it strays least (expected cost {ratio:.2f}x lower than the cheapest's) and "
                   f"won significantly more screening trials (z = {z:.2f} > {_Z_CRITICAL:.2f})")
         return WindingChoice(robust.winding, reason, tuple(candidates))
+    done = screened[robust.winding][1]
+    stopped = (f"; stopped after {done} of {trials} trials, not ahead" if done < trials else "")
     reason = (f"the cheapest; {_text(robust.winding)} strays less ({ratio:.2f}x lower expected "
-              f"cost) but did not win significantly more screening trials (z = {z:.2f})")
+              f"cost) but did not win significantly more screening trials (z = {z:.2f}"
+              f"{stopped})")
     return WindingChoice(cheapest.winding, reason, tuple(candidates))
+
+
+def _screen(scenario, robust, cheapest, tracker, trials, look):
+    """The screening's counts {winding: (successes, trials)} and its final z: both
+    references on the same tuning trials, look by look, stopped for futility where the
+    robust one is not ahead."""
+    from dip_env.bench.runner import run_chunk
+
+    arms = {}
+    for winding in (robust, cheapest):
+        pinned = {**scenario, "winding": list(winding)}
+        arms[winding] = (tracker(pinned), pinned)
+    counts = {winding: (0, 0) for winding in arms}
+    z = 0.0
+    for start in range(0, trials, look):
+        chunk = list(range(start, min(start + look, trials)))
+        for winding, (controller, pinned) in arms.items():
+            results = run_chunk(controller, pinned, SCREENING_SEED, chunk)
+            wins, done = counts[winding]
+            counts[winding] = (wins + sum(r.success for r in results), done + len(chunk))
+        z = _two_proportion_z(counts[robust], counts[cheapest])
+        if z <= 0:
+            break
+    return counts, z
 
 
 def _two_proportion_z(a: tuple, b: tuple) -> float:
@@ -228,3 +314,77 @@ def _two_proportion_z(a: tuple, b: tuple) -> float:
     pooled = (ka + kb) / (na + nb)
     var = pooled * (1 - pooled) * (1 / na + 1 / nb)
     return 0.0 if var == 0 else (ka / na - kb / nb) / math.sqrt(var)
+
+
+# --- recorded choices ---------------------------------------------------------------------
+def choice_key(scenario: dict, trials: int = SCREENING_TRIALS,
+               look: int = SCREENING_LOOK) -> str:
+    """The key a scenario's choice is recorded under: a hash of its content.
+
+    Parameters
+    ----------
+    scenario : dict
+        A validated scenario or family. Its ``name``, ``description`` and ``winding`` are
+        left out: two scenarios that differ only there get the same reference.
+    trials, look : int
+        The screening's size (see :func:`choose_winding`).
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits of a SHA-256 of the content, the screening and
+        :data:`CHOICE_RULE`.
+    """
+    content = {k: v for k, v in scenario.items() if k not in ("name", "description", "winding")}
+    text = json.dumps({"scenario": content, "trials": trials, "look": look,
+                       "seed": SCREENING_SEED, "rule": CHOICE_RULE}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@lru_cache(maxsize=1)
+def shipped_choices() -> dict:
+    """The shipped scenarios' recorded choices: {key: record}, a record being
+    ``{"scenario": name, "choice": WindingChoice.to_dict(), ...}``."""
+    text = resources.files(__package__).joinpath(SHIPPED_CHOICES).read_text()
+    return json.loads(text)["choices"]
+
+
+def user_choice_path(key: str) -> Path:
+    """Where a choice made on this machine is kept: ``reference_choices/<key>.json`` in the
+    cache folder of the compiled functions (``$DIP_SWINGUP_CACHE``, else
+    ``$XDG_CACHE_HOME/dip-swingup`` or ``~/.cache/dip-swingup``)."""
+    from controllers.optimal.jit import cache_directory
+
+    return Path(cache_directory()) / "reference_choices" / f"{key}.json"
+
+
+def recorded_choice(key: str) -> WindingChoice | None:
+    """The choice recorded under ``key``: shipped, else made on this machine, else None.
+
+    A file in the cache that cannot be read is reported (a warning) and treated as absent,
+    so that the choice is made again and the file replaced.
+    """
+    record = shipped_choices().get(key)
+    if record is not None:
+        return WindingChoice.from_dict(record["choice"])
+    path = user_choice_path(key)
+    if not path.is_file():
+        return None
+    try:
+        return WindingChoice.from_dict(json.loads(path.read_text())["choice"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        warnings.warn(f"ignoring the unreadable recorded reference choice {path} ({exc}); "
+                      f"choosing again", RuntimeWarning, stacklevel=2)
+        return None
+
+
+def record_choice(key: str, choice: WindingChoice, scenario_name: str) -> Path:
+    """Keep a choice made on this machine under ``key`` (:func:`user_choice_path`), written
+    whole or not at all; returns the path."""
+    path = user_choice_path(key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"scenario": scenario_name, "rule": CHOICE_RULE,
+                               "choice": choice.to_dict()}, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path

@@ -19,10 +19,12 @@ SEED = 4
 @pytest.fixture(scope="module")
 def every_setting():
     """``realistic`` (parameter spread, frictions, noise, delay) with every other knob on too."""
+    # The cheapest reference, not one chosen for this scenario (feedforward leaves the track on
+    # it in every trial).
     return validate_scenario({
-        **load_scenario("realistic"), "name": "every-setting", "hold_seconds": 1.0,
-        "success_window": 0.5, "action_noise": 2.0, "force_lag": 0.01, "delay": 0.01,
-        "quantization": [0.0005, 0.001], "pulse_force": 30.0, "pulse_window": [0.3, 1.0],
+        **load_scenario("realistic"), "name": "every-setting", "winding": "best",
+        "hold_seconds": 1.0, "success_window": 0.5, "action_noise": 2.0, "force_lag": 0.01,
+        "delay": 0.01, "quantization": [0.0005, 0.001], "pulse_force": 30.0, "pulse_window": [0.3, 1.0],
         "extra_cart_damping": 0.1, "extra_joint_damping": 0.002})
 
 

@@ -138,9 +138,10 @@ def test_track_pins_the_reference_winding(tmp_path, capsys):
         extra = [] if winding is None else ["--winding", winding]
         assert main(["track", "--controller", "feedforward", *extra, "--json", str(out)]) == 0
         runs[winding] = _strict_load(out)
-    # The default is the cheapest winding; "paper" what the paper's method finds; a pinned
-    # (pi, pi) the cheapest extremal of that end state, which the shipped library holds.
-    assert runs[None]["winding"] == "best" and runs["1,1"]["winding"] == [1, 1]
+    # The default is chosen for robustness, on the DIP the cheapest winding (recorded as the
+    # one tracked); "paper" what the paper's method finds; a pinned (pi, pi) the cheapest
+    # extremal of that end state, which the shipped library holds.
+    assert runs[None]["winding"] == [1, -1] and runs["1,1"]["winding"] == [1, 1]
     assert runs["paper"]["J_reference"] == pytest.approx(74.1595, abs=1e-4)
     assert runs[None]["J_reference"] < runs["1,1"]["J_reference"] < runs["paper"]["J_reference"] - 10
     capsys.readouterr()

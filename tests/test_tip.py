@@ -19,16 +19,17 @@ from controllers.optimal.winding import end_state
 from dip_env.model import ChainDynamics
 from dip_env.model.pendulums import load_pendulum
 from dip_env.bench import load_scenario, run_trial, validate_scenario
-from dip_swingup.catalog import make_controller, reference_trajectory
+from dip_swingup.catalog import make_controller, reference_trajectory, resolve_winding
 
 TIP = load_pendulum("tip")
 
 
 @pytest.fixture(scope="module")
 def tip_scenario():
-    """``tip-nominal``: no imperfections, tip-realistic's t_f and winding."""
+    """``tip-nominal``: no imperfections, tip-realistic's t_f and the winding chosen there."""
     nominal, realistic = load_scenario("tip-nominal"), load_scenario("tip-realistic")
-    assert (nominal["tf"], nominal["winding"]) == (realistic["tf"], realistic["winding"])
+    chosen = resolve_winding(realistic)["winding"]
+    assert (nominal["tf"], nominal["winding"]) == (realistic["tf"], chosen)
     return nominal
 
 
@@ -114,7 +115,7 @@ def test_a_scenario_winding_needs_one_odd_integer_per_link(winding):
 def test_a_scenario_winding_reaches_the_reference():
     sc = validate_scenario({"name": "x", "pendulum": "tip", "winding": [1, -1, -1]})
     assert sc["winding"] == [1, -1, -1]
-    assert validate_scenario({"name": "x", "pendulum": "tip"})["winding"] == "best"
+    assert validate_scenario({"name": "x", "pendulum": "tip"})["winding"] == "robust"
 
 
 def test_a_reference_that_leaves_the_track_is_announced():

@@ -130,9 +130,9 @@ def test_catalog_controllers_keep_the_contracts(name):
         assert isinstance(controller.estimator, Estimator)
 
 
-def test_the_default_best_winding_reference_is_tracked_too():
+def test_the_default_reference_on_the_dip_is_the_cheapest_winding():
     shipped = load_scenario("nominal")
-    assert shipped["winding"] == "best"
+    assert shipped["winding"] == "robust"
     controller = make_controller("tvlqr", shipped)
     assert controller.trajectory.extra["winding"] == [1, -1]
     result = run_trial(controller, shipped, seed=0, trial=0)

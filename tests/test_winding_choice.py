@@ -9,7 +9,10 @@ from controllers.tracking.sensitivity import Imperfections, closed_loop_sensitiv
 from dip_env.bench import load_scenario, validate_scenario
 from dip_swingup.catalog import (_tvlqr_design, make_controller, reference_trajectory,
                                  resolve_winding, winding_choice)
-from dip_swingup.winding_choice import _two_proportion_z, imperfections_of
+from dip_env.bench.scenario import scenario_names
+from dip_swingup.winding_choice import (SCREENING_LOOK, SCREENING_TRIALS, WindingChoice,
+                                        _two_proportion_z, choice_key, imperfections_of,
+                                        recorded_choice, shipped_choices)
 
 
 @pytest.fixture(scope="module")
@@ -63,41 +66,94 @@ def test_robust_is_a_winding_a_scenario_may_ask_for():
     assert resolve_winding(pinned) is pinned
 
 
+def test_robust_is_the_default():
+    assert validate_scenario({})["winding"] == "robust"
+    assert load_scenario("realistic")["winding"] == "robust"
+    assert load_scenario("tip-realistic")["winding"] == "robust"
+
+
 def test_on_the_dip_robust_keeps_the_cheapest_swing_up():
-    """(1, 1) strays less under realistic's imperfections, but does not win significantly
-    more trials: the choice stays the cheapest, what "best" picks."""
-    scenario = validate_scenario({**load_scenario("realistic"), "winding": "robust"})
-    choice = winding_choice(scenario)
+    """(1, 1) strays less under realistic's imperfections, but does not win more trials:
+    the choice stays the cheapest, what "best" picks, and the screening stops at its first
+    look."""
+    scenario = load_scenario("realistic")
+    choice = winding_choice(scenario, recorded=False)
     best = reference_trajectory("optimal", 2.2, None, "best")
     assert choice.winding == (1, -1)
     assert reference_trajectory("optimal", 2.2, None, choice.winding).cost == pytest.approx(
         best.cost)
     robust = min((c for c in choice.candidates if c.excluded is None),
                  key=lambda c: c.expected_cost)
-    assert robust.winding == (1, 1) and robust.screened is not None
+    assert robust.winding == (1, 1) and robust.screened == (SCREENING_LOOK, SCREENING_LOOK)
     assert "did not win significantly" in choice.reason
+    assert f"stopped after {SCREENING_LOOK} of {SCREENING_TRIALS} trials" in choice.reason
+    assert winding_choice(scenario) == choice      # the shipped record is this choice
 
 
-def test_on_the_triple_robust_picks_what_the_hand_pin_picks():
-    """tip-realistic pins (1, 1, -1) by hand; without the pin the choice finds it."""
-    pinned = load_scenario("tip-realistic")
-    scenario = validate_scenario({**pinned, "winding": "robust"})
-    choice = winding_choice(scenario)
-    assert choice.winding == tuple(pinned["winding"]) == (1, 1, -1)
+def test_on_the_triple_the_default_picks_what_the_hand_pin_picked():
+    """tip-realistic pinned (1, 1, -1) by hand; the default finds it without the pin."""
+    scenario = load_scenario("tip-realistic")
+    choice = winding_choice(scenario, recorded=False)
+    assert choice.winding == (1, 1, -1)
     cheapest = min((c for c in choice.candidates if c.excluded is None), key=lambda c: c.cost)
     assert cheapest.winding == (1, 1, 1)
-    assert choice.candidates[[c.winding for c in choice.candidates].index((1, 1, -1))].screened[0] \
-        > cheapest.screened[0]
+    robust = choice.candidates[[c.winding for c in choice.candidates].index((1, 1, -1))]
+    assert robust.screened[0] > cheapest.screened[0]
+    assert robust.screened[1] == SCREENING_TRIALS      # ahead at every look: not stopped
     assert "(+1, +1, -1) chosen for robustness" in choice.summary()
+    assert winding_choice(scenario) == choice
     controller = make_controller("tvlqr", scenario)
     assert np.allclose(controller.trajectory.x[-1][1:4], np.pi * np.array([1, 1, -1]))
+
+
+def test_every_shipped_scenario_has_its_choice_recorded():
+    """A shipped scenario edited since its choice was recorded has another key: re-run
+    benchmarks/reference_choices.py --write."""
+    records = shipped_choices()
+    for name in scenario_names():
+        scenario = load_scenario(name)
+        if scenario["winding"] == "robust":
+            key = choice_key(scenario)
+            assert key in records and records[key]["scenario"] == name, name
+            assert recorded_choice(key) == WindingChoice.from_dict(records[key]["choice"])
+
+
+def test_a_choice_round_trips_and_a_bad_record_is_refused():
+    record = next(iter(shipped_choices().values()))["choice"]
+    choice = WindingChoice.from_dict(record)
+    assert WindingChoice.from_dict(choice.to_dict()) == choice
+    with pytest.raises(ValueError, match="not a recorded winding choice"):
+        WindingChoice.from_dict({"winding": [1, -1]})
+
+
+def test_the_key_is_the_content_not_the_name():
+    realistic = load_scenario("realistic")
+    renamed = {**realistic, "name": "mine", "description": "", "winding": "best"}
+    assert choice_key(renamed) == choice_key(realistic)
+    assert choice_key({**realistic, "cart_friction": 3.0}) != choice_key(realistic)
+    assert choice_key(realistic, trials=20) != choice_key(realistic)
+
+
+def test_a_new_scenario_is_chosen_once_and_kept(tmp_path, monkeypatch):
+    import dip_swingup.winding_choice as module
+
+    monkeypatch.setattr(module, "user_choice_path", lambda key: tmp_path / f"{key}.json")
+    # A scenario of no shipped record: nominal with less start noise.
+    scenario = validate_scenario({**load_scenario("nominal"), "name": "quiet",
+                                  "start_noise": 0.005})
+    key = choice_key(scenario)
+    assert recorded_choice(key) is None
+    choice = winding_choice(scenario)
+    assert (tmp_path / f"{key}.json").is_file() and recorded_choice(key) == choice
+    (tmp_path / f"{key}.json").write_text("{not json")
+    with pytest.warns(RuntimeWarning, match="unreadable recorded reference choice"):
+        assert recorded_choice(key) is None
 
 
 def test_the_commands_state_the_choice_and_track_it(capsys):
     from dip_swingup.cli import main
 
-    assert main(["track", "--scenario", "realistic", "--winding", "robust",
-                 "--controller", "tvlqr"]) == 0
+    assert main(["track", "--scenario", "realistic", "--controller", "tvlqr"]) == 0
     out = capsys.readouterr().out
     assert "reference winding (+1, -1) chosen for robustness: the cheapest" in out
     assert "(+1, +1): J 57.09 N^2 s, expected closed-loop cost" in out

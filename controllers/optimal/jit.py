@@ -8,9 +8,18 @@ obtained how and in how long, for benchmarks that separate that one-off cost fro
 
 from __future__ import annotations
 
-from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE
+from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE, jit_cache_directory
 
-__all__ = ["jit_builds"]
+__all__ = ["cache_directory", "jit_builds"]
+
+
+def cache_directory() -> str:
+    """The project's cache folder on this machine: compiled functions, the extremal libraries
+    ``dip-swingup library`` builds, the references chosen for scenarios.
+
+    ``$DIP_SWINGUP_CACHE``, else ``$XDG_CACHE_HOME/dip-swingup`` or ``~/.cache/dip-swingup``.
+    """
+    return jit_cache_directory()
 
 
 def jit_builds() -> dict[str, tuple[str, float]]:

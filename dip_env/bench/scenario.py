@@ -17,13 +17,13 @@ name, description      labels
 pendulum               the pendulum: a shipped name (``dip``, the default, or ``tip``),
                        a YAML/JSON parameter file, or a mapping of its fields
 tf                     swing-up time of the reference (s)
-winding                the reference's upright end state: "best" (the default: the
-                       cheapest swing-up over the windings), "robust" (the winding
-                       whose closed loop strays least under this scenario's
+winding                the reference's upright end state: "robust" (the default: the
+                       winding whose closed loop strays least under this scenario's
                        imperfections, kept only where a screening shows it wins
-                       more trials: ``dip_swingup.winding_choice``), "paper" (every
-                       link at pi, as the paper's method finds it from its cold
-                       starts) or one pinned, [w_1, ..., w_N] with odd w_i
+                       more trials than the cheapest: ``dip_swingup.winding_choice``),
+                       "best" (the cheapest swing-up over the windings), "paper"
+                       (every link at pi, as the paper's method finds it from its
+                       cold starts) or one pinned, [w_1, ..., w_N] with odd w_i
                        (th_i(t_f) = pi w_i), the cheapest of that winding
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)
@@ -92,7 +92,7 @@ SCENARIO_DEFAULTS = {
     "description": "",
     "pendulum": DEFAULT_PENDULUM,
     "rate_measurement": "sensor",
-    "winding": "best",
+    "winding": "robust",
     "tf": 2.2,
     "hold_seconds": 3.0,
     "success_window": 2.0,

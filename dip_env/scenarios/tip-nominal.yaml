@@ -1,7 +1,8 @@
 # The triple pendulum (dip_env/pendulums/tip.yaml) without imperfections: the controller's
 # own model, no friction, noise, delay or model error; the start state has the
-# environment's default noise (uniform, 0.01). The swing-up time and the winding of the
-# reference are tip-realistic's (see there why).
+# environment's default noise (uniform, 0.01). The swing-up time is tip-realistic's, and
+# the reference's winding is pinned to the one the default (robust) chooses there, so that
+# both track the same reference (see there why).
 name: tip-nominal
 description: >-
   The triple pendulum with the controller's own model: no friction, measurement noise,

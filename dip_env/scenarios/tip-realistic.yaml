@@ -1,7 +1,7 @@
 # The triple pendulum (dip_env/pendulums/tip.yaml) as careful identification leaves a lab
 # rig: the same kinds of imperfections as `realistic` for the DIP. The levels were fixed
 # from what such a rig shows, before any controller was tuned on this scenario; the
-# controller's choices (swing-up time, winding of the reference) are the last block.
+# controller's choice (the swing-up time) is the last block.
 name: tip-realistic
 description: >-
   The triple pendulum as careful identification leaves a rig: every physical parameter
@@ -39,17 +39,18 @@ start_noise: 0.01
 hold_seconds: 3.0
 success_window: 2.0
 
-# The controller's choices, not the rig's: the swing-up time and the end state of the
-# reference, link 3 coming up on the other side (th = -pi). On 40 tuning trials (run seed
-# 1000; benchmarks/results/tip_tracking*.json, python benchmarks/tip_tracking.py)
-# tvlqr-adaptive succeeded with (1, 1, 1) in 17, 17 and 12 at 2.2, 2.5 and 3.0 s, with
-# (1, -1, -1) in 21, 10 and 9, and with (1, 1, -1) in 36 at 2.5 s and 33 at 3.0 s (tvlqr:
-# 13 and 23); the optimum of (1, -1, 1) leaves the track. The cheapest extremal is not
-# the most robust one. Once the balance gain was made robust to joint 3's friction
-# (controllers.tracking.lqr.damping_robust_gain), 3.0 s did better than 2.5 s on 400 tuning
-# trials: 94 and 98 of 100 against 88 and 94 here (run seeds 1000, 3000), 91 and 91
-# against 94 and 83 on benchmarks/tip-family.yaml (seeds 2000, 4000), with 3 trials
-# leaving the track against 20; and 2.9 and 3.1 s gave 95 and 93 (seed 1000), so 3.0 s
-# is no lone good point (2.8 s: 43, 3.5 s: 77). README, "The triple pendulum".
+# The controller's choice, not the rig's: the swing-up time. The reference's end state is
+# not pinned: the default, winding: robust (dip_swingup/winding_choice.py), chooses
+# (1, 1, -1), link 3 coming up on the other side (th = -pi), where the cheapest extremal is
+# (1, 1, 1). On 40 tuning trials (run seed 1000; benchmarks/results/tip_tracking*.json,
+# python benchmarks/tip_tracking.py) tvlqr-adaptive succeeded with (1, 1, 1) in 17, 17 and
+# 12 at 2.2, 2.5 and 3.0 s, with (1, -1, -1) in 21, 10 and 9, and with (1, 1, -1) in 36 at
+# 2.5 s and 33 at 3.0 s (tvlqr: 13 and 23); the optimum of (1, -1, 1) leaves the track.
+# Until the choice was the default, this file pinned (1, 1, -1) by hand. Once the balance
+# gain was made robust to joint 3's friction (controllers.tracking.lqr.damping_robust_gain),
+# 3.0 s did better than 2.5 s on 400 tuning trials: 94 and 98 of 100 against 88 and 94 here
+# (run seeds 1000, 3000), 91 and 91 against 94 and 83 on benchmarks/tip-family.yaml (seeds
+# 2000, 4000), with 3 trials leaving the track against 20; and 2.9 and 3.1 s gave 95 and 93
+# (seed 1000), so 3.0 s is no lone good point (2.8 s: 43, 3.5 s: 77). README, "The triple
+# pendulum".
 tf: 3.0
-winding: [1, 1, -1]

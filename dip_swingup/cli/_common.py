@@ -7,12 +7,13 @@ import math
 import sys
 
 
-REFERENCE_WINDING_HELP = ("the reference's upright end state: best (the cheapest), robust (the "
-                           "one whose closed loop strays least under the scenario's imperfections, "
-                           "where a screening confirms it), paper (every "
-                           "link at pi, as the paper's method finds it) or a pinned winding such "
-                           "as 1,-1, written --winding=-1,1 when it starts with a minus "
-                           "(default: the scenario's; best unless it says)")
+REFERENCE_WINDING_HELP = ("the reference's upright end state: robust (the one whose closed loop "
+                           "strays least under the scenario's imperfections, where a screening "
+                           "confirms it, else the cheapest; made once per scenario and kept), "
+                           "best (the cheapest), paper (every link at pi, as the paper's method "
+                           "finds it) or a pinned winding such as 1,-1, written --winding=-1,1 "
+                           "when it starts with a minus (default: the scenario's; robust unless "
+                           "it says)")
 
 
 def with_options(scenario: dict, args) -> dict:

@@ -14,7 +14,7 @@ def _add_track_parser(sub):
                    help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=PENDULUM_HELP + " (default: the scenario's)")
-    p.add_argument("--winding", metavar="best|robust|W1,W2,..", help=REFERENCE_WINDING_HELP)
+    p.add_argument("--winding", metavar="robust|best|W1,W2,..", help=REFERENCE_WINDING_HELP)
     p.add_argument("--controller", default="tvlqr",
                    help="a name from `dip-swingup controllers` (default tvlqr)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
@@ -118,7 +118,7 @@ def _add_robustness_parser(sub):
     what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=PENDULUM_HELP + " (default: the scenario's; for --criteria, dip)")
-    p.add_argument("--winding", metavar="best|robust|W1,W2,..", help=REFERENCE_WINDING_HELP)
+    p.add_argument("--winding", metavar="robust|best|W1,W2,..", help=REFERENCE_WINDING_HELP)
     p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
     p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
                    help="comma-separated controller names")

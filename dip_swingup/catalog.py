@@ -31,7 +31,9 @@ import importlib
 import importlib.metadata
 import inspect
 import json
+import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from typing import Callable
@@ -185,6 +187,24 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
     return reference
 
 
+#: While a reference choice solves its candidates: the perf_counter time by which all of them
+#: must be solved, so that the choice over N windings has one time budget, not N.
+_REFERENCE_DEADLINE: list = []
+
+
+@contextmanager
+def _one_time_budget(seconds: float):
+    """Every reference solved inside shares one budget of ``seconds`` (nested: the first)."""
+    outer = bool(_REFERENCE_DEADLINE)
+    if not outer:
+        _REFERENCE_DEADLINE.append(time.perf_counter() + seconds)
+    try:
+        yield
+    finally:
+        if not outer:
+            _REFERENCE_DEADLINE.clear()
+
+
 @lru_cache(maxsize=16)
 def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
     if kind == "inversion":
@@ -193,13 +213,21 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
         return solve_inversion(tf, params,
                                winding=None if winding in ("best", "paper") else winding)
     if kind == "optimal":
-        from controllers.optimal.swingup import SwingupSettings, solve
+        from controllers.optimal.swingup import DEFAULT_TIME_LIMIT, SwingupSettings, solve
 
         settings = SwingupSettings.for_pendulum(params)
+        limit = DEFAULT_TIME_LIMIT
+        if _REFERENCE_DEADLINE:
+            limit = _REFERENCE_DEADLINE[0] - time.perf_counter()
+            if limit <= 0:
+                raise SolverDidNotConverge("swing-up pipeline", tf, float("nan"), 0,
+                                           f"winding {winding} not tried: the reference "
+                                           f"choice's time limit of {DEFAULT_TIME_LIMIT:g} s "
+                                           f"ran out")
         if winding == "paper":
             return solve(tf, params, winding=(1,) * params.n_links, library=False,
-                         settings=settings)
-        return solve(tf, params, winding=winding, settings=settings)
+                         settings=settings, time_limit=limit)
+        return solve(tf, params, winding=winding, settings=settings, time_limit=limit)
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
 
 
@@ -274,11 +302,16 @@ def _winding_choice(key: str, trials: int, recorded: bool):
         choice = recorded_choice(digest)
         if choice is not None:
             return choice
-    choice = choose_winding(
-        scenario, trials=trials, look=SCREENING_LOOK,
-        reference=lambda tf, params, winding: reference_trajectory("optimal", tf, params, winding),
-        design=lambda tf, dt, params, winding: _tvlqr_design("optimal", tf, dt, params, winding),
-        tracker=lambda pinned: make_controller("tvlqr", pinned))
+    from controllers.optimal.swingup import DEFAULT_TIME_LIMIT
+
+    with _one_time_budget(DEFAULT_TIME_LIMIT):  # for the candidates together, as "best" has
+        choice = choose_winding(
+            scenario, trials=trials, look=SCREENING_LOOK,
+            reference=lambda tf, params, winding: reference_trajectory("optimal", tf, params,
+                                                                       winding),
+            design=lambda tf, dt, params, winding: _tvlqr_design("optimal", tf, dt, params,
+                                                                 winding),
+            tracker=lambda pinned: make_controller("tvlqr", pinned))
     if recorded:
         record_choice(digest, choice, scenario["name"])
     return choice
@@ -583,13 +616,18 @@ def make_controller(name: str, scenario: dict) -> Controller:
     ImportError
         When a catalog controller that needs no extra fails to import its own code (a bug).
     """
+    from dip_swingup.winding_choice import NoCandidate
+
     entry = _entry(name)
-    # "robust" is chosen on the family itself (its screening draws trials), before its middle.
-    scenario = resolve_winding(scenario)
-    # A family's ranges are drawn per trial; a controller is designed for their middle.
-    scenario = nominal_scenario(scenario)
     try:
+        # "robust" is chosen on the family itself (its screening draws trials), before its
+        # middle.
+        scenario = resolve_winding(scenario)
+        # A family's ranges are drawn per trial; a controller is designed for their middle.
+        scenario = nominal_scenario(scenario)
         controller = entry.factory(scenario)
+    except NoCandidate as exc:
+        reason, cause = str(exc), exc
     except ControllerUnavailable as exc:
         reason, cause = str(exc), exc
     except SolverDidNotConverge as exc:

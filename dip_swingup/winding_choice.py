@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["CHOICE_RULE", "SCREENING_LOOK", "SCREENING_SEED", "SCREENING_TRIALS", "Candidate",
-           "WindingChoice", "choice_key", "choose_winding", "imperfections_of",
+           "NoCandidate", "WindingChoice", "choice_key", "choose_winding", "imperfections_of",
            "recorded_choice", "record_choice", "shipped_choices", "user_choice_path"]
 
 #: Tuning trials each of the two screened references runs at most.
@@ -67,6 +67,10 @@ CHOICE_RULE = 2
 SHIPPED_CHOICES = "reference_choices.json"
 #: One-sided 5% critical value of the standard normal (the screening's z test).
 _Z_CRITICAL = 1.6448536269514722
+
+
+class NoCandidate(ValueError):
+    """No winding has a swing-up on the track at the scenario's t_f: nothing to choose from."""
 
 
 @dataclass(frozen=True)
@@ -224,9 +228,10 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
 
     Raises
     ------
+    NoCandidate
+        When no winding has an extremal on the track at the scenario's t_f.
     ValueError
-        When no winding has an extremal on the track at the scenario's t_f, or ``trials``
-        or ``look`` is not a positive integer.
+        When ``trials`` or ``look`` is not a positive integer.
     """
     from controllers.errors import SolverDidNotConverge
     from controllers.optimal.winding import canonical_windings
@@ -248,7 +253,9 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
                 warnings.simplefilter("ignore", UserWarning)  # off the track: said below
                 extremal = reference(tf, params, winding)
         except SolverDidNotConverge as exc:
-            candidates.append(Candidate(winding, math.inf, excluded=f"no extremal ({exc})"))
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            candidates.append(Candidate(winding, math.inf, excluded=(
+                f"no extremal ({why if len(why) <= 160 else why[:157] + '...'})")))
             continue
         cart = np.abs(np.asarray(extremal.x)[:, 0]).max()
         if cart > params.track_half_length:
@@ -260,7 +267,7 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
                                     s.handover_cost, tuple(float(v) for v in s.final_angle_std)))
     usable = [c for c in candidates if c.excluded is None]
     if not usable:
-        raise ValueError(f"no winding has a swing-up on the track at t_f = {tf:g} s "
+        raise NoCandidate(f"no winding has a swing-up on the track at t_f = {tf:g} s "
                          f"({', '.join(_text(c.winding) + ': ' + c.excluded for c in candidates)})")
     cheapest = min(usable, key=lambda c: c.cost)
     robust = min(usable, key=lambda c: c.expected_cost)

@@ -158,3 +158,23 @@ def test_the_commands_state_the_choice_and_track_it(capsys):
     assert "reference winding (+1, -1) chosen for robustness: the cheapest" in out
     assert "(+1, +1): J 57.09 N^2 s, expected closed-loop cost" in out
     assert "SUCCESS" in out
+
+
+def test_a_scenario_no_winding_can_swing_up_in_is_unavailable_in_one_line():
+    from dip_swingup.catalog import ControllerUnavailable
+
+    short = validate_scenario({**load_scenario("realistic"), "name": "short", "tf": 0.5})
+    with pytest.raises(ControllerUnavailable, match="no winding has a swing-up on the track "
+                                                    "at t_f = 0.5 s") as info:
+        make_controller("tvlqr", short)
+    assert "\n" not in str(info.value)
+
+
+def test_the_candidates_share_one_time_budget():
+    """The choice solves every winding's reference within one time limit, as "best" does."""
+    from controllers.errors import SolverDidNotConverge
+    from dip_swingup.catalog import _one_time_budget
+
+    with _one_time_budget(0.0):
+        with pytest.raises(SolverDidNotConverge, match="time limit of .* ran out"):
+            reference_trajectory("optimal", 2.345, None, (1, 1))

@@ -15,6 +15,27 @@ from dip_swingup.winding_choice import (SCREENING_LOOK, SCREENING_TRIALS, Windin
                                         recorded_choice, shipped_choices)
 
 
+def _leaves(value, path=""):
+    if isinstance(value, dict):
+        return [leaf for k, v in value.items() for leaf in _leaves(v, f"{path}/{k}")]
+    if isinstance(value, (list, tuple)):
+        return [leaf for i, v in enumerate(value) for leaf in _leaves(v, f"{path}[{i}]")]
+    return [(path, value)]
+
+
+def assert_same_choice(recorded, made):
+    """The same choice, candidates, trials, wins and reason; its figures (costs, spreads) to
+    1e-6: the solver stops at its tolerance, and another CPU's arithmetic moves the last
+    digits of a solution."""
+    a, b = _leaves(recorded.to_dict()), _leaves(made.to_dict())
+    assert [path for path, _ in a] == [path for path, _ in b]
+    for (path, x), (_, y) in zip(a, b):
+        if isinstance(x, float) and isinstance(y, float):
+            assert x == pytest.approx(y, rel=1e-6, abs=1e-9), path
+        else:
+            assert x == y, path
+
+
 @pytest.fixture(scope="module")
 def dip_design():
     from dip_env.model import PendulumParams
@@ -87,7 +108,7 @@ def test_on_the_dip_robust_keeps_the_cheapest_swing_up():
     assert robust.winding == (1, 1) and robust.screened == (SCREENING_LOOK, SCREENING_LOOK)
     assert "did not win significantly" in choice.reason
     assert f"stopped after {SCREENING_LOOK} of {SCREENING_TRIALS} trials" in choice.reason
-    assert winding_choice(scenario) == choice      # the shipped record is this choice
+    assert_same_choice(winding_choice(scenario), choice)  # the shipped record is this one
 
 
 def test_on_the_triple_the_default_picks_what_the_hand_pin_picked():
@@ -101,7 +122,7 @@ def test_on_the_triple_the_default_picks_what_the_hand_pin_picked():
     assert robust.screened[0] > cheapest.screened[0]
     assert robust.screened[1] == SCREENING_TRIALS      # ahead at every look: not stopped
     assert "(+1, +1, -1) chosen for robustness" in choice.summary()
-    assert winding_choice(scenario) == choice
+    assert_same_choice(winding_choice(scenario), choice)
     controller = make_controller("tvlqr", scenario)
     assert np.allclose(controller.trajectory.x[-1][1:4], np.pi * np.array([1, 1, -1]))
 

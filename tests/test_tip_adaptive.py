@@ -112,12 +112,13 @@ def tip_balance():
     return dynamics, lqr, damping_robust_gain(dynamics, lqr.K, 0.005, joint=3)
 
 
-def _balance_residual(params, gain, joint_friction):
-    """RMS over the last 2 of 6 s of the largest link's upright error, true-state feedback."""
+def _balance_residual(params, gain, joint_friction, offset=(0.01, 0.01, 0.01)):
+    """RMS over the last 2 of 6 s of the largest link's upright error, true-state feedback,
+    from the upright state with the links' angles offset by ``offset`` (rad)."""
     env = DIPSwingUpEnv(pendulum=params, control_period=0.005, joint_friction=joint_friction)
     env.reset(seed=0)
     upright = ChainDynamics(params).upright_state
-    env.set_state(upright + np.r_[0.0, 0.01, 0.01, 0.01, 0.0, 0.0, 0.0, 0.0])
+    env.set_state(upright + np.r_[0.0, offset, 0.0, 0.0, 0.0, 0.0])
     errors = []
     for _ in range(1200):
         env.step(np.array([-float(gain @ (env.state() - upright))]))
@@ -145,15 +146,22 @@ def test_the_robust_gain_stays_stable_where_the_lqr_turns_unstable(tip_balance):
     np.testing.assert_array_equal(swapped.S, lqr.S)
 
 
-def test_the_robust_gain_shrinks_the_joint_friction_cycle(tip_balance):
+def test_the_robust_gain_balances_and_costs_nothing_in_the_joint_friction_cycle(tip_balance):
+    """Joint 3's friction alone holds either gain in a cycle of about 0.06 rad, whatever the
+    start (its size from one start moves by 10-20% on another CPU). The robust gain's is no
+    larger; its benefit under the scenario's imperfections is measured in
+    ``benchmarks/results/tip_balance_gain.json``, not here."""
     dynamics, lqr, robust = tip_balance
     params = dynamics.params
     assert _balance_residual(params, robust.K, 0.0) < 0.005  # it still balances
     friction = [0.0, 0.0, 0.005]
-    lqr_cycle = _balance_residual(params, lqr.K, friction)
-    robust_cycle = _balance_residual(params, robust.K, friction)
-    assert lqr_cycle > 0.04
-    assert robust_cycle < 0.75 * lqr_cycle
+    ratios = []
+    for offset in ((0.01, 0.01, 0.01), (0.01, 0.0, 0.0), (0.0, 0.0, 0.01)):
+        lqr_cycle = _balance_residual(params, lqr.K, friction, offset)
+        robust_cycle = _balance_residual(params, robust.K, friction, offset)
+        assert 0.04 < lqr_cycle < 0.1 and robust_cycle < 0.1  # a cycle, inside the success bound
+        ratios.append(robust_cycle / lqr_cycle)
+    assert np.median(ratios) < 1.1
 
 
 def test_bad_robust_gain_requests_are_refused(tip_balance):

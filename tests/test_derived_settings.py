@@ -189,3 +189,58 @@ def test_a_scenario_scaled_to_its_own_pendulum_is_unchanged(dip):
     same = scaled_scenario(lab, "dip", "lab")
     assert {k: v for k, v in same.items() if k != "description"} == {
         k: v for k, v in lab.items() if k != "description"}
+
+
+def test_another_pendulum_meets_the_scenario_scaled_unless_asked_as_written(dip, big):
+    from dip_env.bench import with_pendulum
+
+    lab = load_scenario("lab")
+    scaled = with_pendulum(lab, big, scaled=True)
+    assert scaled == scaled_scenario(lab, big)
+    assert scaled["name"] == "lab-scaled"
+    written = with_pendulum(lab, big)
+    assert written["cart_friction"] == lab["cart_friction"] and written["name"] == "lab"
+    # Nothing to carry: the scenario's own pendulum, or a scenario without imperfections.
+    assert with_pendulum(lab, "dip", scaled=True) == lab
+    nominal = load_scenario("nominal")
+    assert with_pendulum(nominal, big, scaled=True) == with_pendulum(nominal, big)
+
+
+def test_a_sweep_carries_its_disturbance_levels_to_the_pendulum(dip, big):
+    from dip_env.bench import criterion_scenarios, with_pendulum
+    from dip_env.bench.criteria import levels_carried
+
+    base = with_pendulum(load_scenario("nominal"), big, scaled=True)
+    assert levels_carried(base) and not levels_carried(base, scaled=False)
+    assert not levels_carried(load_scenario("nominal"))
+    carried = criterion_scenarios("cart_friction", base)
+    assert [lvl for lvl, _ in carried] == [lvl for lvl, _ in criterion_scenarios("cart_friction")]
+    assert [sc["cart_friction"] for _, sc in carried] == pytest.approx(
+        [2 * lvl for lvl, _ in carried])
+    assert [sc["joint_friction"] for _, sc in criterion_scenarios("joint_friction", base)] == \
+        pytest.approx([4 * lvl for lvl, _ in criterion_scenarios("joint_friction")])
+    assert [sc["delay"] for _, sc in criterion_scenarios("delay", base)] == \
+        [lvl for lvl, _ in criterion_scenarios("delay")]
+    written = criterion_scenarios("cart_friction", base, scaled=False)
+    assert [sc["cart_friction"] for _, sc in written] == [lvl for lvl, _ in written]
+    params = criterion_scenarios("param_M", base)
+    assert [sc["param_scales"]["M"] for _, sc in params] == [lvl for lvl, _ in params]
+
+
+@pytest.mark.parametrize("command", ["track", "robustness", "eval-rl"])
+def test_the_commands_scale_a_scenario_to_their_pendulum_by_default(command):
+    from dip_swingup.cli import build_parser
+    from dip_swingup.cli._common import with_options
+
+    parse = build_parser().parse_args
+    scaled = parse([command, "--pendulum", str(LIGHT)])
+    written = parse([command, "--pendulum", str(LIGHT), "--imperfections", "as-written"])
+    assert scaled.imperfections == "scaled" and written.imperfections == "as-written"
+    realistic = load_scenario("realistic")
+    for args in (scaled, written):
+        args.winding = None  # eval-rl takes no winding
+    assert with_options(realistic, scaled) == scaled_scenario(realistic, LIGHT)
+    assert with_options(realistic, scaled)["cart_friction"] != realistic["cart_friction"]
+    assert with_options(realistic, written)["cart_friction"] == realistic["cart_friction"]
+    with pytest.raises(SystemExit):
+        parse([command, "--imperfections", "halved"])

@@ -151,8 +151,9 @@ def test_eval_rl_runs_a_policy_on_its_own_pendulum_unless_told(tip_run, tmp_path
     assert main(["eval-rl", "--model", str(out), "--episodes", "1", "--scenario", "realistic",
                  "--json", str(summary_file)]) == 0
     summary = json.loads(summary_file.read_text())
-    assert summary["pendulum"] == "tip3" and summary["scenario"] == "realistic"
-    assert "on 'realistic' with pendulum 'tip3'" in capsys.readouterr().out
+    # realistic is written for the DIP: the policy's triple meets it scaled to its size.
+    assert summary["pendulum"] == "tip3" and summary["scenario"] == "realistic-scaled"
+    assert "on 'realistic-scaled' with pendulum 'tip3'" in capsys.readouterr().out
     assert main(["eval-rl", "--model", str(out), "--episodes", "1", "--pendulum", "dip"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("dip-swingup eval-rl: the policy was trained on pendulum 'tip3'")

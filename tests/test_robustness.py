@@ -352,3 +352,16 @@ def test_a_run_where_no_controller_can_be_built_says_why(nominal):
         run_scenario(["a", "b"], build, nominal, trials=1, unavailable=(LookupError,))
     with pytest.raises(LookupError):
         run_scenario(["a"], build, nominal, trials=1)
+
+
+def test_a_sweep_with_carried_levels_merges_only_with_another_such():
+    from dip_env.bench import SUMMARY_KEYS, merge_results
+    from dip_env.bench.results import LEVELS_CARRIED
+
+    stats = {k: _entry()[k] for k in SUMMARY_KEYS}
+    sweep = {"pendulum": "light_dip", "winding": "best", "seed": 0, "trials": 2,
+             "criteria": {"delay": {"levels": [0.0], "controllers": {"tvlqr": [stats]}}}}
+    carried = {**sweep, LEVELS_CARRIED: True}
+    assert merge_results(carried, carried)[LEVELS_CARRIED] is True
+    with pytest.raises(ValueError, match="carried to the pendulum"):
+        merge_results(sweep, carried)

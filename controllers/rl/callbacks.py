@@ -73,7 +73,8 @@ class BenchmarkEval(BaseCallback):
         The training pendulum, which replaces the nominal scenario's (None: the
         default, ``dip``); its ``force_limit`` (N) is the force of the action +1.
     scenario : str or dict
-        The scenario of the checks: a shipped name, a file or a validated mapping.
+        The scenario of the checks: a shipped name, a file or a validated mapping,
+        carried to ``pendulum`` with its imperfections scaled to it.
     seed : int
         Run seed of the checks (:func:`dip_env.bench.run_trials`).
     trials : int
@@ -162,7 +163,7 @@ class BenchmarkEval(BaseCallback):
         spec = self.scenario_spec
         scenario = (validate_scenario(dict(spec)) if isinstance(spec, dict)
                     else load_scenario(spec))
-        self.scenario = with_pendulum(scenario, self.pendulum)
+        self.scenario = with_pendulum(scenario, self.pendulum, scaled=True)
 
 
 class SaveNormalization(BaseCallback):

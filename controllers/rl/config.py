@@ -196,8 +196,10 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
         resolved to its portable form, ``{"name": ..., **fields}``
         (:func:`dip_env.model.pendulum_record`), so that a saved configuration
         names the same pendulum wherever it is read; likewise ``scenario``, when
-        given, is the validated scenario (every key, ranges kept), on the
-        settings' pendulum.
+        given, is the validated scenario (every key, ranges kept), carried to the
+        settings' pendulum with its imperfections scaled to it
+        (:func:`dip_env.bench.with_pendulum` with ``scaled=True``; unchanged on the
+        scenario's own pendulum).
 
     Raises
     ------
@@ -229,7 +231,7 @@ def complete_env_settings(overrides: dict | None = None) -> dict:
         try:
             scenario = (validate_scenario(dict(scenario)) if isinstance(scenario, dict)
                         else load_scenario(scenario))
-            settings["scenario"] = with_pendulum(scenario, settings["pendulum"])
+            settings["scenario"] = with_pendulum(scenario, settings["pendulum"], scaled=True)
         except ValueError as exc:
             raise ValueError(f"env setting 'scenario': {exc}") from exc
     elif settings["observation"] == "encoders":

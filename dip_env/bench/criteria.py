@@ -8,17 +8,24 @@ criterion sets one parameter's scale factor (``param_<symbol>``, over
 
 from __future__ import annotations
 
-from dip_env.bench.scenario import (load_scenario, parameter_symbols, scenario_params,
-                                    validate_scenario)
+from dip_env.model import resolve_pendulum
+from dip_env.bench.scenario import (load_scenario, parameter_symbols, scaled_scenario,
+                                    scenario_params, validate_scenario, with_pendulum)
 
-__all__ = ["PARAMETER_LEVELS", "DISTURBANCE_CRITERIA", "CRITERIA", "criteria_for",
-           "criterion_scenarios", "criteria_plan"]
+__all__ = ["PARAMETER_LEVELS", "DISTURBANCE_CRITERIA", "LEVELS_PENDULUM", "CRITERIA",
+           "criteria_for", "levels_carried", "criterion_scenarios", "criteria_plan"]
 
 #: Scale factors of the ``param_<symbol>`` criteria.
 PARAMETER_LEVELS = [0.4, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4,
                     1.7, 2.0]
 
-#: The criteria that do not depend on the pendulum: name -> (scenario key, levels).
+#: The pendulum the disturbance levels are written for, in its units (N, N m, m, rad/s, s).
+#: Another pendulum meets each level carried to it by
+#: :func:`~dip_env.bench.scenario.scaled_scenario` (forces by the weight, and so on).
+LEVELS_PENDULUM = "dip"
+
+#: The criteria that do not depend on the pendulum's links: name -> (scenario key, levels
+#: for :data:`LEVELS_PENDULUM`).
 DISTURBANCE_CRITERIA = {
     "param_spread": ("param_spread", [0.0, 0.05, 0.1, 0.15, 0.2, 0.3]),
     "cart_friction": ("cart_friction", [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0]),
@@ -48,7 +55,13 @@ def criteria_for(n_links: int) -> dict:
 CRITERIA = criteria_for(2)
 
 
-def criterion_scenarios(criterion: str, base: dict | None = None):
+def levels_carried(base: dict, scaled: bool = True) -> bool:
+    """Whether a sweep over ``base`` carries its disturbance levels to another pendulum:
+    ``scaled`` and the base scenario's pendulum is not :data:`LEVELS_PENDULUM`."""
+    return bool(scaled) and scenario_params(base) != resolve_pendulum(LEVELS_PENDULUM)
+
+
+def criterion_scenarios(criterion: str, base: dict | None = None, *, scaled: bool = True):
     """(level, scenario) pairs sweeping one criterion over a base scenario.
 
     Parameters
@@ -57,11 +70,17 @@ def criterion_scenarios(criterion: str, base: dict | None = None):
         A name from :func:`criteria_for` for the base scenario's pendulum.
     base : dict, optional
         The scenario to perturb; default ``nominal``.
+    scaled : bool
+        True carries each disturbance level from :data:`LEVELS_PENDULUM` to the base
+        scenario's pendulum (a no-op on that pendulum), so that a small pendulum is not
+        swept with forces written for a large one; False sets the levels as written.
+        The rest of the base scenario is left as it is.
 
     Returns
     -------
     list of (float, dict)
-        Each level with its validated scenario, named ``"<criterion>=<level>"``.
+        Each level, as written for :data:`LEVELS_PENDULUM`, with its validated scenario,
+        named ``"<criterion>=<level>"``.
 
     Raises
     ------
@@ -73,11 +92,16 @@ def criterion_scenarios(criterion: str, base: dict | None = None):
     if criterion not in criteria:
         raise ValueError(f"unknown criterion {criterion!r}; known: {sorted(criteria)}")
     key, levels = criteria[criterion]
+    params = scenario_params(base)
+    carry = key != "param_scales" and levels_carried(base, scaled)
     out = []
     for level in levels:
         sc = dict(base)
         if key == "param_scales":
             sc["param_scales"] = {**base["param_scales"], criterion[len("param_"):]: level}
+        elif carry:
+            written = with_pendulum({**load_scenario("nominal"), key: level}, LEVELS_PENDULUM)
+            sc[key] = scaled_scenario(written, params)[key]
         else:
             sc[key] = level
         sc["name"] = f"{criterion}={level}"
@@ -85,7 +109,7 @@ def criterion_scenarios(criterion: str, base: dict | None = None):
     return out
 
 
-def criteria_plan(base: dict, criteria=None) -> dict:
+def criteria_plan(base: dict, criteria=None, *, scaled: bool = True) -> dict:
     """The scenarios of several criteria sweeps over one base scenario.
 
     Parameters
@@ -95,6 +119,8 @@ def criteria_plan(base: dict, criteria=None) -> dict:
     criteria : sequence of str, optional
         Names from :func:`criteria_for`; None takes every criterion of the base
         scenario's pendulum.
+    scaled : bool
+        As :func:`criterion_scenarios`.
 
     Returns
     -------
@@ -108,4 +134,4 @@ def criteria_plan(base: dict, criteria=None) -> dict:
     """
     if criteria is None:
         criteria = list(criteria_for(scenario_params(base).n_links))
-    return {c: criterion_scenarios(c, base) for c in criteria}
+    return {c: criterion_scenarios(c, base, scaled=scaled) for c in criteria}

@@ -22,7 +22,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from dip_env.bench.criteria import criteria_plan
+from dip_env.bench.criteria import criteria_plan, levels_carried
 from dip_env.bench.rollout import ActTiming, run_trial
 from dip_env.bench.runner import run_many
 from dip_env.model import DEFAULT_PENDULUM
@@ -186,6 +186,11 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054):
     return (low, high)
 
 
+#: The key of a sweep whose disturbance levels were carried to another pendulum than the one
+#: they are written for (absent where they were set as written, or on that pendulum).
+LEVELS_CARRIED = "levels_carried_to_pendulum"
+
+
 def _result_kind(result: dict) -> str:
     return "sweep" if "criteria" in result else "scenario"
 
@@ -288,6 +293,10 @@ def merge_results(earlier: dict, later: dict) -> dict:
     if earlier.get("trials") != later.get("trials"):
         raise ValueError(f"numbers of trials differ ({earlier.get('trials')} vs "
                          f"{later.get('trials')})")
+    carried = [d.get(LEVELS_CARRIED, False) for d in (earlier, later)]
+    if carried[0] != carried[1]:
+        raise ValueError("one sweep's disturbance levels were carried to the pendulum and the "
+                         "other's were set as written (--imperfections)")
     merged = {**later, "criteria": {}}
     names = list(earlier["criteria"])
     for name in names + [c for c in later["criteria"] if c not in names]:
@@ -453,7 +462,8 @@ def run_scenario(names: Sequence[str], build: Callable[[str, dict], object], sce
 def run_sweep(names: Sequence[str], build: Callable[[str, dict], object], base: dict,
               criteria: Sequence[str] | None = None, *, trials: int, seed: int = 0,
               n_jobs: int = 1, scheduler=None, unavailable: tuple[type[BaseException], ...] = (),
-              progress: Callable[[int], Callable[[int], object]] | None = None) -> dict:
+              progress: Callable[[int], Callable[[int], object]] | None = None,
+              scaled: bool = True) -> dict:
     """Benchmark controllers over criteria sweeps: what ``robustness --criteria`` writes.
 
     Parameters
@@ -470,6 +480,10 @@ def run_sweep(names: Sequence[str], build: Callable[[str, dict], object], base: 
     trials, seed, n_jobs, scheduler, unavailable, progress
         As :func:`run_scenario`; a controller has an unavailable entry at each level
         where it could not be built.
+    scaled : bool
+        Whether the disturbance levels are carried to the base scenario's pendulum
+        (:func:`~dip_env.bench.criteria.criterion_scenarios`). The levels recorded are
+        those written for :data:`~dip_env.bench.criteria.LEVELS_PENDULUM` either way.
 
     Returns
     -------
@@ -482,14 +496,14 @@ def run_sweep(names: Sequence[str], build: Callable[[str, dict], object], base: 
         For an unknown criterion, if no controller could be built at any level, or for
         invalid counts.
     """
-    plan = criteria_plan(base, criteria)
+    plan = criteria_plan(base, criteria, scaled=scaled)
     keys = [(crit, name) for crit, levels in plan.items() for name in names for _ in levels]
     pairs = [(name, sc) for crit, levels in plan.items() for name in names for _, sc in levels]
     built = _build_all(build, pairs, unavailable)
     results = _run_built(pairs, built, trials=trials, seed=seed, n_jobs=n_jobs,
                          scheduler=scheduler, progress=progress)
     out = {"pendulum": base["pendulum"]["name"], "winding": base["winding"], "seed": seed,
-           "trials": trials,
+           "trials": trials, **({LEVELS_CARRIED: True} if levels_carried(base, scaled) else {}),
            "criteria": {crit: {"levels": [lvl for lvl, _ in levels],
                                "controllers": {name: [] for name in names}}
                         for crit, levels in plan.items()}}

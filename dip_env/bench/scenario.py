@@ -289,17 +289,44 @@ def nominal_scenario(scenario: dict) -> dict:
     return _resolve_ranges(scenario, middle)
 
 
-def with_pendulum(scenario: dict, pendulum) -> dict:
+def with_pendulum(scenario: dict, pendulum, *, scaled: bool = False) -> dict:
     """The scenario with another pendulum (a name, file, mapping or PendulumParams).
 
-    None returns the scenario as it is. Raises ValueError for an invalid pendulum, or
-    for ``param_scales`` that name parameters the new pendulum does not have.
+    Parameters
+    ----------
+    scenario : dict
+        A scenario; its forces, frictions and noises are written for its own ``pendulum``.
+    pendulum : str, path, mapping, PendulumParams or None
+        The new pendulum; None returns the scenario as it is.
+    scaled : bool
+        False keeps the scenario's numbers as written (0.5 N of friction stays 0.5 N on
+        any pendulum). True carries them to the new pendulum's weight, size and time
+        scale by :func:`scaled_scenario`, named ``<name>-scaled``; where that changes
+        nothing (the scenario's own pendulum, or a scenario without imperfections) the
+        name is kept too. The command line's ``--imperfections scaled`` (its default) is
+        True.
+
+    Returns
+    -------
+    dict
+        The validated scenario.
+
+    Raises
+    ------
+    ValueError
+        For an invalid pendulum, or for ``param_scales`` that name parameters the new
+        pendulum does not have.
     """
     if pendulum is None:
         return scenario
-    if isinstance(pendulum, PendulumParams):
-        pendulum = pendulum.to_dict()
-    return validate_scenario({**scenario, "pendulum": pendulum})
+    record = pendulum.to_dict() if isinstance(pendulum, PendulumParams) else pendulum
+    as_written = validate_scenario({**scenario, "pendulum": record})
+    if not scaled:
+        return as_written
+    carried = scaled_scenario(scenario, pendulum)
+    same = [{k: v for k, v in sc.items() if k not in ("name", "description")}
+            for sc in (as_written, carried)]
+    return as_written if same[0] == same[1] else carried
 
 
 def _times(value, factor):
@@ -347,7 +374,7 @@ def scaled_scenario(scenario: dict, params, name: str | None = None) -> dict:
         The validated scenario with ``pendulum`` the new one.
     """
     scenario = validate_scenario(scenario)
-    new = resolve_pendulum(params) if not isinstance(params, PendulumParams) else params
+    new = params if isinstance(params, PendulumParams) else resolve_pendulum(params)
     a, b = pendulum_scales(new), pendulum_scales(scenario_params(scenario))
     force, moment = a.force / b.force, a.moment / b.moment
     length, rate = a.length / b.length, a.rate / b.rate
@@ -360,7 +387,10 @@ def scaled_scenario(scenario: dict, params, name: str | None = None) -> dict:
     for key, cart, angle in (("position_noise", length, 1.0), ("quantization", length, 1.0),
                              ("velocity_noise", length * rate, rate)):
         out[key] = [_times(scenario[key][0], cart), _times(scenario[key][1], angle)]
-    out["pulse_duration"] = _times(scenario["pulse_duration"], 1.0 / rate)
+    if _times(scenario["pulse_force"], 1.0) not in (0.0, [0.0, 0.0]):
+        # Without a push its duration means nothing; left as it is, a scenario without
+        # imperfections is the same on every pendulum.
+        out["pulse_duration"] = _times(scenario["pulse_duration"], 1.0 / rate)
     out["name"] = name or f"{scenario['name']}-scaled"
     out["description"] = (f"{scenario['description']} Scaled to another pendulum "
                           f"(dip_env.bench.scenario.scaled_scenario).").strip()

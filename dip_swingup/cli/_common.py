@@ -16,11 +16,34 @@ REFERENCE_WINDING_HELP = ("the reference's upright end state: robust (the one wh
                            "it says)")
 
 
-def with_options(scenario: dict, args) -> dict:
-    """The scenario with the pendulum and the reference winding the command line asks for."""
-    from dip_env.bench import validate_scenario, with_pendulum
+IMPERFECTIONS_HELP = ("how the scenario meets another --pendulum: scaled (its frictions, "
+                      "noises, pushes and the sweeps' disturbance levels carried to the "
+                      "pendulum's weight, size and time scale, as "
+                      "dip_env.bench.scaled_scenario does; the default) or as-written (its "
+                      "numbers in N, m and rad/s as they stand)")
 
-    scenario = with_pendulum(scenario, args.pendulum)
+
+def add_imperfections_option(parser) -> None:
+    """``--imperfections scaled|as-written``, for the commands that take a scenario and a
+    pendulum."""
+    parser.add_argument("--imperfections", choices=("scaled", "as-written"), default="scaled",
+                        help=IMPERFECTIONS_HELP)
+
+
+def on_pendulum(scenario: dict, pendulum, args) -> dict:
+    """The scenario on ``pendulum`` (None keeps its own), its imperfections as
+    ``--imperfections`` says."""
+    from dip_env.bench import with_pendulum
+
+    return with_pendulum(scenario, pendulum, scaled=args.imperfections == "scaled")
+
+
+def with_options(scenario: dict, args) -> dict:
+    """The scenario with the pendulum, its imperfections and the reference winding the
+    command line asks for."""
+    from dip_env.bench import validate_scenario
+
+    scenario = on_pendulum(scenario, args.pendulum, args)
     if args.winding is None:
         return scenario
     text = args.winding.strip()

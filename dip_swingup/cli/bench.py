@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from dip_swingup.cli._common import (PENDULUM_HELP, REFERENCE_WINDING_HELP, fail,
-                                     with_options, write_json)
+from dip_swingup.cli._common import (PENDULUM_HELP, REFERENCE_WINDING_HELP,
+                                     add_imperfections_option, fail, with_options, write_json)
 
 
 def _add_track_parser(sub):
@@ -14,6 +14,7 @@ def _add_track_parser(sub):
                    help="shipped scenario name (nominal, realistic, hard) or a JSON/YAML file")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=PENDULUM_HELP + " (default: the scenario's)")
+    add_imperfections_option(p)
     p.add_argument("--winding", metavar="robust|best|W1,W2,..", help=REFERENCE_WINDING_HELP)
     p.add_argument("--controller", default="tvlqr",
                    help="a name from `dip-swingup controllers` (default tvlqr)")
@@ -118,6 +119,7 @@ def _add_robustness_parser(sub):
     what.add_argument("--criteria", help="comma-separated criteria to sweep, or 'all'")
     p.add_argument("--pendulum", metavar="NAME|FILE",
                    help=PENDULUM_HELP + " (default: the scenario's; for --criteria, dip)")
+    add_imperfections_option(p)
     p.add_argument("--winding", metavar="robust|best|W1,W2,..", help=REFERENCE_WINDING_HELP)
     p.add_argument("--trials", type=int, default=20, help="trials per scenario or level (default 20)")
     p.add_argument("--controllers", default="tvlqr,feedforward,tvlqr-inversion",
@@ -188,7 +190,8 @@ def _run_robustness(args) -> int:
             if args.criteria:
                 criteria = (None if args.criteria == "all"
                             else [c.strip() for c in args.criteria.split(",") if c.strip()])
-                out = run_sweep(names, make_controller, base, criteria, progress=progress, **run)
+                out = run_sweep(names, make_controller, base, criteria, progress=progress,
+                                scaled=args.imperfections == "scaled", **run)
             else:
                 out = run_scenario(names, make_controller, scenario, progress=progress,
                                    realtime=args.realtime, **run)

@@ -7,7 +7,7 @@ Stable-Baselines3, sb3-contrib) or ``sbx-sac``, ``sbx-tqc``, ``sbx-crossq``,
 
 from __future__ import annotations
 
-from dip_swingup.cli._common import fail, write_json
+from dip_swingup.cli._common import add_imperfections_option, fail, on_pendulum, write_json
 
 #: The trainers of ``train-rl --algo`` (:data:`controllers.rl.config.ALGORITHMS`, which
 #: this module does not import so that the command line starts without the extra).
@@ -84,6 +84,7 @@ def _add_eval_rl_parser(sub):
                    help="the pendulum, replacing the scenario's: a shipped name (dip, tip) or a "
                    "YAML/JSON parameter file (default: the policy's own; a policy runs only on "
                    "the pendulum it was trained on)")
+    add_imperfections_option(p)
     p.add_argument("--jobs", type=int, default=1, help="parallel workers (default 1)")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     return p
@@ -92,7 +93,7 @@ def _add_eval_rl_parser(sub):
 def _run_eval_rl(args) -> int:
     try:
         from controllers.rl import evaluate, load_policy_controller
-        from dip_env.bench import load_scenario, with_pendulum
+        from dip_env.bench import load_scenario
 
         if args.episodes < 1:
             raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")
@@ -101,7 +102,7 @@ def _run_eval_rl(args) -> int:
         # pendulum runs on the shipped scenarios without naming it again.
         pendulum = args.pendulum or {"name": controller.pendulum_name,
                                      **controller.pendulum.to_dict()}
-        scenario = with_pendulum(load_scenario(args.scenario), pendulum)
+        scenario = on_pendulum(load_scenario(args.scenario), pendulum, args)
         summary = evaluate(controller, episodes=args.episodes, seed=args.seed,
                            scenario=scenario, n_jobs=args.jobs)
     except (ImportError, ValueError) as exc:

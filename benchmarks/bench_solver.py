@@ -14,7 +14,9 @@
     from the inversion guess itself it does not converge);
 (d) the same with solve_bvp and the exact CasADi Jacobians (indirect step only);
 (c) the direct Hermite-Simpson cross-check with 200 intervals from the
-    inversion-based guess.
+    inversion-based guess, as shipped (its NLP expanded to scalar expressions);
+(g) the same NLP in CasADi's matrix (MX) form, as it was shipped when the fast path's
+    goal of 0.1 of (c) was set.
 
 Problem construction (CasADi functions and their JIT compilation, the NLPs,
 sparsity patterns) is done once per process; its cost is printed separately
@@ -23,9 +25,10 @@ variant is timed warm, interleaved repeat by repeat so that a change in the
 machine's load hits all of them alike. No results are cached between timed
 runs. Prints the median of ``--repeats`` runs, the load average, and ratios; the
 goals of the fast path (a): at most 20 ms warm, and at most 0.1 of the
-200-interval direct solve (c) timed in the same run; the default solve (f)
-against (c) beside it. ``--variants a,c,f`` times only those (the solve_bvp
-baselines (b) and (d) take most of a full run).
+200-interval direct solve timed in the same run, printed against both (c) and (g)
+(the goal was set when (g) was the shipped form; (c) takes about 0.6 of its time);
+the default solve (f) against (c) beside it. ``--variants a,c,f`` times only those
+(the solve_bvp baselines (b) and (d) take most of a full run).
 
 With ``--fresh``, instead: the default ``solve(tf)`` in a fresh process for
 every t_f of ``--tf-min``..``--tf-max`` (step ``--tf-step``), printing its
@@ -52,7 +55,7 @@ import time
 import numpy as np
 
 from controllers.errors import SolverDidNotConverge
-from controllers.optimal.direct import solve_direct
+from controllers.optimal.direct import DirectCollocation, solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import solve_inversion
 from controllers.optimal.jit import jit_builds
@@ -62,7 +65,7 @@ from dip_env.model import PendulumParams
 TF = 2.2
 #: The fast path's goals: wall time (s) and fraction of the 200-interval direct solve.
 FAST_PATH_SECONDS, FAST_PATH_RATIO = 0.020, 0.1
-VARIANTS = ("f", "a", "e", "b", "d", "c")
+VARIANTS = ("f", "a", "e", "b", "d", "c", "g")
 
 
 def _interleaved(variants, repeats):
@@ -145,6 +148,7 @@ def main(argv=None):
     inversion = solve_inversion(TF, params)
     seed = solve_direct(TF, params, guess=inversion, n_intervals=50)
     solve_direct(TF, params, guess=inversion, n_intervals=200)
+    matrix_form = DirectCollocation(params, 200, expand=False)
     solve(TF, params, winding=(1, 1), starts=("inversion",), coarse_intervals=50)
     solve(TF, params)
 
@@ -160,6 +164,7 @@ def main(argv=None):
         "b": lambda: solve_indirect(seed, solver="scipy", exact_jacobian=False),
         "d": lambda: solve_indirect(seed, solver="scipy"),
         "c": lambda: solve_direct(TF, params, guess=inversion, n_intervals=200),
+        "g": lambda: matrix_form.solve(TF, guess=inversion),
     }
     variants = {k: v for k, v in variants.items() if k in chosen}
     med, res = _interleaved(variants, args.repeats)
@@ -193,6 +198,9 @@ def main(argv=None):
               f"{ms['d']:.1f} ms  J = {res['d'].cost:.6f}, {res['d'].t.size} nodes")
     print(f"(c) direct Hermite-Simpson, 200 intervals, IPOPT: {ms['c']:.1f} ms  "
           f"J = {res['c'].cost:.6f}")
+    if "g" in res:
+        print(f"(g) the same in CasADi's MX form (not expanded): {ms['g']:.1f} ms  "
+              f"J = {res['g'].cost:.6f}; (c)/(g) = {med['c'] / med['g']:.2f}")
     t_a, t_c = med["a"], med["c"]
 
     def met(ok):
@@ -201,7 +209,9 @@ def main(argv=None):
     print(f"fast path (a) against the direct solve (c): {ms['a']:.1f} ms / {ms['c']:.1f} ms = "
           f"{t_a / t_c:.3f}; goals: (a) <= {1e3 * FAST_PATH_SECONDS:.0f} ms "
           f"{met(t_a <= FAST_PATH_SECONDS)}, (a)/(c) <= {FAST_PATH_RATIO:g} "
-          f"{met(t_a <= FAST_PATH_RATIO * t_c)}")
+          f"{met(t_a <= FAST_PATH_RATIO * t_c)}"
+          + (f", (a)/(g) <= {FAST_PATH_RATIO:g} {met(t_a <= FAST_PATH_RATIO * med['g'])} "
+             f"(g: the direct solve as it was when the goal was set)" if "g" in med else ""))
     if "f" in med:
         print(f"default solve (f) against (c): {ms['f']:.1f} ms / {ms['c']:.1f} ms = "
               f"{med['f'] / t_c:.3f}")

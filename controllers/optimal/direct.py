@@ -43,9 +43,18 @@ class DirectCollocation:
         The model (default: the paper's DIP).
     n_intervals : int
         K, the number of collocation intervals.
+    expand : bool
+        True (the default) expands the NLP's functions into scalar (SX) expressions before
+        IPOPT sees them: the same extremals (costs equal to 1e-13 relative) in 0.45-0.7 of
+        the time per solve (docs/design/solver_speed.md). IPOPT spends most of a solve
+        evaluating the constraint Jacobian and the Lagrangian's Hessian, which the matrix
+        (MX) virtual machine does with much overhead per operation. Building costs 0.2-1 s
+        more per model and mesh (:func:`solve_direct` caches it). False keeps the MX form,
+        which ``benchmarks/bench_solver.py`` times beside it.
     """
 
-    def __init__(self, params: PendulumParams | None = None, n_intervals: int = 200):
+    def __init__(self, params: PendulumParams | None = None, n_intervals: int = 200, *,
+                 expand: bool = True):
         if int(n_intervals) != n_intervals or n_intervals < 2:
             raise ValueError(f"n_intervals must be an integer >= 2, got {n_intervals!r}")
         self.params = params if params is not None else PendulumParams()
@@ -67,7 +76,7 @@ class DirectCollocation:
         nlp = {"x": w, "p": tf, "f": cost, "g": g}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
-                "ipopt.max_iter": 500}
+                "ipopt.max_iter": 500, "expand": bool(expand)}
         self._solver = ca.nlpsol("hermite_simpson", "ipopt", nlp, opts)
         self._n_decisions = w.shape[0]
 

@@ -45,6 +45,11 @@ class SolverDidNotConverge(RuntimeError):
         self.summary = self.detail if summary is None else " ".join(str(summary).split())
         super().__init__(self.summary)
 
+    def __reduce__(self):
+        # Rebuilt from its own arguments, so that it crosses process boundaries (loky, Dask).
+        return (type(self), (self.method, self.tf, self.max_residual, self.mesh_size,
+                             self.solver_message, self.summary))
+
 
 class TrajectoryFileError(ValueError):
     """A trajectory file that cannot be read: corrupt, truncated, incomplete or inconsistent."""

@@ -79,3 +79,34 @@ def test_progress_reports_each_step():
     # The best J so far is the cheapest of the windings finished.
     assert [s[:2] for s in steps] == [("1,1", "library"), ("1,-1", "library")]
     assert steps[0][2] is None and f"{steps[1][2]:.4f}" == "57.0898"
+
+
+def test_the_error_crosses_process_boundaries():
+    import pickle
+
+    exc = SolverDidNotConverge("direct", 3.0, 0.5, 101, "Maximum_Iterations_Exceeded",
+                               summary="one line")
+    copy = pickle.loads(pickle.dumps(exc))
+    assert type(copy) is SolverDidNotConverge and str(copy) == "one line"
+    assert (copy.detail, copy.tf, copy.mesh_size) == (exc.detail, 3.0, 101)
+
+
+def test_windings_in_processes_give_the_same_answer():
+    """A pendulum no library applies to: one winding per process, the same extremals, and
+    the budget's counts as in one process."""
+    from dataclasses import replace
+
+    from dip_env.model import PendulumParams
+
+    params = replace(PendulumParams(), cart_mass=PendulumParams().cart_mass * 1.1)
+    kwargs = dict(starts=("monotone",), time_limit=None)
+    serial, parallel = (solve(2.2, params, jobs=jobs, **kwargs) for jobs in (1, 2))
+    assert parallel.cost == pytest.approx(serial.cost, rel=1e-12)
+    assert parallel.extra["winding"] == serial.extra["winding"]
+    for key, entry in serial.extra["windings"].items():
+        assert parallel.extra["windings"][key]["J"] == pytest.approx(entry["J"], rel=1e-12)
+    steps = []
+    solve(2.2, params, jobs=2, progress=lambda *a: steps.append(a), **kwargs)
+    assert steps[0][1] == "2 windings in 2 processes"
+    with pytest.raises(ValueError, match="jobs must be a positive integer"):
+        solve(2.2, params, jobs=0)

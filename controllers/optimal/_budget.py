@@ -3,7 +3,8 @@
 One :class:`SolveBudget` per call: checked between windings, starts and meshes, it records
 what it left out, counts the starts tried, keeps the smallest residual and the best effort
 found, and reports each step to an optional progress callback. :func:`failure_line` turns it
-into the one line a failed solve says.
+into the one line a failed solve says; :func:`windings_in_processes` shares a budget out
+among worker processes.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ import warnings
 
 import numpy as np
 
-__all__ = ["SolveBudget", "failure_line", "not_tried_text"]
+__all__ = ["SolveBudget", "checked_jobs", "failure_line", "not_tried_text",
+           "windings_in_processes"]
 
 
 class SolveBudget:
@@ -121,3 +123,61 @@ def not_tried_text(not_tried: list) -> str:
     """What the budget left out, short: the first two steps and how many more."""
     more = len(not_tried) - 2
     return ", ".join(not_tried[:2]) + (f" and {more} more" if more > 0 else "")
+
+
+def checked_jobs(jobs) -> int:
+    """``jobs`` if it is a positive whole number of processes; else ValueError."""
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    return int(jobs)
+
+
+def _in_worker(solve_one, args, time_left):
+    """``solve_one(*args, budget)`` in a worker process, with its own budget of ``time_left``
+    seconds; returns its outcome and what the budget counted."""
+    budget = SolveBudget(time_left, None)
+    outcome = solve_one(*args, budget)
+    return outcome, (budget.tried, budget.steps, budget.residual, budget.not_tried)
+
+
+def windings_in_processes(solve_one, arguments, jobs: int, budget: SolveBudget) -> list:
+    """``[solve_one(*args, budget) for args in arguments]``, one call per loky process.
+
+    Parameters
+    ----------
+    solve_one : callable
+        A module-level function ``solve_one(*args, budget) -> (result, summary)``, whose
+        result may have an effort ``cost`` (N^2 s).
+    arguments : list of tuple
+        One argument tuple per call (each a winding).
+    jobs : int
+        Worker processes (at most one per call).
+    budget : SolveBudget
+        The caller's budget: each worker gets what is left of its time, and the caller's
+        counts (windings, starts, residual, what was not tried, the best effort) take in
+        the workers'.
+
+    Returns
+    -------
+    list
+        The outcomes, in the order of ``arguments``.
+    """
+    from joblib import Parallel, delayed
+
+    left = None if budget.deadline is None else max(budget.deadline - time.perf_counter(), 1e-3)
+    budget.step(f"{len(arguments)} windings in {min(jobs, len(arguments))} processes",
+                start=False)
+    runs = Parallel(n_jobs=min(jobs, len(arguments)), backend="loky")(
+        delayed(_in_worker)(solve_one, args, left) for args in arguments)
+    outcomes = []
+    for outcome, (tried, steps, residual, not_tried) in runs:
+        budget.windings += 1
+        budget.tried += tried
+        budget.steps += steps
+        budget.residual = min(budget.residual, residual)
+        budget.not_tried.extend(not_tried)
+        cost = getattr(outcome[0], "cost", None)
+        if cost is not None:
+            budget.found(cost)
+        outcomes.append(outcome)
+    return outcomes

@@ -79,7 +79,8 @@ from dip_env.model import PendulumParams
 
 from controllers.derived import scaling
 from controllers.errors import SolverDidNotConverge
-from controllers.optimal._budget import SolveBudget, failure_line
+from controllers.optimal._budget import (SolveBudget, checked_jobs, failure_line,
+                                        windings_in_processes)
 from controllers.optimal._bvp import check_tf
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
@@ -493,11 +494,31 @@ def windings_to_solve(winding, n_links: int) -> list:
     return [check_winding(winding, n_links)]
 
 
+def _winding_outcome(tf, params, w, starts, seeds, settings, kwargs, budget):
+    """(Trajectory or SolverDidNotConverge, its summary entry) of one winding of
+    :func:`solve_windings`."""
+    budget.start_winding(format_winding(w))
+    w_solve = canonical(w)
+    s = seeds.get(w_solve)
+    if s is None and seeds.get(tuple(-v for v in w_solve)) is not None:
+        s = mirrored(seeds[tuple(-v for v in w_solve)])
+    try:
+        tr = _solve_winding(tf, params, w_solve, starts, s, settings=settings, budget=budget,
+                            **kwargs)
+    except SolverDidNotConverge as exc:
+        return exc, {"error": exc.solver_message}
+    tr = mirrored(tr) if w_solve != w else tr
+    budget.found(tr.cost)
+    return tr, {"J": tr.cost, "start": tr.extra["start"], "max_residual": tr.max_residual,
+                "cart_range": tr.cart_range, "max_force": tr.max_force,
+                "solve_seconds": tr.settings["solve_seconds"]}
+
+
 def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="best",
                    starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
                    refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
                    direct_seed: bool = True, library=True, settings: SwingupSettings | None = None,
-                   time_limit: float | None = DEFAULT_TIME_LIMIT, progress=None):
+                   time_limit: float | None = DEFAULT_TIME_LIMIT, progress=None, jobs: int = 1):
     """:func:`solve` that also returns the extremal of every winding tried.
 
     ``seed`` may be one Trajectory (used for its own winding) or a dict
@@ -534,33 +555,22 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
     budget = SolveBudget(time_limit, progress)
     t0 = time.perf_counter()
     per_winding, summary = {}, {}
-    for w in requested:
-        if budget.spent(f"winding {format_winding(w)}"):
-            per_winding[w] = SolverDidNotConverge("swing-up pipeline", tf, np.nan, 0, "not tried")
-            summary[format_winding(w)] = {"error": "not tried: time limit"}
-            continue
-        budget.start_winding(format_winding(w))
-        w_solve = canonical(w)
-        flip = w_solve != w
-        s = seeds.get(w_solve)
-        if s is None and seeds.get(tuple(-v for v in w_solve)) is not None:
-            s = mirrored(seeds[tuple(-v for v in w_solve)])
-        try:
-            tr = _solve_winding(tf, params, w_solve, starts, s, settings=settings,
-                                coarse_intervals=coarse_intervals,
-                                refine_intervals=refine_intervals, tol=tol, max_nodes=max_nodes,
-                                direct_seed=direct_seed, library=library, budget=budget)
-            tr = mirrored(tr) if flip else tr
-            budget.found(tr.cost)
-            summary[format_winding(w)] = {"J": tr.cost, "start": tr.extra["start"],
-                                          "max_residual": tr.max_residual,
-                                          "cart_range": tr.cart_range,
-                                          "max_force": tr.max_force,
-                                          "solve_seconds": tr.settings["solve_seconds"]}
-        except SolverDidNotConverge as exc:
-            tr = exc
-            summary[format_winding(w)] = {"error": exc.solver_message}
-        per_winding[w] = tr
+    kwargs = dict(coarse_intervals=coarse_intervals, refine_intervals=refine_intervals, tol=tol,
+                  max_nodes=max_nodes, direct_seed=direct_seed, library=library)
+    searches = len(requested) > 1 and _library_for(params, library) is None
+    if checked_jobs(jobs) > 1 and searches:
+        outcomes = windings_in_processes(
+            _winding_outcome, [(tf, params, w, starts, seeds, settings, kwargs) for w in requested],
+            jobs, budget)
+    else:
+        outcomes = (None if budget.spent(f"winding {format_winding(w)}") else
+                    _winding_outcome(tf, params, w, starts, seeds, settings, kwargs, budget)
+                    for w in requested)
+    for w, outcome in zip(requested, outcomes):
+        if outcome is None:
+            outcome = (SolverDidNotConverge("swing-up pipeline", tf, np.nan, 0, "not tried"),
+                       {"error": "not tried: time limit"})
+        per_winding[w], summary[format_winding(w)] = outcome
     solved = [tr for tr in per_winding.values() if isinstance(tr, Trajectory)]
     if not solved:
         raise SolverDidNotConverge(
@@ -580,7 +590,8 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
           starts=DEFAULT_STARTS, seed=None, coarse_intervals: int = 100,
           refine_intervals: int = 200, tol: float = 1e-6, max_nodes: int = 5000,
           direct_seed: bool = True, library=True, settings: SwingupSettings | None = None,
-          time_limit: float | None = DEFAULT_TIME_LIMIT, progress=None) -> Trajectory:
+          time_limit: float | None = DEFAULT_TIME_LIMIT, progress=None,
+          jobs: int = 1) -> Trajectory:
     """The minimum-effort swing-up for time ``tf``: best indirect extremal over windings and starts.
 
     For every winding of the end state (``winding``, see :mod:`controllers.optimal.winding`):
@@ -647,6 +658,10 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
     progress : callable, optional
         Called as ``progress(winding, step, best_J)`` before each start and refinement
         (``best_J`` the cheapest effort found so far, or None).
+    jobs : int
+        Processes (joblib loky, progress reported as they start) for the windings when no
+        stored extremals apply (each is then a search of seconds). The same answer as 1, the
+        default, unless the time limit runs out: each process gets what was left of it.
 
     Returns
     -------
@@ -675,7 +690,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
                           coarse_intervals=coarse_intervals, refine_intervals=refine_intervals,
                           tol=tol, max_nodes=max_nodes, direct_seed=direct_seed,
                           library=library, settings=settings, time_limit=time_limit,
-                          progress=progress)[0]
+                          progress=progress, jobs=jobs)[0]
 
 
 def sweep(tfs, params: PendulumParams | None = None, *, winding="best", starts=SWEEP_STARTS,

@@ -27,6 +27,10 @@ def _add_solve_parser(sub):
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="time budget in s (default swingup.DEFAULT_TIME_LIMIT, 300): when it "
                         "runs out, the cheapest extremal found so far, with a warning")
+    p.add_argument("--jobs", type=int, default=2,
+                   help="processes for the windings of a pendulum no stored extremals apply "
+                        "to, each a search of seconds (default 2; the answer does not depend "
+                        "on it)")
     return p
 
 
@@ -65,7 +69,7 @@ def _run_solve(args) -> int:
             warnings.simplefilter("always", RuntimeWarning)
             summary, optimum, inversion, _ = report(args.tf, params, winding=args.winding,
                                                     starts=starts, time_limit=time_limit,
-                                                    progress=progress)
+                                                    progress=progress, jobs=args.jobs)
     except (SolverDidNotConverge, ValueError, TypeError) as exc:
         return fail("solve", exc)
     finally:

@@ -10,12 +10,13 @@ the first solve of a pendulum includes that):
   6 s: wall time, J, the method (``indirect`` when the refinement ran on the whole horizon,
   ``delayed`` for a refined or stored extremal of a shorter time started late) and the J of
   the delayed 6 s extremal it must not exceed (``ExtremalLibrary.bound``).
-* ``--pendulum-file FILE --tf TF``: one ``solve`` of any pendulum (e.g. a four-link one) with
-  the default budget: how long it ran and what it returned or the one line it failed with.
+* ``--pendulum-file FILE --tf TF [--jobs J]``: one ``solve`` of any pendulum (e.g. a
+  four-link one) with the default budget and ``J`` processes for its windings (default 1):
+  how long it ran and what it returned or the one line it failed with.
 
     .venv/bin/python benchmarks/bench_solve_bounds.py --sweep
     .venv/bin/python benchmarks/bench_solve_bounds.py --beyond 8 30
-    .venv/bin/python benchmarks/bench_solve_bounds.py --pendulum-file quad.yaml --tf 3
+    .venv/bin/python benchmarks/bench_solve_bounds.py --pendulum-file quad.yaml --tf 3 --jobs 2
 """
 
 from __future__ import annotations
@@ -92,6 +93,8 @@ def main():
     parser.add_argument("--beyond", type=float, nargs="*")
     parser.add_argument("--pendulum-file")
     parser.add_argument("--tf", type=float, default=3.0)
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="processes for the windings with --pendulum-file (solve's jobs)")
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f}, default time limit {DEFAULT_TIME_LIMIT:g} s")
     if args.sweep:
@@ -100,7 +103,8 @@ def main():
     if args.beyond is not None:
         beyond(args.beyond or [30.0])
     if args.pendulum_file:
-        seconds, result, caught = _timed(args.tf, resolve_pendulum(args.pendulum_file))
+        seconds, result, caught = _timed(args.tf, resolve_pendulum(args.pendulum_file),
+                                         jobs=args.jobs)
         print(_line(args.tf, seconds, result, caught))
         for message in caught:
             print(f"    warning: {message}")

@@ -110,3 +110,21 @@ def test_windings_in_processes_give_the_same_answer():
     assert steps[0][1] == "2 windings in 2 processes"
     with pytest.raises(ValueError, match="jobs must be a positive integer"):
         solve(2.2, params, jobs=0)
+
+
+def test_windings_in_processes_keep_the_deadline():
+    """Every process works to the caller's deadline: with a tiny budget the first winding
+    tries its first step, as in one process, and the others are not tried; the one line
+    says the same as in one process."""
+    from dataclasses import replace
+
+    from dip_env.model import PendulumParams
+
+    params = replace(PendulumParams(), cart_mass=PendulumParams().cart_mass * 1.1)
+    lines = []
+    for jobs in (1, 2):
+        with pytest.raises(SolverDidNotConverge) as info:
+            solve(2.2, params, starts=("monotone",), time_limit=1e-9, jobs=jobs)
+        lines.append(str(info.value))
+    assert lines[0] == lines[1]
+    assert "tried 1 of 2 winding(s), 1 start(s)" in lines[1] and "winding 1,-1" in lines[1]

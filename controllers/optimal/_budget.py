@@ -132,16 +132,24 @@ def checked_jobs(jobs) -> int:
     return int(jobs)
 
 
-def _in_worker(solve_one, args, time_left):
-    """``solve_one(*args, budget)`` in a worker process, with its own budget of ``time_left``
-    seconds; returns its outcome and what the budget counted."""
-    budget = SolveBudget(time_left, None)
+def _in_worker(solve_one, args, deadline, label, first):
+    """``solve_one(*args, budget)`` in a worker process, with its own budget up to the wall
+    clock's ``deadline`` (None: none); None if that had passed when the worker got to it,
+    unless it is the ``first`` call, whose first step runs whatever the budget (as
+    :meth:`SolveBudget.spent` lets it in one process). Returns the outcome and what the
+    budget counted."""
+    left = None if deadline is None else deadline - time.time()
+    if left is not None and left <= 0:
+        if not first:
+            return None, (0, 0, float("inf"), [label])
+        left = 1e-9
+    budget = SolveBudget(left, None)
     outcome = solve_one(*args, budget)
     return outcome, (budget.tried, budget.steps, budget.residual, budget.not_tried)
 
 
-def windings_in_processes(solve_one, arguments, jobs: int, budget: SolveBudget) -> list:
-    """``[solve_one(*args, budget) for args in arguments]``, one call per loky process.
+def windings_in_processes(solve_one, arguments, labels, jobs: int, budget: SolveBudget) -> list:
+    """``[solve_one(*args, budget) for args in arguments]``, in ``jobs`` loky processes.
 
     Parameters
     ----------
@@ -150,33 +158,38 @@ def windings_in_processes(solve_one, arguments, jobs: int, budget: SolveBudget) 
         result may have an effort ``cost`` (N^2 s).
     arguments : list of tuple
         One argument tuple per call (each a winding).
+    labels : list of str
+        What each call is, for :attr:`SolveBudget.not_tried`.
     jobs : int
         Worker processes (at most one per call).
     budget : SolveBudget
-        The caller's budget: each worker gets what is left of its time, and the caller's
-        counts (windings, starts, residual, what was not tried, the best effort) take in
-        the workers'.
+        The caller's budget. Its deadline holds for every call: one that a worker gets to
+        after it is not run (its outcome is None), but for the first, which tries one step. The caller's counts (windings, starts,
+        residual, what was not tried, the best effort) take in the workers'.
 
     Returns
     -------
     list
-        The outcomes, in the order of ``arguments``.
+        The outcomes (or None), in the order of ``arguments``.
     """
     from joblib import Parallel, delayed
 
-    left = None if budget.deadline is None else max(budget.deadline - time.perf_counter(), 1e-3)
-    budget.step(f"{len(arguments)} windings in {min(jobs, len(arguments))} processes",
-                start=False)
-    runs = Parallel(n_jobs=min(jobs, len(arguments)), backend="loky")(
-        delayed(_in_worker)(solve_one, args, left) for args in arguments)
+    # The wall clock, which every process on this machine reads alike.
+    deadline = (None if budget.deadline is None
+                else time.time() + max(budget.deadline - time.perf_counter(), 1e-3))
+    jobs = min(jobs, len(arguments))
+    budget.step(f"{len(arguments)} windings in {jobs} processes", start=False)
+    runs = Parallel(n_jobs=jobs, backend="loky")(
+        delayed(_in_worker)(solve_one, args, deadline, label, i == 0)
+        for i, (args, label) in enumerate(zip(arguments, labels)))
     outcomes = []
     for outcome, (tried, steps, residual, not_tried) in runs:
-        budget.windings += 1
+        budget.windings += outcome is not None
         budget.tried += tried
         budget.steps += steps
         budget.residual = min(budget.residual, residual)
         budget.not_tried.extend(not_tried)
-        cost = getattr(outcome[0], "cost", None)
+        cost = None if outcome is None else getattr(outcome[0], "cost", None)
         if cost is not None:
             budget.found(cost)
         outcomes.append(outcome)

@@ -561,7 +561,7 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
     if checked_jobs(jobs) > 1 and searches:
         outcomes = windings_in_processes(
             _winding_outcome, [(tf, params, w, starts, seeds, settings, kwargs) for w in requested],
-            jobs, budget)
+            [f"winding {format_winding(w)}" for w in requested], jobs, budget)
     else:
         outcomes = (None if budget.spent(f"winding {format_winding(w)}") else
                     _winding_outcome(tf, params, w, starts, seeds, settings, kwargs, budget)
@@ -661,7 +661,7 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
     jobs : int
         Processes (joblib loky, progress reported as they start) for the windings when no
         stored extremals apply (each is then a search of seconds). The same answer as 1, the
-        default, unless the time limit runs out: each process gets what was left of it.
+        default, unless the time limit runs out (every process works to its deadline).
 
     Returns
     -------

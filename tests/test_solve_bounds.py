@@ -107,7 +107,10 @@ def test_windings_in_processes_give_the_same_answer():
         assert parallel.extra["windings"][key]["J"] == pytest.approx(entry["J"], rel=1e-12)
     steps = []
     solve(2.2, params, jobs=2, progress=lambda *a: steps.append(a), **kwargs)
-    assert steps[0][1] == "2 windings in 2 processes"
+    assert [step[:2] for step in steps] == [
+        ("all", "2 windings in 2 processes"), ("all", "winding 1,1 done (1 of 2)"),
+        ("all", "winding 1,-1 done (2 of 2)")]
+    assert steps[2][2] == pytest.approx(serial.cost, rel=1e-12)  # the best J so far
     with pytest.raises(ValueError, match="jobs must be a positive integer"):
         solve(2.2, params, jobs=0)
 

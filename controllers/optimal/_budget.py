@@ -164,8 +164,9 @@ def windings_in_processes(solve_one, arguments, labels, jobs: int, budget: Solve
         Worker processes (at most one per call).
     budget : SolveBudget
         The caller's budget. Its deadline holds for every call: one that a worker gets to
-        after it is not run (its outcome is None), but for the first, which tries one step. The caller's counts (windings, starts,
-        residual, what was not tried, the best effort) take in the workers'.
+        after it is not run (its outcome is None), but for the first, which tries one step.
+        The caller's counts (windings, starts, residual, what was not tried, the best
+        effort) take in the workers', and its progress callback hears of each call's end.
 
     Returns
     -------
@@ -178,19 +179,28 @@ def windings_in_processes(solve_one, arguments, labels, jobs: int, budget: Solve
     deadline = (None if budget.deadline is None
                 else time.time() + max(budget.deadline - time.perf_counter(), 1e-3))
     jobs = min(jobs, len(arguments))
+    budget.winding = "all"
     budget.step(f"{len(arguments)} windings in {jobs} processes", start=False)
-    runs = Parallel(n_jobs=jobs, backend="loky")(
-        delayed(_in_worker)(solve_one, args, deadline, label, i == 0)
-        for i, (args, label) in enumerate(zip(arguments, labels)))
-    outcomes = []
-    for outcome, (tried, steps, residual, not_tried) in runs:
-        budget.windings += outcome is not None
-        budget.tried += tried
-        budget.steps += steps
-        budget.residual = min(budget.residual, residual)
-        budget.not_tried.extend(not_tried)
-        cost = None if outcome is None else getattr(outcome[0], "cost", None)
-        if cost is not None:
-            budget.found(cost)
-        outcomes.append(outcome)
+    with warnings.catch_warnings():
+        # loky replaces a worker whose memory grew over a long search, and says so; the work
+        # goes on in the new one.
+        warnings.filterwarnings("ignore", message="A worker stopped while some jobs",
+                                category=UserWarning)
+        runs = Parallel(n_jobs=jobs, backend="loky", return_as="generator")(
+            delayed(_in_worker)(solve_one, args, deadline, label, i == 0)
+            for i, (args, label) in enumerate(zip(arguments, labels)))
+        outcomes = []
+        for label, (outcome, (tried, steps, residual, not_tried)) in zip(labels, runs):
+            budget.windings += outcome is not None
+            budget.tried += tried
+            budget.steps += steps
+            budget.residual = min(budget.residual, residual)
+            budget.not_tried.extend(not_tried)
+            cost = None if outcome is None else getattr(outcome[0], "cost", None)
+            if cost is not None:
+                budget.found(cost)
+            if budget.progress is not None:
+                budget.progress(budget.winding, f"{label} done ({len(outcomes) + 1} of {len(labels)})",
+                                budget.best)
+            outcomes.append(outcome)
     return outcomes

@@ -659,9 +659,9 @@ def solve(tf: float, params: PendulumParams | None = None, *, winding="best",
         Called as ``progress(winding, step, best_J)`` before each start and refinement
         (``best_J`` the cheapest effort found so far, or None).
     jobs : int
-        Processes (joblib loky, progress reported as they start) for the windings when no
-        stored extremals apply (each is then a search of seconds). The same answer as 1, the
-        default, unless the time limit runs out (every process works to its deadline).
+        Processes (joblib loky) for the windings when no stored extremals apply (each is
+        then a search of seconds; progress is reported as each ends). The same answer as 1,
+        the default, unless the time limit runs out (every process works to its deadline).
 
     Returns
     -------

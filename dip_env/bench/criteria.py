@@ -94,14 +94,15 @@ def criterion_scenarios(criterion: str, base: dict | None = None, *, scaled: boo
     key, levels = criteria[criterion]
     params = scenario_params(base)
     carry = key != "param_scales" and levels_carried(base, scaled)
+    written = load_scenario("nominal") if carry else None  # nominal: no other imperfection
     out = []
     for level in levels:
         sc = dict(base)
         if key == "param_scales":
             sc["param_scales"] = {**base["param_scales"], criterion[len("param_"):]: level}
         elif carry:
-            written = with_pendulum({**load_scenario("nominal"), key: level}, LEVELS_PENDULUM)
-            sc[key] = scaled_scenario(written, params)[key]
+            at_level = with_pendulum({**written, key: level}, LEVELS_PENDULUM)
+            sc[key] = scaled_scenario(at_level, params)[key]
         else:
             sc[key] = level
         sc["name"] = f"{criterion}={level}"

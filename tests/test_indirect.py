@@ -219,3 +219,84 @@ def test_batch_evaluator_matches_casadi(problem):
         np.testing.assert_array_equal(fast(z), np.asarray(fn(z)))
     fast = BatchEvaluator(problem._rhs)
     np.testing.assert_array_equal(np.asarray(fast(z[:, 0])), np.asarray(problem._rhs(z[:, 0])))
+
+
+def _other_pendulum(cart_mass):
+    from dataclasses import replace
+
+    from dip_env.model import PendulumParams
+
+    return replace(PendulumParams(), cart_mass=cart_mass, link_masses=(0.6, 0.4))
+
+
+def test_batch_evaluator_takes_fixed_inputs():
+    import casadi as ca
+
+    from controllers.optimal._bvp import BatchEvaluator
+
+    y, c = ca.SX.sym("y", 2), ca.SX.sym("c", 3)
+    fn = ca.Function("f", [y, c], [ca.vertcat(y[0] * c[0] + c[2], ca.sin(y[1]) * c[1])])
+    values = np.array([2.0, -1.0, 0.5])
+    fast = BatchEvaluator(fn, (values,))
+    y_cols = np.random.default_rng(3).normal(size=(2, 6))
+    np.testing.assert_array_equal(fast(y_cols), np.asarray(fn(y_cols, np.tile(values[:, None],
+                                                                          (1, 6)))))
+    np.testing.assert_array_equal(np.asarray(fast(y_cols[:, 0])).ravel(),
+                                  np.asarray(fn(y_cols[:, 0], values)).ravel())
+    with pytest.raises(ValueError, match="fixed inputs"):
+        BatchEvaluator(fn, (np.zeros(2),))
+
+
+def test_a_new_pendulum_compiles_nothing_and_has_its_own_model():
+    # The functions of a pendulum that is not shipped take its lumped parameters as an
+    # input: two such pendulums share one compiled library (the shipped DIP's has its
+    # numbers folded in), and each evaluates its own model.
+    import controllers.optimal._bvp as bvp
+    from controllers.optimal.inversion import InversionProblem
+    from dip_env.model import is_shipped
+
+    first, second = _other_pendulum(1.1), _other_pendulum(1.3)
+    assert not is_shipped(first) and not is_shipped(second)
+    a, b = IndirectProblem(first), IndirectProblem(second)
+    for name in ("_rhs", "_rhs_jac_nz", "_u"):
+        assert (bvp._shared_library(getattr(a, name))[0]
+                == bvp._shared_library(getattr(b, name))[0])
+    assert bvp._shared_library(IndirectProblem()._rhs)[0] != bvp._shared_library(a._rhs)[0]
+    InversionProblem(first)
+    InversionProblem(second)
+    if bvp.jit_available():  # the second loads what the first compiled (or found)
+        assert all(bvp.JIT_SOURCE[name] == "cached"
+                   for name in ("internal_rhs", "internal_jac", "cart_force"))
+    rng = np.random.default_rng(4)
+    z = rng.normal(size=(2 * a.n_state, 8))
+    x = z[:a.n_state]
+    for params, prob in ((first, a), (second, b)):
+        u = prob.control(z)
+        np.testing.assert_allclose(prob.rhs(z)[:a.n_state], ChainDynamics(params).f(x, u),
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(prob.hamiltonian(z), 0.5 * u ** 2 + np.einsum(
+            "im,im->m", z[a.n_state:], ChainDynamics(params).f(x, u)), rtol=1e-12, atol=1e-12)
+    assert not np.allclose(a.rhs(z), b.rhs(z))
+
+
+def test_a_new_pendulum_solves_as_with_its_numbers_folded_in(monkeypatch):
+    # The same extremal as functions specialised to the pendulum find, to rounding.
+    import dip_env.model as model
+    from controllers.optimal import indirect, inversion
+
+    params = _other_pendulum(1.1)
+    kwargs = dict(winding=(1, 1), starts=("inversion",), direct_seed=False)
+    parametric = solve(TF, params, **kwargs)
+    monkeypatch.setattr(model, "is_shipped", lambda _params: True)
+    monkeypatch.setattr(inversion, "is_shipped", lambda _params: True)
+    for cached in (indirect._problem, inversion._problem):
+        cached.cache_clear()
+        monkeypatch.setattr(cached, "cache_clear", cached.cache_clear)
+    try:
+        assert indirect._problem(params)._values == ()
+        folded = solve(TF, params, **kwargs)
+    finally:
+        indirect._problem.cache_clear()
+        inversion._problem.cache_clear()
+    assert folded.cost == pytest.approx(parametric.cost, rel=1e-10)
+    np.testing.assert_allclose(folded.state(parametric.t), parametric.x, atol=1e-7)

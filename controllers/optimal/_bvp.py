@@ -16,7 +16,7 @@ import numpy as np
 __all__ = ["effort_quadrature", "batch_jacobian", "constant_jacobian_rows", "check_tf",
            "jit_compiled", "jit_functions", "jit_available", "shared_library",
            "jit_cache_directory", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
-           "BatchEvaluator"]
+           "BatchEvaluator", "model_constants"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
 #: virtual machine instead of compiling them.
@@ -263,6 +263,42 @@ def batch_jacobian(stacked, n_rows: int, n_cols: int):
     return out.reshape(n_rows, m, n_cols).transpose(0, 2, 1)
 
 
+def model_constants(params, x, u):
+    """x' = f(x, u) of a pendulum as its solvers' compiled functions take it.
+
+    A shipped pendulum's (:func:`dip_env.model.is_shipped`) has its parameters folded in:
+    fewer operations per evaluation, compiled once like every shipped pendulum's. Any other
+    pendulum's takes its lumped parameters theta (:func:`dip_env.model.lumped_parameters`)
+    as a last input, so its functions are the same for every pendulum of N links and g:
+    compiled once, and a new pendulum compiles nothing (a first ``solve`` on it saves the
+    several seconds its compilation took).
+
+    Parameters
+    ----------
+    params : PendulumParams
+    x : casadi.SX, shape (2(N+1), 1)
+    u : casadi.SX, scalar
+
+    Returns
+    -------
+    f : casadi.SX, shape (2(N+1), 1)
+    constants : list of casadi.SX
+        ``[]``, or ``[theta]``: the inputs every function built from ``f`` takes last.
+    values : tuple of ndarray
+        Their values, for :class:`BatchEvaluator`'s ``fixed``.
+    """
+    from dip_env.model import (ChainDynamics, accelerations_from_terms, is_shipped,
+                               lumped_parameter_names, lumped_parameters, lumped_terms)
+
+    if is_shipped(params):
+        return ChainDynamics(params).symbolic(x, u), [], ()
+    n = params.n_links
+    theta = ca.SX.sym("theta", len(lumped_parameter_names(n)))
+    D, b, h = lumped_terms(theta, x[:n + 1], x[n + 1:], float(params.gravity), n)
+    f = ca.vertcat(x[n + 1:], accelerations_from_terms(D, b, h, u))
+    return f, [theta], (lumped_parameters(params),)
+
+
 class BatchEvaluator:
     """Evaluate a CasADi function on m columns at once, straight into numpy arrays.
 
@@ -281,13 +317,20 @@ class BatchEvaluator:
     ----------
     fn : casadi.Function
         Dense inputs; any output sparsity.
+    fixed : sequence of array_like, optional
+        Values of ``fn``'s last ``len(fixed)`` inputs, the same for every column (e.g. a
+        model's parameters); the call then takes only the others.
     """
 
     _MAX_SIZES = 64
 
-    def __init__(self, fn: ca.Function):
+    def __init__(self, fn: ca.Function, fixed=()):
         self.fn = fn
-        self._rows_in = [fn.size1_in(i) for i in range(fn.n_in())]
+        self._fixed = [np.ascontiguousarray(np.asarray(v, dtype=float).ravel()) for v in fixed]
+        n_var = fn.n_in() - len(self._fixed)
+        if n_var < 0 or any(v.size != fn.numel_in(n_var + i) for i, v in enumerate(self._fixed)):
+            raise ValueError(f"fixed inputs of {fn.name()} do not match its last inputs")
+        self._rows_in = [fn.size1_in(i) for i in range(n_var)]
         self._ok = all(fn.sparsity_in(i).is_dense() and fn.size2_in(i) == 1
                        for i in range(fn.n_in()))
         self._out = []
@@ -305,7 +348,10 @@ class BatchEvaluator:
         if entry is None:
             if len(self._buffers) >= self._MAX_SIZES:
                 self._buffers.clear()
-            entry = self._buffers[m] = self.fn.map(m).buffer()
+            n_var = len(self._rows_in)
+            shared = list(range(n_var, n_var + len(self._fixed)))
+            entry = self._buffers[m] = self.fn.map(f"{self.fn.name()}_map{m}", "serial", m,
+                                                   shared, []).buffer()
         return entry
 
     def __call__(self, *args):
@@ -313,11 +359,11 @@ class BatchEvaluator:
         m = arrays[0].shape[1] if arrays and arrays[0].ndim == 2 else None
         if (not self._ok or m is None or len(arrays) != len(self._rows_in)
                 or any(a.ndim != 2 or a.shape != (r, m) for a, r in zip(arrays, self._rows_in))):
-            out = self.fn(*args)
+            out = self.fn(*args, *self._fixed)
             return out
         fb, evaluate = self._buffer(m)
         # Column-major data of an (r, m) array is the row-major data of its transpose.
-        inputs = [np.ascontiguousarray(a.T).ravel() for a in arrays]
+        inputs = [np.ascontiguousarray(a.T).ravel() for a in arrays] + self._fixed
         for i, a in enumerate(inputs):
             fb.set_arg(i, memoryview(a))
         results = []

@@ -43,7 +43,7 @@ from dip_env.model import ChainDynamics, PendulumParams
 
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal._bvp import (BatchEvaluator, batch_jacobian, check_tf,
-                   constant_jacobian_rows, effort_quadrature, jit_compiled)
+                   constant_jacobian_rows, effort_quadrature, jit_compiled, model_constants)
 from controllers.optimal._collocation import GaussCollocation
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, paper_winding, winding_of
@@ -80,7 +80,9 @@ class IndirectProblem:
         x = ca.SX.sym("x", n)
         lam = ca.SX.sym("lam", n)
         u = ca.SX.sym("u")
-        f = self.dynamics.symbolic(x, u)
+        # The model folded in for a shipped pendulum, else its lumped parameters as the
+        # functions' last input (model_constants: a new pendulum compiles nothing).
+        f, consts, self._values = model_constants(self.params, x, u)
         B = ca.jacobian(f, u)
         u_opt = -ca.dot(B, lam)
         hamiltonian = 0.5 * u ** 2 + ca.dot(lam, f)
@@ -89,39 +91,45 @@ class IndirectProblem:
         rhs = ca.substitute(ca.vertcat(f, lam_dot), u, u_opt)
         # ca.cse merges repeated subexpressions (the same operations, computed once: the
         # same values, about a tenth fewer operations).
-        self._rhs = ca.Function("tpbvp_rhs", [z], [ca.cse(rhs)])
+        self._rhs = ca.Function("tpbvp_rhs", [z, *consts], [ca.cse(rhs)])
         jac = ca.jacobian(rhs, z)
-        self._rhs_jac = ca.Function("tpbvp_jac", [z], [jac])
+        self._rhs_jac = ca.Function("tpbvp_jac", [z, *consts], [jac])
         # The Jacobian is sparse (about a third of its entries): the solvers take its
         # structural nonzeros as a dense (nnz, m) array, much cheaper to convert.
         self.jacobian_sparsity = tuple(np.array(a, dtype=int)
                                        for a in jac.sparsity().get_triplet())
-        self._rhs_jac_nz = ca.Function("tpbvp_jac_nz", [z], [ca.cse(jac.nz[:])])
+        self._rhs_jac_nz = ca.Function("tpbvp_jac_nz", [z, *consts], [ca.cse(jac.nz[:])])
         # x' = v for the positions, and the costates of cyclic coordinates: rows the
         # collocation solver eliminates from its Newton blocks.
-        self.linear_rows = constant_jacobian_rows(rhs, z)
-        self._rhs_expression = (z, ca.cse(rhs))
-        self._u = ca.Function("u_opt", [z], [ca.cse(u_opt)])
+        self.linear_rows = constant_jacobian_rows(rhs, z, consts)
+        self._rhs_expression = (z, ca.cse(rhs)) + ((None, None, consts[0]) if consts else ())
+        self._u = ca.Function("u_opt", [z, *consts], [ca.cse(u_opt)])
         # What the solvers evaluate on hundreds of points per call: compiled once here
         # (see jit_compiled), never swapped afterwards.
-        self._rhs_batch = BatchEvaluator(jit_compiled(self._rhs))
-        self._rhs_jac_nz_batch = BatchEvaluator(jit_compiled(self._rhs_jac_nz))
-        self._u_batch = BatchEvaluator(jit_compiled(self._u))
-        self._hamiltonian = ca.Function("H", [z], [ca.substitute(hamiltonian, u, u_opt)])
+        fixed = self._values
+        self._rhs_batch = BatchEvaluator(jit_compiled(self._rhs), fixed)
+        self._rhs_jac_nz_batch = BatchEvaluator(jit_compiled(self._rhs_jac_nz), fixed)
+        self._u_batch = BatchEvaluator(jit_compiled(self._u), fixed)
+        self._hamiltonian = ca.Function("H", [z, *consts], [ca.substitute(hamiltonian, u, u_opt)])
         # dH/du at an arbitrary u, to check the stationarity condition along a solution.
-        self._dH_du = ca.Function("dH_du", [z, u], [ca.gradient(hamiltonian, u)])
-        self._jac_xu = ca.Function("AB", [x, u], [ca.jacobian(f, x), B])
+        self._dH_du = ca.Function("dH_du", [z, u, *consts], [ca.gradient(hamiltonian, u)])
         self._jac_xu_dense = BatchEvaluator(jit_compiled(ca.Function(
-            "AB_dense", [x, u], [ca.densify(ca.vec(ca.jacobian(f, x))), ca.densify(B)])))
+            "AB_dense", [x, u, *consts], [ca.densify(ca.vec(ca.jacobian(f, x))), ca.densify(B)])),
+            fixed)
         self.start = self.dynamics.hanging_state
         self.end = self.dynamics.upright_state
         dza, dzb = self.bc_jacobian()
-        self._collocation = GaussCollocation(
+        self._collocation = self._collocation_solver(
+            (dza, dzb, np.zeros((2 * n, 0)), np.concatenate([self.start, self.end])),
+            COLLOCATION_STAGES)
+
+    def _collocation_solver(self, bc, stages: int) -> GaussCollocation:
+        col = GaussCollocation(
             lambda _t, zz, _p: self.rhs(zz),
             lambda _t, zz, _p: (self.rhs_jacobian_nonzeros(zz), None),
-            (dza, dzb, np.zeros((2 * n, 0)), np.concatenate([self.start, self.end])),
-            stages=COLLOCATION_STAGES, jac_sparsity=self.jacobian_sparsity,
+            bc, stages=stages, jac_sparsity=self.jacobian_sparsity,
             linear_rows=self.linear_rows, rhs_expression=self._rhs_expression)
+        return col.bound(constants=self._values[0]) if self._values else col
 
     # --- vectorised evaluation (z has shape (2n, m)) -----------------------------------
     def rhs(self, z):
@@ -130,7 +138,8 @@ class IndirectProblem:
 
     def rhs_jacobian(self, z):
         """Exact d(rhs)/dz, shape (2n, 2n, m)."""
-        return batch_jacobian(self._rhs_jac(z), n_rows=2 * self.n_state, n_cols=2 * self.n_state)
+        return batch_jacobian(self._rhs_jac(z, *self._values), n_rows=2 * self.n_state,
+                              n_cols=2 * self.n_state)
 
     def rhs_jacobian_nonzeros(self, z):
         """The structural nonzeros of d(rhs)/dz, shape (nnz, m), in the order of
@@ -143,11 +152,11 @@ class IndirectProblem:
 
     def hamiltonian(self, z):
         """H(x, lambda, u*) (N^2), shape (m,)."""
-        return np.asarray(self._hamiltonian(z)).ravel()
+        return np.asarray(self._hamiltonian(z, *self._values)).ravel()
 
     def dH_du(self, z, u):
         """dH/du = u + lambda' B(x) at the given controls u (m,), shape (m,)."""
-        return np.asarray(self._dH_du(z, np.atleast_1d(u)[None, :])).ravel()
+        return np.asarray(self._dH_du(z, np.atleast_1d(u)[None, :], *self._values)).ravel()
 
     def end_state(self, winding=None) -> np.ndarray:
         """x(t_f): upright at rest with th_i = pi w_i (default winding (1, ..., 1))."""
@@ -187,10 +196,7 @@ class IndirectProblem:
         (other windings are bound to a copy); another stage count is built on request."""
         col = self._collocation
         if stages != COLLOCATION_STAGES:
-            col = GaussCollocation(col.rhs, col.jac, (col.bc_a, col.bc_b, col.bc_p, col.bc_c),
-                                   stages=stages, jac_sparsity=self.jacobian_sparsity,
-                                   linear_rows=self.linear_rows,
-                                   rhs_expression=self._rhs_expression)
+            col = self._collocation_solver((col.bc_a, col.bc_b, col.bc_p, col.bc_c), stages)
         if winding is None:
             return col
         return col.bound(bc_c=np.concatenate([self.start, self.end_state(winding)]))

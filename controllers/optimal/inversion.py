@@ -40,7 +40,8 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.interpolate import CubicSpline
 
-from dip_env.model import PendulumParams, symbolic_terms
+from dip_env.model import (PendulumParams, is_shipped, lumped_parameter_names,
+                           lumped_parameters, lumped_terms, symbolic_terms)
 
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal._bvp import (BatchEvaluator, batch_jacobian, check_tf,
@@ -187,17 +188,29 @@ class InversionProblem:
         cart = ca.SX.sym("cart", 3)
         q = ca.vertcat(cart[0], y[:n])
         qd = ca.vertcat(cart[1], y[n:])
-        D, b, h = symbolic_terms(self.params, q, qd)
+        # The model folded in for a shipped pendulum, else its lumped parameters as the
+        # functions' last input (as controllers.optimal._bvp.model_constants decides).
+        if is_shipped(self.params):
+            D, b, h = symbolic_terms(self.params, q, qd)
+            consts, self._values = [], ()
+        else:
+            theta = ca.SX.sym("theta", len(lumped_parameter_names(n)))
+            D, b, h = lumped_terms(theta, q, qd, float(self.params.gravity), n)
+            consts, self._values = [theta], (lumped_parameters(self.params),)
         thdd = -ca.solve(D[1:, 1:], b[1:] + h[1:] + D[1:, 0] * cart[2])
         rhs = ca.vertcat(y[n:], thdd)
         qdd = ca.vertcat(cart[2], thdd)
         force = ca.mtimes(D[0, :], qdd) + b[0] + h[0]
         # Compiled once here (see jit_compiled): the collocation solver evaluates them
         # on hundreds of points per Newton step.
-        self._rhs = BatchEvaluator(jit_compiled(ca.Function("internal_rhs", [y, cart], [rhs])))
+        fixed = self._values
+        self._rhs = BatchEvaluator(jit_compiled(ca.Function("internal_rhs", [y, cart, *consts],
+                                                            [rhs])), fixed)
         self._jac = BatchEvaluator(jit_compiled(ca.Function(
-            "internal_jac", [y, cart], [ca.jacobian(rhs, y), ca.jacobian(rhs, cart)])))
-        self._force = BatchEvaluator(jit_compiled(ca.Function("cart_force", [y, cart], [force])))
+            "internal_jac", [y, cart, *consts], [ca.jacobian(rhs, y), ca.jacobian(rhs, cart)])),
+            fixed)
+        self._force = BatchEvaluator(jit_compiled(ca.Function("cart_force", [y, cart, *consts],
+                                                              [force])), fixed)
         eye, zero = np.eye(2 * n), np.zeros((2 * n, 2 * n))
         start = np.zeros(2 * n)
         end = self.end_values()
@@ -222,8 +235,8 @@ class InversionProblem:
             None, None, (np.vstack([eye, zero]), np.vstack([zero, eye]),
                          np.zeros((4 * n, self.n_params)), np.concatenate([start, end])),
             stages=COLLOCATION_STAGES,
-            linear_rows=constant_jacobian_rows(F, y, [t, p, tf]),
-            rhs_expression=(y, ca.cse(F), t, p, tf))
+            linear_rows=constant_jacobian_rows(F, y, [t, p, tf, *consts]),
+            rhs_expression=(y, ca.cse(F), t, p, ca.vertcat(tf, *consts)))
 
     # --- pieces of the BVP -------------------------------------------------------------
     def end_values(self, winding=None) -> np.ndarray:
@@ -315,7 +328,8 @@ class InversionProblem:
         """Gauss-Legendre collocation from a sampled guess; a solve_bvp-like result object."""
         fun, fun_jac, _, _ = self._functions(tf)
         col = self._collocation.bound(fun, fun_jac, bc_c=np.concatenate(
-            [np.zeros(2 * self.n_links), self.end_values(winding)]), constants=[tf])
+            [np.zeros(2 * self.n_links), self.end_values(winding)]),
+            constants=np.concatenate([[tf], *self._values]))
         spline = CubicSpline(np.asarray(t_guess, float), np.asarray(y_guess, float), axis=1)
         max_intervals = max(1, (max_nodes - 1) // (COLLOCATION_STAGES + 1))
         k0 = min(COLLOCATION_INTERVALS, max_intervals)

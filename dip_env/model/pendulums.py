@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -119,6 +120,21 @@ def load_pendulum(name_or_path) -> PendulumParams:
                                 f"one of {names}")
     text = (_folder() / f"{name_or_path}.yaml").read_text()
     return params_from_mapping(_parse(text, f"{name_or_path}.yaml", True), f"{name_or_path!r}")
+
+
+@lru_cache(maxsize=1)
+def _shipped_params() -> tuple:
+    return tuple(load_pendulum(name) for name in pendulum_names())
+
+
+def is_shipped(params: PendulumParams) -> bool:
+    """Whether ``params`` are exactly those of a shipped pendulum (:func:`pendulum_names`).
+
+    Parameters
+    ----------
+    params : PendulumParams
+    """
+    return params in _shipped_params()
 
 
 def resolve_pendulum(pendulum) -> PendulumParams:

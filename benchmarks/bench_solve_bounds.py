@@ -10,18 +10,24 @@ the first solve of a pendulum includes that):
   6 s: wall time, J, the method (``indirect`` when the refinement ran on the whole horizon,
   ``delayed`` for a refined or stored extremal of a shorter time started late) and the J of
   the delayed 6 s extremal it must not exceed (``ExtremalLibrary.bound``).
-* ``--pendulum-file FILE --tf TF [--jobs J]``: one ``solve`` of any pendulum (e.g. a
-  four-link one) with the default budget and ``J`` processes for its windings (default 1):
-  how long it ran and what it returned or the one line it failed with.
+* ``--pendulum-file FILE --tf TF [--jobs J] [--unseen K]``: one ``solve`` of any pendulum
+  (e.g. a four-link one) with the default budget and ``J`` processes for its windings
+  (default 1): how long it ran and what it returned or the one line it failed with. With
+  ``--unseen K`` the pendulum's cart is K micrograms heavier: a pendulum nothing was solved
+  or compiled for before (give another K each run; for K below 32768, ``$RANDOM``, the
+  effort moves by less than 1e-4 relative on the benchmark's pendulums).
 
     .venv/bin/python benchmarks/bench_solve_bounds.py --sweep
     .venv/bin/python benchmarks/bench_solve_bounds.py --beyond 8 30
     .venv/bin/python benchmarks/bench_solve_bounds.py --pendulum-file quad.yaml --tf 3 --jobs 2
+    .venv/bin/python benchmarks/bench_solve_bounds.py --pendulum-file my_rig.yaml --tf 3 \
+        --jobs 2 --unseen $RANDOM
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 import warnings
@@ -95,6 +101,9 @@ def main():
     parser.add_argument("--tf", type=float, default=3.0)
     parser.add_argument("--jobs", type=int, default=1,
                         help="processes for the windings with --pendulum-file (solve's jobs)")
+    parser.add_argument("--unseen", type=int, metavar="K",
+                        help="with --pendulum-file: its cart K micrograms heavier, a pendulum "
+                             "nothing was solved or compiled for")
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f}, default time limit {DEFAULT_TIME_LIMIT:g} s")
     if args.sweep:
@@ -103,8 +112,10 @@ def main():
     if args.beyond is not None:
         beyond(args.beyond or [30.0])
     if args.pendulum_file:
-        seconds, result, caught = _timed(args.tf, resolve_pendulum(args.pendulum_file),
-                                         jobs=args.jobs)
+        params = resolve_pendulum(args.pendulum_file)
+        if args.unseen is not None:
+            params = dataclasses.replace(params, cart_mass=params.cart_mass + 1e-9 * args.unseen)
+        seconds, result, caught = _timed(args.tf, params, jobs=args.jobs)
         print(_line(args.tf, seconds, result, caught))
         for message in caught:
             print(f"    warning: {message}")

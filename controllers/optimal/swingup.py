@@ -71,13 +71,12 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from dip_env.model import PendulumParams
 
-from controllers.derived import scaling
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal._budget import (SolveBudget, checked_jobs, failure_line,
                                         windings_in_processes)
@@ -87,11 +86,11 @@ from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.guesses import SHAPE_STARTS, delayed, shape_guess
 from controllers.optimal.inversion import solve_inversion
 from controllers.optimal.library import library_for, refine_intervals
+from controllers.optimal.swingup_settings import SwingupSettings
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.transfer import transfer_start
 from controllers.optimal.winding import (canonical, canonical_windings, check_winding,
                                          format_winding, mirrored, paper_winding, parse_winding)
-from controllers.tuning import load_settings
 
 __all__ = ["solve", "solve_windings", "sweep", "report",
            "windings_to_solve", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
@@ -114,67 +113,6 @@ DEFAULT_TIME_LIMIT = 300.0
 #: Beyond a shipped library's longest t_f, the refinement's longest horizon in units of that
 #: t_f (its direct mesh has 80 intervals per second: 2 s at 8 s, 30 s at 12 s for the DIP).
 BEYOND_REFINE_FACTOR = 1.5
-
-
-@dataclass(frozen=True)
-class SwingupSettings:
-    """The tuned numbers of the swing-up pipeline.
-
-    The defaults are the DIP's, for a pendulum nobody tuned; :meth:`for_pendulum` loads the
-    values tuned for a pendulum (``controllers/tuned/<pendulum>/swingup.yaml``, whose ``why``
-    says how they were chosen).
-
-    Attributes
-    ----------
-    delay_from_tf : float
-        The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
-    library_intervals_per_second : float
-        Initial intervals per second of t_f of the indirect solve from a stored extremal
-        (:func:`library_intervals`).
-    library_newton_iterations : int
-        Newton iterations per mesh of the indirect solve from a stored extremal: from a
-        guess this close it converges in a few or not at all, and a failure should cost
-        little.
-    direct_fallback_intervals : int
-        Direct intervals of the library start's fallback (then
-        :func:`controllers.optimal.library.refine_intervals`).
-    """
-
-    delay_from_tf: float = 2.5
-    library_intervals_per_second: float = 34
-    library_newton_iterations: int = 20
-    direct_fallback_intervals: int = 200
-
-    def __post_init__(self):
-        for name in ("delay_from_tf", "library_intervals_per_second"):
-            value = getattr(self, name)
-            if (isinstance(value, bool) or not isinstance(value, (int, float))
-                    or not np.isfinite(value) or value <= 0):
-                raise ValueError(f"SwingupSettings.{name} must be a positive number, "
-                                 f"got {value!r}")
-        for name in ("library_newton_iterations", "direct_fallback_intervals"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"SwingupSettings.{name} must be a positive integer, "
-                                 f"got {value!r}")
-
-    @classmethod
-    def derived(cls, params: PendulumParams, reference: PendulumParams,
-                tuned: "SwingupSettings") -> "SwingupSettings":
-        """The settings of a pendulum nobody tuned, from those of ``reference``
-        (:func:`controllers.tuning.load_settings`): the delayed start's time by the ratio of
-        the time scales (:func:`controllers.derived.scaling`), the intervals per second of
-        t_f by its inverse (the same intervals per unit of the pendulum's own time); the
-        iteration and interval counts unchanged."""
-        time_ratio = scaling(params, reference).time
-        return replace(tuned, delay_from_tf=tuned.delay_from_tf * time_ratio,
-                       library_intervals_per_second=tuned.library_intervals_per_second
-                       / time_ratio)
-
-    @classmethod
-    def for_pendulum(cls, params: PendulumParams) -> "SwingupSettings":
-        """The settings tuned for a pendulum (:func:`controllers.tuning.load_settings`)."""
-        return load_settings(cls, params, "swingup")
 
 
 class _NotApplicable(Exception):
@@ -389,8 +327,9 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
             inversion = inv if inv is not None else inversion
             if not direct_seed:
                 try:
-                    extremals.append(solve_indirect(guess, tol=tol, max_nodes=max_nodes,
-                                                    start=start, winding=winding))
+                    extremals.append(solve_indirect(
+                        guess, tol=tol, max_nodes=max_nodes, start=start, winding=winding,
+                        max_iter=settings.refine_newton_iterations))
                     outcomes[start] = {"indirect": "converged from the guess "
                                                    "(least-squares costates)"}
                     budget.found(extremals[-1].cost)
@@ -440,7 +379,8 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
                     cand = solve_direct(tf, params, guess=cand, n_intervals=refine_intervals,
                                         start=start, winding=winding)
                 best = solve_indirect(cand, tol=tol, max_nodes=max_nodes, start=start,
-                                      winding=winding)
+                                      winding=winding,
+                                      max_iter=settings.refine_newton_iterations)
                 outcomes[start]["indirect"] = f"converged from the {attempt} direct solution"
                 break
             except SolverDidNotConverge as exc:

@@ -16,7 +16,7 @@ import numpy as np
 __all__ = ["effort_quadrature", "batch_jacobian", "constant_jacobian_rows", "check_tf",
            "jit_compiled", "jit_functions", "jit_available", "shared_library",
            "jit_cache_directory", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
-           "BatchEvaluator", "model_constants"]
+           "BatchEvaluator", "model_constants", "model_terms"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
 #: virtual machine instead of compiling them.
@@ -263,12 +263,12 @@ def batch_jacobian(stacked, n_rows: int, n_cols: int):
     return out.reshape(n_rows, m, n_cols).transpose(0, 2, 1)
 
 
-def model_constants(params, x, u):
-    """x' = f(x, u) of a pendulum as its solvers' compiled functions take it.
+def model_terms(params, q, qd):
+    """D(q), b(q, q'), h(q) of a pendulum as its solvers' compiled functions take them.
 
-    A shipped pendulum's (:func:`dip_env.model.is_shipped`) has its parameters folded in:
+    A shipped pendulum's (:func:`dip_env.model.is_shipped`) have its parameters folded in:
     fewer operations per evaluation, compiled once like every shipped pendulum's. Any other
-    pendulum's takes its lumped parameters theta (:func:`dip_env.model.lumped_parameters`)
+    pendulum's take its lumped parameters theta (:func:`dip_env.model.lumped_parameters`)
     as a last input, so its functions are the same for every pendulum of N links and g:
     compiled once, and a new pendulum compiles nothing (a first ``solve`` on it saves the
     several seconds its compilation took).
@@ -276,27 +276,38 @@ def model_constants(params, x, u):
     Parameters
     ----------
     params : PendulumParams
-    x : casadi.SX, shape (2(N+1), 1)
-    u : casadi.SX, scalar
+    q, qd : casadi.SX, shape (N+1, 1)
+        Generalised coordinates [x, th_1..th_N] (m, rad) and their rates.
 
     Returns
     -------
-    f : casadi.SX, shape (2(N+1), 1)
+    D, b, h : casadi.SX
+        As :func:`dip_env.model.symbolic_terms`.
     constants : list of casadi.SX
-        ``[]``, or ``[theta]``: the inputs every function built from ``f`` takes last.
+        ``[]``, or ``[theta]``: the inputs every function built from them takes last.
     values : tuple of ndarray
         Their values, for :class:`BatchEvaluator`'s ``fixed``.
     """
-    from dip_env.model import (ChainDynamics, accelerations_from_terms, is_shipped,
-                               lumped_parameter_names, lumped_parameters, lumped_terms)
+    from dip_env.model import (is_shipped, lumped_parameter_names, lumped_parameters,
+                               lumped_terms, symbolic_terms)
 
     if is_shipped(params):
-        return ChainDynamics(params).symbolic(x, u), [], ()
+        return (*symbolic_terms(params, q, qd), [], ())
     n = params.n_links
     theta = ca.SX.sym("theta", len(lumped_parameter_names(n)))
-    D, b, h = lumped_terms(theta, x[:n + 1], x[n + 1:], float(params.gravity), n)
-    f = ca.vertcat(x[n + 1:], accelerations_from_terms(D, b, h, u))
-    return f, [theta], (lumped_parameters(params),)
+    return (*lumped_terms(theta, q, qd, float(params.gravity), n), [theta],
+            (lumped_parameters(params),))
+
+
+def model_constants(params, x, u):
+    """x' = f(x, u) of a pendulum as its solvers' compiled functions take it (see
+    :func:`model_terms`): ``(f, constants, values)``, f of shape (2(N+1), 1) for x of that
+    shape and a scalar u (casadi.SX)."""
+    from dip_env.model import accelerations_from_terms
+
+    nq = params.n_links + 1
+    D, b, h, constants, values = model_terms(params, x[:nq], x[nq:])
+    return ca.vertcat(x[nq:], accelerations_from_terms(D, b, h, u)), constants, values
 
 
 class BatchEvaluator:

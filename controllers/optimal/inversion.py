@@ -40,12 +40,11 @@ import numpy as np
 from scipy.integrate import solve_bvp
 from scipy.interpolate import CubicSpline
 
-from dip_env.model import (PendulumParams, is_shipped, lumped_parameter_names,
-                           lumped_parameters, lumped_terms, symbolic_terms)
+from dip_env.model import PendulumParams
 
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal._bvp import (BatchEvaluator, batch_jacobian, check_tf,
-                   constant_jacobian_rows, effort_quadrature, jit_compiled)
+                   constant_jacobian_rows, effort_quadrature, jit_compiled, model_terms)
 from controllers.optimal._collocation import GaussCollocation
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, paper_winding, winding_of
@@ -189,14 +188,8 @@ class InversionProblem:
         q = ca.vertcat(cart[0], y[:n])
         qd = ca.vertcat(cart[1], y[n:])
         # The model folded in for a shipped pendulum, else its lumped parameters as the
-        # functions' last input (as controllers.optimal._bvp.model_constants decides).
-        if is_shipped(self.params):
-            D, b, h = symbolic_terms(self.params, q, qd)
-            consts, self._values = [], ()
-        else:
-            theta = ca.SX.sym("theta", len(lumped_parameter_names(n)))
-            D, b, h = lumped_terms(theta, q, qd, float(self.params.gravity), n)
-            consts, self._values = [theta], (lumped_parameters(self.params),)
+        # functions' last input (model_terms: a new pendulum compiles nothing).
+        D, b, h, consts, self._values = model_terms(self.params, q, qd)
         thdd = -ca.solve(D[1:, 1:], b[1:] + h[1:] + D[1:, 0] * cart[2])
         rhs = ca.vertcat(y[n:], thdd)
         qdd = ca.vertcat(cart[2], thdd)

@@ -32,7 +32,7 @@ from functools import lru_cache
 from importlib import resources
 from typing import Any, Mapping, TypeVar
 
-from dip_env.model import PendulumParams, load_pendulum, pendulum_names
+from dip_env.model import PendulumParams, shipped_pendulums
 
 __all__ = ["TunedValues", "SettingsError", "tuned_values", "load_settings", "settings_from_mapping",
            "settings_with_origin", "reference_pendulum", "tuned_topics"]
@@ -102,11 +102,6 @@ def _read(pendulum: str, topic: str) -> dict | None:
     return data
 
 
-@lru_cache(maxsize=None)
-def _shipped() -> tuple:
-    return tuple((name, load_pendulum(name)) for name in pendulum_names())
-
-
 def tuned_topics(pendulum: str) -> list[str]:
     """The topics with a tuned file for a shipped pendulum."""
     folder = _folder(pendulum)
@@ -122,7 +117,7 @@ def reference_pendulum(params: PendulumParams) -> tuple[str, PendulumParams]:
     the one with more links on a tie (a four-link pendulum: the triple's; any two-link: the
     DIP's).
     """
-    shipped = _shipped()
+    shipped = shipped_pendulums()
     for name, other in shipped:
         if other == params:
             return name, other

@@ -16,7 +16,7 @@ import numpy as np
 __all__ = ["effort_quadrature", "batch_jacobian", "constant_jacobian_rows", "check_tf",
            "jit_compiled", "jit_functions", "jit_available", "shared_library",
            "jit_cache_directory", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
-           "BatchEvaluator", "model_constants", "model_terms"]
+           "BatchEvaluator", "model_dynamics", "model_terms"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
 #: virtual machine instead of compiling them.
@@ -299,7 +299,7 @@ def model_terms(params, q, qd):
             (lumped_parameters(params),))
 
 
-def model_constants(params, x, u):
+def model_dynamics(params, x, u):
     """x' = f(x, u) of a pendulum as its solvers' compiled functions take it (see
     :func:`model_terms`): ``(f, constants, values)``, f of shape (2(N+1), 1) for x of that
     shape and a scalar u (casadi.SX)."""

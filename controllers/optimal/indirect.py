@@ -43,7 +43,7 @@ from dip_env.model import ChainDynamics, PendulumParams
 
 from controllers.errors import SolverDidNotConverge
 from controllers.optimal._bvp import (BatchEvaluator, batch_jacobian, check_tf,
-                   constant_jacobian_rows, effort_quadrature, jit_compiled, model_constants)
+                   constant_jacobian_rows, effort_quadrature, jit_compiled, model_dynamics)
 from controllers.optimal._collocation import GaussCollocation
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, paper_winding, winding_of
@@ -81,8 +81,8 @@ class IndirectProblem:
         lam = ca.SX.sym("lam", n)
         u = ca.SX.sym("u")
         # The model folded in for a shipped pendulum, else its lumped parameters as the
-        # functions' last input (model_constants: a new pendulum compiles nothing).
-        f, consts, self._values = model_constants(self.params, x, u)
+        # functions' last input (model_dynamics: a new pendulum compiles nothing).
+        f, consts, self._values = model_dynamics(self.params, x, u)
         B = ca.jacobian(f, u)
         u_opt = -ca.dot(B, lam)
         hamiltonian = 0.5 * u ** 2 + ca.dot(lam, f)

@@ -29,7 +29,7 @@ class SwingupSettings:
         The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
     library_intervals_per_second : float
         Initial intervals per second of t_f of the indirect solve from a stored extremal
-        (:func:`library_intervals`).
+        (:func:`controllers.optimal.swingup.library_intervals`).
     library_newton_iterations : int
         Newton iterations per mesh of the indirect solve from a stored extremal: from a
         guess this close it converges in a few or not at all, and a failure should cost

@@ -123,8 +123,10 @@ def load_pendulum(name_or_path) -> PendulumParams:
 
 
 @lru_cache(maxsize=1)
-def _shipped_params() -> tuple:
-    return tuple(load_pendulum(name) for name in pendulum_names())
+def shipped_pendulums() -> tuple:
+    """``((name, PendulumParams), ...)`` of every shipped pendulum (:func:`pendulum_names`),
+    read once."""
+    return tuple((name, load_pendulum(name)) for name in pendulum_names())
 
 
 def is_shipped(params: PendulumParams) -> bool:
@@ -134,7 +136,7 @@ def is_shipped(params: PendulumParams) -> bool:
     ----------
     params : PendulumParams
     """
-    return params in _shipped_params()
+    return any(other == params for _, other in shipped_pendulums())
 
 
 def resolve_pendulum(pendulum) -> PendulumParams:

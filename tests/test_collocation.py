@@ -189,35 +189,3 @@ def test_keyed_functions_load_from_the_cache_without_being_built(tmp_path, monke
     np.testing.assert_array_equal(np.asarray(first["double"]([3.0, 1.0])).ravel(), [6.0, 2.0])
     bvp.jit_functions({"double": "keyed_double"}, "key 2", build)  # another key builds anew
     assert calls == [1, 1]
-
-
-def test_newton_gives_up_at_its_third_failed_damping_on_a_bvp_without_solution():
-    # Bratu's y'' = -lam exp(y), y(0) = y(1) = 0 has no solution for lam > 3.51: Newton
-    # wanders. With a limit on failed dampings it says so after a few steps instead of
-    # running to max_iter; on a solvable BVP the limit changes nothing.
-    def bratu(lam):
-        y = ca.SX.sym("y", 2)
-        f = ca.Function("bratu", [y], [ca.vertcat(y[1], -lam * ca.exp(y[0]))])
-        j = ca.Function("bratu_jac", [y], [ca.jacobian(f(y), y)])
-        jac = lambda _t, yy, _p: (np.asarray(j(yy)).reshape(2, -1, 2).transpose(0, 2, 1),  # noqa: E731
-                                  None)
-        bc = (np.array([[1.0, 0], [0, 0]]), np.array([[0, 0], [1.0, 0]]), np.zeros((2, 0)),
-              np.zeros(2))
-        return GaussCollocation(lambda _t, yy, _p: np.asarray(f(yy)), jac, bc, stages=3)
-
-    mesh = np.linspace(0.0, 1.0, 11)
-    guess = lambda t: np.zeros((2, np.size(t)))  # noqa: E731
-    solved = bratu(1.0).solve(mesh, guess, max_damping_failures=3)
-    assert solved.converged and abs(solved(np.array([0.5]))[0, 0] - 0.1405) < 1e-4
-    with np.errstate(over="ignore", invalid="ignore"):  # the wandering iterates blow up
-        wander = bratu(5.0).solve(mesh, guess, max_iter=50)
-        limited = bratu(5.0).solve(mesh, guess, max_iter=50, max_damping_failures=3)
-    assert not wander.converged and not limited.converged
-    assert "damping failed 3 times" in limited.message
-    assert "50 iterations" in wander.message
-    assert limited.newton_iterations < 20
-    solvable = _solve(_solver(), K=6)
-    limited_solvable = _solver().solve(np.linspace(0.0, 1.5, 7), _guess, tol=1e-8,
-                                       max_damping_failures=3)
-    assert limited_solvable.converged
-    assert limited_solvable.newton_iterations == solvable.newton_iterations

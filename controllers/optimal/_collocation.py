@@ -572,7 +572,7 @@ class GaussCollocation:
 
     # --- solving ----------------------------------------------------------------------
     def _newton(self, w, mesh, newton_tol, bc_tol, max_iter, chord=None, reuse=0.3,
-                previous=None, start=None, max_damping_failures=None):
+                previous=None, start=None):
         """Damped Newton on one mesh, reusing the Jacobian while it contracts well.
 
         After a full step whose simplified (next-step) norm is at most ``reuse``
@@ -585,9 +585,6 @@ class GaussCollocation:
         counts as stale (refreshed, not damped, if its step fails the test).
 
         ``start``: the residual (R, F, y_pts, p) at ``w`` on this mesh, if already known.
-
-        ``max_damping_failures``: give up at the step where the damping has failed this many
-        times (no trial step of a fresh Jacobian passed the test); None never gives up early.
 
         Returns
         -------
@@ -616,7 +613,7 @@ class GaussCollocation:
             return (w, True, 0, 0, "converged", chord,
                     None if chord is None else chord[0].blocks, (R, F, y_pts, p))
         solve_step, pending = chord if chord is not None else (None, None)
-        jacobians = damping_failures = 0
+        jacobians = 0
         for it in range(1, max_iter + 1):
             fresh = pending is None
             if fresh:
@@ -651,11 +648,6 @@ class GaussCollocation:
             if not accepted and not finite:
                 return w, False, it, jacobians, ("Newton iterate left the domain "
                                                  "(non-finite residual)"), None, None, None
-            if not accepted:
-                damping_failures += 1
-                if max_damping_failures is not None and damping_failures >= max_damping_failures:
-                    return (w, False, it, jacobians, f"Newton's damping failed {damping_failures} "
-                            f"times in {it} iterations", None, None, None)
             # As in solve_bvp, the shortest trial step is taken even if the test failed.
             w, R, F, y_pts, p = w_try, R_try, F_try, y_try, p_try
             if accepted and alpha == 1.0 and norm1 <= reuse * norm0:
@@ -697,7 +689,7 @@ class GaussCollocation:
 
     def solve(self, mesh, guess, p_guess=None, *, tol=1e-6, newton_tol=1e-10, bc_tol=1e-10,
               max_iter=30, max_intervals=2000, max_refinements=6, safety=0.5,
-              coarse_newton_tol=1e-2, max_damping_failures=None):
+              coarse_newton_tol=1e-2):
         """Solve on ``mesh``, splitting intervals until every RMS residual is <= ``tol``.
 
         Parameters
@@ -725,12 +717,6 @@ class GaussCollocation:
             looser than ``newton_tol``): enough to judge the mesh and to start a
             refined one from; only a mesh that passes is solved to ``newton_tol``
             (and judged again).
-        max_damping_failures : int, optional
-            Newton on a mesh gives up at the step where its damping has failed this many
-            times: no trial step along a fresh Jacobian's direction, down to 1/128 of it,
-            passed the monotonicity test, and the shortest was taken anyway (as
-            ``solve_bvp`` does). Deuflhard's NLEQ gives up at the first such step; None (the
-            default) never gives up early, as ``solve_bvp``.
 
         Returns
         -------
@@ -745,8 +731,7 @@ class GaussCollocation:
             K = mesh.size - 1
             meshes.append(K)
             w, ok, its, jacs, message, chord, blocks, state = self._newton(
-                w, mesh, loose, bc_tol, max_iter, previous=blocks,
-                max_damping_failures=max_damping_failures)
+                w, mesh, loose, bc_tol, max_iter, previous=blocks)
             total, jacobians = total + its, jacobians + jacs
             rms = None  # the dense residual, while it is that of the current w
             if ok and loose > newton_tol:
@@ -754,8 +739,7 @@ class GaussCollocation:
                 rms = self.rms_residuals(mesh, V, p)
                 if np.all(rms <= tol):
                     w, ok, its, jacs, message, _, _, _ = self._newton(
-                        w, mesh, newton_tol, bc_tol, max_iter, chord=chord, start=state,
-                        max_damping_failures=max_damping_failures)
+                        w, mesh, newton_tol, bc_tol, max_iter, chord=chord, start=state)
                     total, jacobians = total + its, jacobians + jacs
                     if its:
                         rms = None

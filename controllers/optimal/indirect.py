@@ -55,16 +55,6 @@ __all__ = ["IndirectProblem", "SolverDidNotConverge", "solve_indirect", "fit_cos
 SOLVERS = ("collocation", "scipy")
 #: Gauss points per interval of the default solver (order 14 at the nodes, stage order 7).
 COLLOCATION_STAGES = 7
-#: Newton steps with a failed damping (no trial step passed the monotonicity test) after
-#: which the indirect collocation solve gives up on a mesh. Measured on every Newton run of
-#: ``solve`` on the 21 two-link cases of docs/guide/solving.md, each run allowed 100
-#: iterations: of the 1,858 runs that converged, 1,521 never failed a damping, and 27 of the
-#: 1,607 that converged within their limits (30 or 60) failed it 3 times first; the 508 that
-#: never converged failed it a median of 5 times in their first 30 iterations, and took two
-#: thirds of all iterations.
-#: Giving up at the third left all 21 answers as they were; at the second one got 2.9%
-#: dearer.
-DAMPING_FAILURES = 3
 #: Length (s) of an interval of the default initial mesh (20 intervals at t_f = 2.2 s).
 INTERVAL_SECONDS = 0.11
 
@@ -321,8 +311,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
                    tol: float = 1e-6, max_nodes: int = 10000, n_nodes: int = 101,
                    exact_jacobian: bool = True, start: str | None = None,
                    winding=None, solver: str = "collocation", n_intervals: int | None = None,
-                   stages: int = COLLOCATION_STAGES, max_iter: int = 30,
-                   max_damping_failures: int | None = DAMPING_FAILURES) -> Trajectory:
+                   stages: int = COLLOCATION_STAGES, max_iter: int = 30) -> Trajectory:
     """Solve the Pontryagin TPBVP from a guess trajectory.
 
     Two solvers of the same TPBVP (the same necessary conditions, the same
@@ -373,9 +362,6 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         Collocation solver: Gauss points per interval.
     max_iter : int
         Collocation solver: Newton iterations per mesh before it gives up.
-    max_damping_failures : int or None
-        Collocation solver: Newton on a mesh gives up at its step where the damping has
-        failed this many times (default :data:`DAMPING_FAILURES`; None: never early).
 
     Returns
     -------
@@ -438,8 +424,7 @@ def solve_indirect(guess: Trajectory, *, tf: float | None = None, costate=None,
         max_intervals = max(1, (max_nodes - 1) // (stages + 1))
         k0 = min(int(n_intervals), max_intervals)
         res = col.solve(np.linspace(0.0, tf, k0 + 1), z_guess, tol=tol,
-                        max_intervals=max_intervals, max_iter=max_iter,
-                        max_damping_failures=max_damping_failures)
+                        max_intervals=max_intervals, max_iter=max_iter)
         seconds = time.perf_counter() - t0
         if not res.converged:
             raise SolverDidNotConverge("indirect", tf, res.max_residual,

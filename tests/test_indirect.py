@@ -288,9 +288,8 @@ def test_a_new_pendulum_solves_as_with_its_numbers_folded_in(monkeypatch):
     kwargs = dict(winding=(1, 1), starts=("inversion",), direct_seed=False)
     parametric = solve(TF, params, **kwargs)
     monkeypatch.setattr(model, "is_shipped", lambda _params: True)
-    for cached in (indirect._problem, inversion._problem):
-        cached.cache_clear()
-        monkeypatch.setattr(cached, "cache_clear", cached.cache_clear)
+    indirect._problem.cache_clear()
+    inversion._problem.cache_clear()
     try:
         assert indirect._problem(params)._values == ()
         folded = solve(TF, params, **kwargs)

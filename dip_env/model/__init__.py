@@ -11,5 +11,5 @@ from .pendulums import (DEFAULT_PENDULUM, PendulumFileError, is_shipped, load_pe
 __all__ = ["ChainDynamics", "PendulumParams", "symbolic_terms", "accelerations_from_terms",
            "lumped_terms", "lumped_parameters", "lumped_parameter_names", "params_from_lumped",
            "wrap_angle", "wrap_angle_error", "upright_error", "load_pendulum", "save_pendulum",
-           "pendulum_names", "shipped_pendulums", "is_shipped", "resolve_pendulum", "pendulum_record", "DEFAULT_PENDULUM",
-           "PendulumFileError"]
+           "pendulum_names", "shipped_pendulums", "is_shipped", "resolve_pendulum",
+           "pendulum_record", "DEFAULT_PENDULUM", "PendulumFileError"]

@@ -8,7 +8,7 @@ from scipy.integrate import quad
 
 from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
 from dip_swingup.catalog import make_controller
-from controllers.estimation.identification import identify_lumped
+from controllers.estimation.identification import identify_lumped, identify_lumped_candidates
 from controllers.optimal.replan import replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
 from dip_env.bench import load_scenario, run_trial, trial_pulse, validate_scenario
@@ -117,6 +117,30 @@ def test_identification_takes_a_push_out_of_the_record(nominal):
             identify_lumped(states, forces, dt, NOMINAL, pulse_duration=bad)
     with pytest.raises(ValueError, match="pulse_prior_std"):
         identify_lumped(states, forces, dt, NOMINAL, pulse_duration=0.05, pulse_prior_std=0.0)
+
+
+def test_several_force_records_at_once_give_each_ones_identification(nominal, optimal):
+    """As the rig tries candidate actuator delays: one record of states, shifted forces."""
+    scales = {"m2": 1.1, "l1": 0.92, "I1": 1.08, "M": 0.95}
+    pushed = {**nominal, "pulse_force": 15.0, "pulse_window": [0.3, 0.3], "pulse_duration": 0.05}
+    states, forces, dt = _swing_record(pushed, scales, 0.5)
+    reference = optimal.state(np.arange(states.shape[0]) * dt)
+    candidates = np.array([forces, np.concatenate([[0.0], forces[:-1]]), 1.1 * forces])
+    kwargs = dict(instruments=reference, pulse_duration=0.05, coulomb_prior_std=1.0)
+    together = identify_lumped_candidates(states, candidates, dt, NOMINAL, **kwargs)
+    assert len(together) == 3
+    for f, got in zip(candidates, together):
+        alone = identify_lumped(states, f, dt, NOMINAL, **kwargs)
+        for name in ("theta", "theta_std", "residual_rms"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(alone, name))
+        assert (got.cart_coulomb, got.pulse, got.windows) == (alone.cart_coulomb, alone.pulse,
+                                                               alone.windows)
+    # The delayed record fits worse: what the rig's delay search reads.
+    assert together[1].residual_rms[0] > together[0].residual_rms[0]
+    with pytest.raises(ValueError, match=r"shape \(c, m\)"):
+        identify_lumped_candidates(states, forces, dt, NOMINAL)
+    with pytest.raises(ValueError, match="one more sample"):
+        identify_lumped_candidates(states, candidates[:, 1:], dt, NOMINAL)
 
 
 def test_identification_rejects_bad_records():

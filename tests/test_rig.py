@@ -84,6 +84,20 @@ def test_with_balance_of_the_same_weights_reproduces_the_design(design, optimal)
     assert np.allclose(same.balance.K, design.balance.K, rtol=1e-9)
 
 
+def test_a_design_with_balance_weights_is_the_design_handed_to_that_balance(design, optimal):
+    """One Riccati sweep instead of two, as the re-planning controllers design in mid-swing."""
+    weights = (np.diag([40.0, 900.0, 900.0, 2.0, 10.0, 10.0]), 0.02)
+    dynamics = ChainDynamics(optimal.params)
+    once = design_tvlqr(optimal, dt=0.005, dynamics=dynamics, balance_weights=weights)
+    twice = with_balance(design_tvlqr(optimal, dt=0.005, dynamics=dynamics), dynamics, *weights)
+    for name in ("K", "S", "Ad", "Bd", "u_ref", "Q"):
+        np.testing.assert_array_equal(getattr(once, name), getattr(twice, name))
+    np.testing.assert_array_equal(once.balance.K, twice.balance.K)
+    np.testing.assert_array_equal(once.balance.S, twice.balance.S)
+    assert once.R == twice.R == design.R
+    assert not np.allclose(once.balance.K, design.balance.K, rtol=1e-3)
+
+
 def test_design_substeps_default_is_the_old_design_and_fewer_are_close(design, optimal):
     explicit = design_tvlqr(optimal, dt=0.005, substeps=10)
     assert np.array_equal(explicit.K, design.K) and np.array_equal(explicit.Ad, design.Ad)

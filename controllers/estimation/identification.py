@@ -36,7 +36,10 @@ import numpy as np
 
 from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
 
-__all__ = ["MomentumRegressor", "momentum_regressor", "IdentificationResult", "identify_lumped"]
+from controllers.optimal._bvp import BatchEvaluator, jit_compiled
+
+__all__ = ["MomentumRegressor", "momentum_regressor", "IdentificationResult", "identify_lumped",
+           "identify_lumped_candidates"]
 
 
 class MomentumRegressor:
@@ -61,8 +64,11 @@ class MomentumRegressor:
         momentum = ca.mtimes(D, qd)
         # D'(q) q' = (dp/dq) q' with q' held: the part of dp/dt the equations do not give.
         force = ca.jtimes(momentum, q, qd) - b - h
-        self._yp_yf = ca.Function("momentum_regressor", [x],
-                                  [ca.jacobian(momentum, theta), ca.jacobian(force, theta)])
+        # Compiled (cached between processes), it runs about 7 times faster than in CasADi's
+        # virtual machine, to the same bits: a re-plan builds it for every record it fits.
+        self._yp_yf = BatchEvaluator(jit_compiled(ca.Function(
+            f"momentum_regressor_{n}links", [x],
+            [ca.jacobian(momentum, theta), ca.jacobian(force, theta)])))
 
     def __call__(self, states):
         """Regressors at many states.
@@ -78,7 +84,7 @@ class MomentumRegressor:
         states = np.atleast_2d(np.asarray(states, float))
         m, nx = states.shape
         nq, nt = self.n_links + 1, len(self.names)
-        yp, yf = self._yp_yf.map(m)(states.T)
+        yp, yf = self._yp_yf(states.T)
         # CasADi stacks the mapped (nq, nt) blocks side by side.
         yp = np.asarray(yp).reshape(nq, m, nt).transpose(1, 0, 2)
         yf = np.asarray(yf).reshape(nq, m, nt).transpose(1, 0, 2)
@@ -123,10 +129,11 @@ class IdentificationResult:
     pulse: tuple | None = None
 
 
-def _window_equations(reg, states, forces, dt, window, stride):
-    """The modulated window equations A [theta, F_c] = rhs, shapes (w, N+1, n_theta+1), (w, N+1)."""
+def _window_matrix(reg, states, dt, window, stride):
+    """The left side A of the modulated window equations A [theta, F_c] = rhs, shape
+    (w, N+1, n_theta+1), from the m+1 states."""
     nq = reg.n_links + 1
-    m = forces.shape[0]
+    m = states.shape[0] - 1
     yp, yf = reg(states)
     nt = len(reg.names)
     sgn = np.sign(states[:, nq])
@@ -140,16 +147,25 @@ def _window_equations(reg, states, forces, dt, window, stride):
     simpson *= dt / 3
     phi = simpson * np.sin(np.pi * s / span) ** 2
     phi_dot = simpson * (np.pi / span) * np.sin(2 * np.pi * s / span)
-    phi_interval = _phi_over_intervals(window, dt)
     starts = np.arange(0, m - window + 1, stride)
     A = np.zeros((starts.size, nq, nt + 1))
-    rhs = np.zeros((starts.size, nq))
     for r, a in enumerate(starts):
         sl = slice(a, a + window + 1)
         A[r, :, :nt] = -(np.einsum("k,kij->ij", phi_dot, yp[sl]) + np.einsum("k,kij->ij", phi, yf[sl]))
         A[r, 0, nt] = np.dot(phi, sgn[sl])
+    return A
+
+
+def _window_forces(forces, n_links, dt, window, stride):
+    """The right side rhs of the window equations, shape (w, N+1), from the m held forces:
+    the applied force enters the cart row only."""
+    m = forces.shape[0]
+    phi_interval = _phi_over_intervals(window, dt)
+    starts = np.arange(0, m - window + 1, stride)
+    rhs = np.zeros((starts.size, n_links + 1))
+    for r, a in enumerate(starts):
         rhs[r, 0] = np.dot(phi_interval, forces[a:a + window])
-    return A, rhs
+    return rhs
 
 
 def _phi_over_intervals(window, dt):
@@ -260,13 +276,56 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     ValueError
         For inconsistent shapes, non-finite data, or too few samples for one window.
     """
+    forces = np.asarray(forces, float).reshape(1, -1)
+    return identify_lumped_candidates(
+        states, forces, dt, prior, window=window, stride=stride,
+        prior_relative_std=prior_relative_std, coulomb_prior_std=coulomb_prior_std,
+        instruments=instruments, pulse_duration=pulse_duration,
+        pulse_prior_std=pulse_prior_std)[0]
+
+
+def identify_lumped_candidates(states, forces, dt: float, prior: PendulumParams, *,
+                               window: int = 20, stride: int = 4,
+                               prior_relative_std: float = 0.3, coulomb_prior_std: float = 2.0,
+                               instruments=None, pulse_duration: float | None = None,
+                               pulse_prior_std: float = 20.0) -> list:
+    """:func:`identify_lumped` of one record of states for each of several force records.
+
+    The regressors and window equations of the states (and the instruments) are built once
+    and serve every force record, so that trying c candidate actuator delays costs far less
+    than c identifications. Each result is the one :func:`identify_lumped` gives for its
+    force record, to the last bit.
+
+    Parameters
+    ----------
+    states : ndarray, shape (m+1, 2(N+1))
+        As :func:`identify_lumped`'s.
+    forces : ndarray, shape (c, m)
+        c candidate records of the force held on the cart over each interval (N).
+    dt, prior, window, stride, prior_relative_std, coulomb_prior_std
+        As :func:`identify_lumped`'s.
+    instruments, pulse_duration, pulse_prior_std
+        As :func:`identify_lumped`'s.
+
+    Returns
+    -------
+    list of IdentificationResult
+        One per force record, in order.
+
+    Raises
+    ------
+    ValueError
+        For inconsistent shapes, non-finite data, or too few samples for one window.
+    """
     states = np.asarray(states, float)
-    forces = np.asarray(forces, float).reshape(-1)
+    forces = np.asarray(forces, float)
     n = prior.n_links
     nq = n + 1
     if states.ndim != 2 or states.shape[1] != 2 * nq:
         raise ValueError(f"states must have shape (m+1, {2 * nq}), got {states.shape}")
-    m = forces.shape[0]
+    if forces.ndim != 2 or forces.shape[0] < 1:
+        raise ValueError(f"forces must have shape (c, m) with c >= 1, got {forces.shape}")
+    m = forces.shape[1]
     if states.shape[0] != m + 1:
         raise ValueError(f"states must have one more sample than forces, got {states.shape[0]} and {m}")
     if not (np.all(np.isfinite(states)) and np.all(np.isfinite(forces))):
@@ -282,8 +341,7 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     if window % 2:
         raise ValueError(f"window must be an even number of samples (Simpson's rule), got {window}")
     reg = momentum_regressor(n, float(prior.gravity))
-    nt = len(reg.names)
-    A, rhs = _window_equations(reg, states, forces, dt, window, stride)
+    A = _window_matrix(reg, states, dt, window, stride)
     if instruments is None:
         Z = A
     else:
@@ -291,7 +349,7 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
         if instruments.shape != states.shape or not np.all(np.isfinite(instruments)):
             raise ValueError(f"instruments must be finite with the shape of states {states.shape}, "
                              f"got {instruments.shape}")
-        Z, _ = _window_equations(reg, instruments, forces, dt, window, stride)
+        Z = _window_matrix(reg, instruments, dt, window, stride)
     if pulse_duration is not None:
         if not (np.isfinite(pulse_duration) and pulse_duration > 0):
             raise ValueError(f"pulse_duration must be a positive time (s), got {pulse_duration}")
@@ -305,6 +363,27 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     scale[damping_idx] = np.maximum(scale[damping_idx], floor)
     prior_mean = np.append(theta0, 0.0)
     prior_std = np.append(prior_relative_std * scale, coulomb_prior_std)
+    pulses = None
+    if pulse_duration is not None:
+        # Every start's column of the cart row: the pulse's force times the window weights.
+        steps = max(1, int(round(pulse_duration / dt)))
+        force_map = _force_map(m, dt, window, stride)
+        cumulative = np.concatenate([np.zeros((A.shape[0], 1)), np.cumsum(force_map, axis=1)],
+                                    axis=1)
+        firsts = np.arange(1 - steps, m)
+        columns = (cumulative[:, np.minimum(firsts + steps, m)]
+                   - cumulative[:, np.maximum(firsts, 0)]).T
+        keep = np.any(columns != 0, axis=1)
+        pulses = (steps, firsts[keep], columns[keep])
+    fit = dict(A=A, Z=Z, dt=dt, prior_mean=prior_mean, prior_std=prior_std,
+               pulse_prior_std=pulse_prior_std, pulses=pulses, names=reg.names)
+    return [_fit_forces(_window_forces(f, n, dt, window, stride), **fit) for f in forces]
+
+
+def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses, names):
+    """The identification from the window equations A (instruments Z) = rhs of one force
+    record; ``pulses`` (steps, first samples, columns) the candidate pushes, or None."""
+    nq, nt = A.shape[1], len(names)
 
     def solve(row_std, pulse=None):
         """The weighted MAP estimate, its normal matrix and the residuals."""
@@ -327,16 +406,8 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
     est, _, res = solve(np.ones(nq))
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
     pulse, pulse_column = None, None
-    if pulse_duration is not None:
-        steps = max(1, int(round(pulse_duration / dt)))
-        force_map = _force_map(m, dt, window, stride)
-        cumulative = np.concatenate([np.zeros((A.shape[0], 1)), np.cumsum(force_map, axis=1)],
-                                    axis=1)
-        firsts = np.arange(1 - steps, m)
-        columns = (cumulative[:, np.minimum(firsts + steps, m)]
-                   - cumulative[:, np.maximum(firsts, 0)]).T
-        keep = np.any(columns != 0, axis=1)
-        firsts, columns = firsts[keep], columns[keep]
+    if pulses is not None:
+        steps, firsts, columns = pulses
         objectives = _pulse_objectives(A, Z, rhs, row_std, prior_mean, prior_std, columns,
                                        pulse_prior_std)
         best = int(np.argmin(objectives))
@@ -351,5 +422,5 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
         # Its column sits with the unknowns on the left, opposite the applied force.
         pulse = (-float(est[nt + 1]), start * dt, (start + steps) * dt)
     return IdentificationResult(theta=est[:nt], theta_std=std[:nt], cart_coulomb=float(est[nt]),
-                                names=list(reg.names), windows=int(A.shape[0]),
+                                names=list(names), windows=int(A.shape[0]),
                                 residual_rms=row_std, pulse=pulse)

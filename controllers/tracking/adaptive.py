@@ -327,9 +327,8 @@ class ReplanningTVLQRController(RunsBackgroundWork):
                           cart_limit=self.cart_limit, n_intervals=self.replan_intervals)
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", identified)
-        design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics)
-        if self.balance_weights is not None:
-            design = with_balance(design, dynamics, *self.balance_weights)
+        design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics,
+                              balance_weights=self.balance_weights)
         if self.balance_gain is not None:
             design = with_balance_gain(design, self.balance_gain)
         return _Replanned("replanned", identified, plan,

@@ -97,11 +97,17 @@ def finite_horizon_dlqr(Ad, Bd, Q, R, S_final):
     K = np.empty((steps, m, n))
     S = np.empty((steps + 1, n, n))
     S[steps] = S_final
+    Ad_T = Ad.transpose(0, 2, 1)
     for k in range(steps - 1, -1, -1):
-        A, B, Sn = Ad[k], Bd[k], S[k + 1]
+        A, A_T, B, Sn = Ad[k], Ad_T[k], Bd[k], S[k + 1]
         SB = Sn @ B
-        K[k] = np.linalg.solve(R + B.T @ SB, SB.T @ A)
-        Sk = Q + A.T @ Sn @ A - A.T @ SB @ K[k]
+        if m == 1:
+            # What numpy's solve (OpenBLAS's LAPACK) computes for the 1 x 1 system, times the
+            # pivot's reciprocal, without the call's overhead, a third of the sweep's time.
+            K[k] = (SB.T @ A) * (1.0 / (R + B.T @ SB)[0, 0])
+        else:
+            K[k] = np.linalg.solve(R + B.T @ SB, SB.T @ A)
+        Sk = Q + A_T @ Sn @ A - A_T @ SB @ K[k]
         S[k] = 0.5 * (Sk + Sk.T)
     return K, S
 

@@ -257,7 +257,8 @@ def _sampled_linearisation(dynamics, trajectory, dt, steps, substeps=_SUBSTEPS):
 
 
 def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics | None = None,
-                 substeps: int = _SUBSTEPS, settings: TVLQRSettings | None = None) -> TVLQRResult:
+                 substeps: int = _SUBSTEPS, settings: TVLQRSettings | None = None,
+                 balance_weights=None) -> TVLQRResult:
     """Design the time-varying LQR along a swing-up trajectory.
 
     Parameters
@@ -279,6 +280,11 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     settings : TVLQRSettings, optional
         The excursions of the default Q and R; default
         :meth:`TVLQRSettings.for_pendulum` of the model's pendulum.
+    balance_weights : tuple (Q_b, R_b), optional
+        The balance regulator's state weight density, shape (n, n), and force weight
+        density, if they are not ``Q`` and ``R``: the gains along the reference then lead
+        into that regulator. The same design as :func:`with_balance` after the design,
+        to the last bit, with one Riccati sweep instead of two.
 
     Returns
     -------
@@ -305,7 +311,8 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     if abs(steps * dt - trajectory.tf) > 1e-9:
         raise ValueError(f"t_f = {trajectory.tf} s is not a whole number of control periods dt = {dt} s")
 
-    balance = balance_lqr(dynamics, Q, R, dt)
+    balance = (balance_lqr(dynamics, Q, R, dt) if balance_weights is None
+               else balance_lqr(dynamics, *balance_weights, dt))
     Ad, Bd, u_avg = _sampled_linearisation(dynamics, trajectory, dt, steps, int(substeps))
     K, S = finite_horizon_dlqr(Ad, Bd, Q * dt, np.array([[R * dt]]), balance.S)
     t = np.arange(steps + 1) * dt

@@ -19,7 +19,7 @@ import numpy as np
 
 from dip_env.model import ChainDynamics, PendulumParams
 
-from controllers.estimation.identification import identify_lumped
+from controllers.estimation.identification import identify_lumped_candidates
 from controllers.estimation.latency import balance_delay_from_residuals
 from controllers.tracking.lqr import ActuatedBalanceLQR, actuated_balance_lqr
 from controllers.tracking.rig.actuator import FirstOrderLag, actuator_forces
@@ -192,18 +192,16 @@ class CatchBalance:
             if no candidate could be identified), the delay chosen (periods) and its
             regulator, both None if none was.
         """
-        residuals = {}
         D = self.assumed_delay
-        for d in range(max(0, D - _DELAY_SEARCH), D + _DELAY_SEARCH + 1):
-            forces, _ = actuator_forces(commands, d, self.lag, self.dt)
-            try:
-                result = identify_lumped(states, forces, self.dt, self.params,
-                                         instruments=instruments, **identification)
-            except ValueError:
-                continue
-            residuals[d] = float(result.residual_rms[0])
-        if not residuals:
-            return residuals, None, None
+        delays = range(max(0, D - _DELAY_SEARCH), D + _DELAY_SEARCH + 1)
+        forces = np.array([actuator_forces(commands, d, self.lag, self.dt)[0] for d in delays])
+        try:
+            # One record of states for every candidate: its regressors are built once.
+            results = identify_lumped_candidates(states, forces, self.dt, self.params,
+                                                 instruments=instruments, **identification)
+        except ValueError:
+            return {}, None, None
+        residuals = {d: float(r.residual_rms[0]) for d, r in zip(delays, results)}
         best = balance_delay_from_residuals(residuals, D, mismatch=self.settings.delay_mismatch)
         if best is None:
             return residuals, None, None

@@ -560,9 +560,7 @@ class RigController(RunsBackgroundWork):
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", push)
         design = design_tvlqr(new, dt=self.dt, Q=self.design.Q, R=self.design.R, dynamics=dynamics,
-                              substeps=_DESIGN_SUBSTEPS)
-        if self.balance_weights is not None:
-            design = with_balance(design, dynamics, *self.balance_weights)
+                              substeps=_DESIGN_SUBSTEPS, balance_weights=self.balance_weights)
         return _Replanned("replanned", push,
                           _Plan(self._tracker(new, design), k_sw, new, model, friction,
                                 self.balance.regulator(dynamics, design)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -13,6 +14,7 @@ from dip_env.model import (PendulumFileError, PendulumParams, load_pendulum, pen
                            pendulum_record, resolve_pendulum, save_pendulum)
 from dip_env.bench import (criteria_for, load_scenario, parameter_symbols, trial_scales,
                            validate_scenario, with_pendulum)
+from dip_env.model.pendulums import params_from_mapping
 
 
 def test_the_shipped_dip_is_the_papers_pendulum():
@@ -45,11 +47,16 @@ def test_a_parameter_file_round_trips(tmp_path, suffix):
         env.close()
 
 
+_FULL = PendulumParams().to_dict()
+
+
 @pytest.mark.parametrize("content, message", [
-    ({"cart_mass": -1.0}, "cart_mass must be positive"),
-    ({"link_masses": [0.8, 0.5], "inertias": [0.01]}, "inertias must have 2 entries"),
-    ({"cart_mas": 1.0}, "unknown keys \\['cart_mas'\\]"),
-    ({"gravity": "strong"}, "gravity must be a number"),
+    ({**_FULL, "cart_mass": -1.0}, "cart_mass must be positive"),
+    ({**_FULL, "link_masses": [0.8, 0.5], "inertias": [0.01]}, "inertias must have 2 entries"),
+    ({**_FULL, "cart_mas": 1.0}, "unknown keys \\['cart_mas'\\]"),
+    ({**_FULL, "gravity": "strong"}, "gravity must be a number"),
+    ({k: v for k, v in _FULL.items() if k != "inertias"}, "missing \\['inertias'\\]"),
+    ({"cart_mass": 1.0}, "missing \\['link_masses', 'com_distances', 'joint_distances'"),
     ([1, 2], "must hold a mapping"),
 ])
 def test_bad_files_say_what_is_wrong(tmp_path, content, message):
@@ -57,6 +64,20 @@ def test_bad_files_say_what_is_wrong(tmp_path, content, message):
     path.write_text(json.dumps(content))
     with pytest.raises(PendulumFileError, match=message):
         load_pendulum(path)
+
+
+def test_a_file_leaves_out_only_what_has_a_default_of_its_own(tmp_path):
+    """The drawn lengths, the cart's damping and g; a single link needs no joint distances.
+    A link's inertia or damping left out would be the paper's, for another pendulum."""
+    rig = PendulumParams.chain(2, cart_mass=1.3, force_limit=50.0, cart_damping=0.3)
+    record = {k: v for k, v in rig.to_dict().items()
+              if k not in ("link_lengths", "cart_damping", "gravity")}
+    assert params_from_mapping(record) == replace(rig, cart_damping=0.0)
+    single = {k: v for k, v in PendulumParams.chain(1).to_dict().items() if k != "joint_distances"}
+    assert params_from_mapping(single).n_links == 1
+    for field in ("inertias", "joint_damping", "force_limit", "track_half_length"):
+        with pytest.raises(PendulumFileError, match=f"missing \\['{field}'\\]"):
+            resolve_pendulum({k: v for k, v in record.items() if k != field})
 
 
 def test_unparsable_missing_and_unknown_pendulums(tmp_path):

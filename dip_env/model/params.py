@@ -109,8 +109,8 @@ class PendulumParams:
                     "joint_distances": n - 1}
         for name, length in expected.items():
             if len(getattr(self, name)) != length:
-                raise ValueError(f"{name} must have {length} entries for {n} links, "
-                                 f"got {len(getattr(self, name))}")
+                raise ValueError(f"{name} must have {length} entries for {n} links (one link per "
+                                 f"entry of link_masses), got {len(getattr(self, name))}")
         if not self.link_lengths:
             set_(self, "link_lengths", self.joint_distances + (2.0 * self.com_distances[-1],))
         elif len(self.link_lengths) != n:

@@ -14,8 +14,12 @@ add ``name``, ``description`` and ``source`` for people to read::
     force_limit: 80.0                   # N
     track_half_length: 1.0              # m
 
-Fields left out take the :class:`PendulumParams` defaults, which are the paper's
-DIP: a file for another pendulum should give every field. Shipped files, by name:
+A file gives every field that describes the mechanism (:data:`REQUIRED_FIELDS`): the
+:class:`PendulumParams` defaults are the paper's DIP, and a link's mass, inertia or damping
+taken from it would describe another pendulum without a word. ``link_lengths`` (drawn to
+the next joint, the last link to twice its centre of mass), ``cart_damping`` (0) and
+``gravity`` (9.81 m/s^2) may be left out, and ``joint_distances`` for a single link.
+Shipped files, by name:
 ``dip`` (the paper's pendulum, the default) and ``tip`` (a triple pendulum);
 :func:`pendulum_names` lists them.
 """
@@ -31,13 +35,18 @@ from pathlib import Path
 from .params import PendulumParams
 
 __all__ = ["load_pendulum", "save_pendulum", "pendulum_names", "resolve_pendulum", "params_from_mapping",
-           "pendulum_record", "DEFAULT_PENDULUM", "PendulumFileError"]
+           "pendulum_record", "DEFAULT_PENDULUM", "REQUIRED_FIELDS", "PendulumFileError"]
 
 #: The pendulum every command and environment uses unless told otherwise.
 DEFAULT_PENDULUM = "dip"
 
 #: Keys a file may hold beyond the fields of PendulumParams (labels only).
 _LABELS = ("name", "description", "source")
+
+#: The fields a pendulum file or mapping must give (``joint_distances`` only for N > 1): their
+#: defaults are the paper's DIP, which would silently stand in for another pendulum's values.
+REQUIRED_FIELDS = ("cart_mass", "link_masses", "com_distances", "joint_distances", "inertias",
+                   "joint_damping", "force_limit", "track_half_length")
 
 
 class PendulumFileError(ValueError):
@@ -75,16 +84,28 @@ def params_from_mapping(data: dict, where: str = "mapping") -> PendulumParams:
     Raises
     ------
     PendulumFileError
-        For unknown keys (with the known ones listed) or values that
-        :class:`PendulumParams` rejects (negative mass, wrong number of entries, ...).
+        For unknown keys (with the known ones listed), missing ones of
+        :data:`REQUIRED_FIELDS`, or values that :class:`PendulumParams` rejects (negative
+        mass, wrong number of entries, ...).
     """
     fields = {f.name for f in dataclasses.fields(PendulumParams)}
     unknown = set(data) - fields - set(_LABELS)
     if unknown:
         raise PendulumFileError(f"pendulum {where}: unknown keys {sorted(unknown)}; known: "
                                 f"{sorted(fields)} (and the labels {list(_LABELS)})")
+    masses = data.get("link_masses")
+    single_link = isinstance(masses, (list, tuple)) and len(masses) == 1
+    missing = [k for k in REQUIRED_FIELDS
+               if k not in data and not (k == "joint_distances" and single_link)]
+    if missing:
+        raise PendulumFileError(f"pendulum {where}: missing {missing}; a pendulum gives every "
+                                f"one of {list(REQUIRED_FIELDS)} (only link_lengths, "
+                                f"cart_damping and gravity have defaults)")
+    given = {k: v for k, v in data.items() if k in fields}
+    if single_link:
+        given.setdefault("joint_distances", ())
     try:
-        return PendulumParams(**{k: v for k, v in data.items() if k in fields})
+        return PendulumParams(**given)
     except (TypeError, ValueError) as exc:
         raise PendulumFileError(f"pendulum {where}: {exc}") from exc
 

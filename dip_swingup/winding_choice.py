@@ -267,8 +267,11 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
                                     s.handover_cost, tuple(float(v) for v in s.final_angle_std)))
     usable = [c for c in candidates if c.excluded is None]
     if not usable:
+        hint = ("; a longer swing-up (the scenario's tf) or a longer track may keep the cart "
+                "on it" if any(c.excluded.endswith("leaves the track") for c in candidates) else "")
         raise NoCandidate(f"no winding has a swing-up on the track at t_f = {tf:g} s "
-                         f"({', '.join(_text(c.winding) + ': ' + c.excluded for c in candidates)})")
+                         f"({', '.join(_text(c.winding) + ': ' + c.excluded for c in candidates)})"
+                         f"{hint}")
     cheapest = min(usable, key=lambda c: c.cost)
     robust = min(usable, key=lambda c: c.expected_cost)
     if robust is cheapest:

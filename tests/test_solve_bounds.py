@@ -131,3 +131,23 @@ def test_windings_in_processes_keep_the_deadline():
         lines.append(str(info.value))
     assert lines[0] == lines[1]
     assert "tried 1 of 2 winding(s), 1 start(s)" in lines[1] and "winding 1,-1" in lines[1]
+
+
+def test_far_beyond_the_cold_range_the_cheaper_optimum_starts_late():
+    """A pendulum with no library: the starts solve at the delayed start's time and at the
+    longest cold t_f, and the cheaper optimum is started late, not solved over 30 s."""
+    from dataclasses import replace
+
+    from controllers.optimal.swingup_settings import SwingupSettings
+    from dip_env.model import PendulumParams
+
+    params = replace(PendulumParams(), cart_mass=0.85)
+    settings = SwingupSettings.for_pendulum(params)
+    assert settings.longest_cold_tf == pytest.approx(6.0, rel=0.05)  # the DIP's, time-scaled
+    best = solve(30.0, params, winding=(1, 1), starts=("library", "monotone", "delayed"))
+    there = best.extra["starts"]["delayed"]
+    assert set(there["J_at"]) == {f"{settings.delay_from_tf:g}", f"{settings.longest_cold_tf:g}"}
+    assert best.method == "delayed" and best.tf == 30.0
+    assert best.extra["delayed_from"] == there["started_late_from"]
+    assert best.cost == min(there["J_at"].values())
+    assert best.x[0].tolist() == [0.0] * 6 and best.u[0] == 0.0

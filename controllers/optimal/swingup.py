@@ -64,7 +64,10 @@ and meshes; a solve under way finishes (a direct one stops after 500 IPOPT itera
 indirect one after 7 meshes of 30 Newton iterations). Beyond a shipped library's longest t_f,
 the cheapest stored extremal of a shorter time started late (``ExtremalLibrary.bound``) is
 refined on a horizon of at most :data:`BEYOND_REFINE_FACTOR` times that t_f and kept if
-cheaper; no cold start runs.
+cheaper; no cold start runs. For a model without a library of its own, beyond
+:attr:`SwingupSettings.longest_cold_tf` (the DIP's library range, 6 s, in the pendulum's time
+scale), the starts (with ``"library"`` and ``"delayed"`` among them, as by default) run at the
+delayed start's time and at that longest one, and the cheaper optimum is started late.
 """
 
 from __future__ import annotations
@@ -245,6 +248,32 @@ def _beyond_library(tf, lib, winding, tol, max_nodes, outcomes, settings, budget
     return answer if answer.tf == tf else _started_late(answer, tf)
 
 
+def _beyond_cold_range(tf, params, winding, starts, solve_kwargs, outcomes):
+    """For a model without a library, a t_f beyond ``settings.longest_cold_tf``: over so long
+    a horizon the cold starts' direct mesh cannot resolve the swing, so the starts solve at
+    the delayed start's time and at the longest cold one (from the first, started late,
+    among others), and the cheaper optimum is started late (waiting while hanging is free:
+    J*(t_f) is at most either), as beyond a library's range; never None."""
+    settings = solve_kwargs["settings"]
+    others = [s for s in starts if s != "delayed"]
+    shorter = _solve_winding(settings.delay_from_tf, params, winding, others, None,
+                             **solve_kwargs)
+    found = [shorter]
+    try:
+        found.append(_solve_winding(settings.longest_cold_tf, params, winding,
+                                    others + ["continuation"], shorter, **solve_kwargs))
+    except SolverDidNotConverge:
+        pass
+    best = min(found, key=lambda tr: tr.cost)
+    outcomes.update({start: f"run at {', '.join(f'{tr.tf:g}' for tr in found)} s (beyond the "
+                            f"longest cold t_f)" for start in others})
+    outcomes["delayed"] = {"J_at": {f"{tr.tf:g}": tr.cost for tr in found},
+                           "started_late_from": best.tf, "start_there": best.extra["start"]}
+    late = _started_late(best, tf)
+    late.extra["beyond"] = "the cold starts' range"
+    return late
+
+
 def _started_late(extremal: Trajectory, tf: float) -> Trajectory:
     """:func:`~controllers.optimal.guesses.delayed` keeping the extremal's costates (zero
     while waiting), mesh and residual: ``method="delayed"``, since the costate jumps where
@@ -306,6 +335,11 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
                         outcomes[start] = f"not run: {why}"
                 return _finish(best, tf, params, winding, starts, outcomes, None, t0,
                                solve_kwargs)
+    longest = settings.longest_cold_tf
+    # With the library start asked for (the default solve, not a library build's search).
+    if lib is None and {"library", "delayed"} <= set(starts) and tf > longest + 1e-12:
+        best = _beyond_cold_range(tf, params, winding, starts, solve_kwargs, outcomes)
+        return _finish(best, tf, params, winding, starts, outcomes, None, t0, solve_kwargs)
     for start in starts:
         if start == "library":
             continue

@@ -27,6 +27,11 @@ class SwingupSettings:
     ----------
     delay_from_tf : float
         The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
+    longest_cold_tf : float
+        The longest swing-up time (s) the starts solve at for a pendulum without an extremal
+        library of its own. A longer t_f gets the optimum at this time, started late (waiting
+        while hanging is free), as a library's longest extremal does beyond its range: over
+        a long horizon the cold starts' 100 direct intervals cannot resolve the swing.
     library_intervals_per_second : float
         Initial intervals per second of t_f of the indirect solve from a stored extremal
         (:func:`controllers.optimal.swingup.library_intervals`).
@@ -44,13 +49,14 @@ class SwingupSettings:
     """
 
     delay_from_tf: float = 2.5
+    longest_cold_tf: float = 6.0
     library_intervals_per_second: float = 34
     library_newton_iterations: int = 20
     direct_fallback_intervals: int = 200
     refine_newton_iterations: int = 60
 
     def __post_init__(self):
-        for name in ("delay_from_tf", "library_intervals_per_second"):
+        for name in ("delay_from_tf", "longest_cold_tf", "library_intervals_per_second"):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
                     or not np.isfinite(value) or value <= 0):
@@ -67,12 +73,13 @@ class SwingupSettings:
     def derived(cls, params: PendulumParams, reference: PendulumParams,
                 tuned: "SwingupSettings") -> "SwingupSettings":
         """The settings of a pendulum nobody tuned, from those of ``reference``
-        (:func:`controllers.tuning.load_settings`): the delayed start's time by the ratio of
-        the time scales (:func:`controllers.derived.scaling`), the intervals per second of
-        t_f by its inverse (the same intervals per unit of the pendulum's own time); the
-        iteration and interval counts unchanged."""
+        (:func:`controllers.tuning.load_settings`): the delayed start's time and the longest
+        cold one by the ratio of the time scales (:func:`controllers.derived.scaling`), the
+        intervals per second of t_f by its inverse (the same intervals per unit of the
+        pendulum's own time); the iteration and interval counts unchanged."""
         time_ratio = scaling(params, reference).time
         return replace(tuned, delay_from_tf=tuned.delay_from_tf * time_ratio,
+                       longest_cold_tf=tuned.longest_cold_tf * time_ratio,
                        library_intervals_per_second=tuned.library_intervals_per_second
                        / time_ratio)
 

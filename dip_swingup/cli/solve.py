@@ -78,9 +78,9 @@ def _run_solve(args) -> int:
     for warning in caught:
         print(f"dip-swingup solve: warning: {warning.message}", file=sys.stderr)
     winding = ",".join(str(v) for v in summary["winding"])
+    beyond = optimum.extra.get("beyond", "the library's range")
     what = ("optimal extremal" if optimum.method != "delayed" else
-            f"the extremal for {optimum.extra['delayed_from']:g} s started late (beyond the "
-            f"library's range)")
+            f"the extremal for {optimum.extra['delayed_from']:g} s started late (beyond {beyond})")
     print(f"t_f = {summary['tf']:g} s, winding {winding}, {what} from the "
           f"'{summary['start']}' start ({summary['solve_seconds']:.2f} s, "
           f"{summary['mesh_nodes']} nodes, residual {summary['max_residual']:.1e})")

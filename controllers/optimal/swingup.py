@@ -266,7 +266,7 @@ def _beyond_cold_range(tf, params, winding, starts, solve_kwargs, outcomes):
         pass
     best = min(found, key=lambda tr: tr.cost)
     outcomes.update({start: f"run at {', '.join(f'{tr.tf:g}' for tr in found)} s (beyond the "
-                            f"longest cold t_f)" for start in others})
+                            f"longest cold t_f)" for start in others if start != "library"})
     outcomes["delayed"] = {"J_at": {f"{tr.tf:g}": tr.cost for tr in found},
                            "started_late_from": best.tf, "start_there": best.extra["start"]}
     late = _started_late(best, tf)

@@ -29,9 +29,10 @@ class SwingupSettings:
         The swing-up time (s) the ``"delayed"`` start solves first and then starts late.
     longest_cold_tf : float
         The longest swing-up time (s) the starts solve at for a pendulum without an extremal
-        library of its own. A longer t_f gets the optimum at this time, started late (waiting
-        while hanging is free), as a library's longest extremal does beyond its range: over
-        a long horizon the cold starts' 100 direct intervals cannot resolve the swing.
+        library of its own. A longer t_f gets the cheaper of the optima at this time and at
+        ``delay_from_tf``, started late (waiting while hanging is free), as a library's
+        cheapest extremal does beyond its range: over a long horizon the cold starts' 100
+        direct intervals cannot resolve the swing.
     library_intervals_per_second : float
         Initial intervals per second of t_f of the indirect solve from a stored extremal
         (:func:`controllers.optimal.swingup.library_intervals`).

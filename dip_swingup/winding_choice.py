@@ -67,6 +67,8 @@ CHOICE_RULE = 2
 SHIPPED_CHOICES = "reference_choices.json"
 #: One-sided 5% critical value of the standard normal (the screening's z test).
 _Z_CRITICAL = 1.6448536269514722
+#: Why a winding whose extremal leaves the track is no candidate.
+_OFF_TRACK = "its extremal leaves the track"
 
 
 class NoCandidate(ValueError):
@@ -259,8 +261,7 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
             continue
         cart = np.abs(np.asarray(extremal.x)[:, 0]).max()
         if cart > params.track_half_length:
-            candidates.append(Candidate(winding, float(extremal.cost),
-                                        excluded="its extremal leaves the track"))
+            candidates.append(Candidate(winding, float(extremal.cost), excluded=_OFF_TRACK))
             continue
         s = closed_loop_sensitivity(design(tf, dt, params, winding), params, imperfections)
         candidates.append(Candidate(winding, float(extremal.cost), s.expected_cost,
@@ -268,7 +269,7 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
     usable = [c for c in candidates if c.excluded is None]
     if not usable:
         hint = ("; a longer swing-up (the scenario's tf) or a longer track may keep the cart "
-                "on it" if any(c.excluded.endswith("leaves the track") for c in candidates) else "")
+                "on it" if any(c.excluded == _OFF_TRACK for c in candidates) else "")
         raise NoCandidate(f"no winding has a swing-up on the track at t_f = {tf:g} s "
                          f"({', '.join(_text(c.winding) + ': ' + c.excluded for c in candidates)})"
                          f"{hint}")

@@ -36,7 +36,7 @@ import numpy as np
 
 from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
 
-from controllers.optimal._bvp import BatchEvaluator, jit_compiled
+from controllers.optimal.jit import compiled_evaluator
 
 __all__ = ["MomentumRegressor", "momentum_regressor", "IdentificationResult", "identify_lumped",
            "identify_lumped_candidates"]
@@ -66,9 +66,9 @@ class MomentumRegressor:
         force = ca.jtimes(momentum, q, qd) - b - h
         # Compiled (cached between processes), it runs about 7 times faster than in CasADi's
         # virtual machine, to the same bits: a re-plan builds it for every record it fits.
-        self._yp_yf = BatchEvaluator(jit_compiled(ca.Function(
+        self._yp_yf = compiled_evaluator(ca.Function(
             f"momentum_regressor_{n}links", [x],
-            [ca.jacobian(momentum, theta), ca.jacobian(force, theta)])))
+            [ca.jacobian(momentum, theta), ca.jacobian(force, theta)]))
 
     def __call__(self, states):
         """Regressors at many states.

@@ -1,4 +1,5 @@
-"""What the solvers' just-in-time compilation did in this process, read-only.
+"""The solvers' just-in-time compilation: what it did in this process, and a compiled
+evaluator for other packages' CasADi functions.
 
 The indirect and inversion solvers compile their CasADi functions to machine code once per
 process, or load them from the cache folder of an earlier process (see
@@ -8,9 +9,29 @@ obtained how and in how long, for benchmarks that separate that one-off cost fro
 
 from __future__ import annotations
 
-from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE, jit_cache_directory
+from controllers.optimal._bvp import (JIT_BUILD_SECONDS, JIT_SOURCE, BatchEvaluator,
+                                      jit_cache_directory, jit_compiled)
 
-__all__ = ["cache_directory", "jit_builds"]
+__all__ = ["cache_directory", "compiled_evaluator", "jit_builds"]
+
+
+def compiled_evaluator(fn) -> BatchEvaluator:
+    """``fn`` compiled to machine code as the solvers' functions are (cached between
+    processes; CasADi's virtual machine without a compiler, to the same results), called on
+    m columns at once straight into NumPy arrays.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Dense column inputs; its name keys the cached library, with a hash of its code.
+
+    Returns
+    -------
+    BatchEvaluator
+        Called with 2-D arrays of shape (rows of input i, m), it returns what
+        ``np.asarray(fn.map(m)(...))`` gives: output i of shape (rows_i, m cols_i).
+    """
+    return BatchEvaluator(jit_compiled(fn))
 
 
 def cache_directory() -> str:

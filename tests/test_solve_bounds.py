@@ -151,3 +151,12 @@ def test_far_beyond_the_cold_range_the_cheaper_optimum_starts_late():
     assert best.extra["delayed_from"] == there["started_late_from"]
     assert best.cost == min(there["J_at"].values())
     assert best.x[0].tolist() == [0.0] * 6 and best.u[0] == 0.0
+
+
+def test_the_failure_line_does_not_suggest_a_longer_t_f_beyond_the_cold_range():
+    from controllers.optimal._budget import SolveBudget, failure_line
+
+    budget = SolveBudget(None, None)
+    assert "a longer t_f" in failure_line(3.0, None, 2, budget, longest_cold_tf=6.0)
+    far = failure_line(30.0, None, 2, budget, longest_cold_tf=6.0)
+    assert "longer t_f" not in far and far.endswith("try other starts (--starts)")

@@ -88,7 +88,8 @@ class SolveBudget:
         self.best = cost if self.best is None else min(self.best, cost)
 
 
-def failure_line(tf: float, lib, n_windings: int, budget: SolveBudget) -> str:
+def failure_line(tf: float, lib, n_windings: int, budget: SolveBudget,
+                 longest_cold_tf: float = float("inf")) -> str:
     """The one line of a failed swing-up solve: what was tried, what to try next.
 
     Parameters
@@ -101,13 +102,16 @@ def failure_line(tf: float, lib, n_windings: int, budget: SolveBudget) -> str:
         Windings asked for.
     budget : SolveBudget
         The solve's budget: starts tried, smallest residual, what was not tried.
+    longest_cold_tf : float
+        Without a library, the longest t_f the starts solve at (s): beyond it a longer t_f
+        changes nothing, so it is not suggested.
     """
     ran_out = (f"; the time limit of {budget.time_limit:g} s ran out before "
                + not_tried_text(budget.not_tried) if budget.not_tried else "")
     residual = (f", smallest residual {budget.residual:.2g}" if np.isfinite(budget.residual)
                 else "")
     if lib is None:
-        hints = ["a longer t_f"]
+        hints = ["a longer t_f"] if tf <= longest_cold_tf else []
     elif lib.tf.min() <= tf <= lib.tf.max():
         hints = []
     else:

@@ -551,7 +551,8 @@ def solve_windings(tf: float, params: PendulumParams | None = None, *, winding="
             "swing-up pipeline", tf, float("nan"), 0,
             "no winding converged: " + "; ".join(f"winding {k}: {v['error']}"
                                                  for k, v in summary.items()),
-            summary=failure_line(tf, _library_for(params, library), len(requested), budget))
+            summary=failure_line(tf, _library_for(params, library), len(requested), budget,
+                                 settings.longest_cold_tf))
     best = min(solved, key=lambda tr: tr.cost)
     budget.note_ran_out(best)
     best.settings["solve_seconds"] = time.perf_counter() - t0

@@ -1,5 +1,7 @@
 """The Pontryagin TPBVP at t_f = 2.2 s: necessary conditions, cross-check, failures."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -200,13 +202,90 @@ def test_compiled_functions_are_kept_between_processes(tmp_path, monkeypatch, pr
     monkeypatch.setenv(bvp.JIT_CACHE_ENV, str(tmp_path))
     bvp.jit_compiled(problem._rhs)
     assert bvp.JIT_SOURCE["tpbvp_rhs"] == "compiled"
-    files = sorted(p.name for p in tmp_path.iterdir())
+    files = sorted(p.name for p in tmp_path.iterdir() if p.is_file())
     assert len(files) == 1 and files[0].startswith("tpbvp_rhs_") and files[0].endswith(".so")
     again = bvp.jit_compiled(problem._rhs)
     assert bvp.JIT_SOURCE["tpbvp_rhs"] == "cached"
     z = np.random.default_rng(2).normal(size=(2 * problem.n_state, 5))
     np.testing.assert_allclose(np.asarray(again(z)), np.asarray(problem._rhs(z)),
                                rtol=1e-13, atol=1e-13)
+
+
+def _compile_in_a_process(folder, barrier, results):
+    import time
+
+    import controllers.optimal._bvp as bvp
+
+    os.environ[bvp.JIT_CACHE_ENV] = folder
+
+    def code():  # slow, so that the other process arrives while this one compiles
+        time.sleep(0.5)
+        return "double twice(double x) { return 2 * x; }\n"
+
+    barrier.wait()
+    results.put(bvp.shared_library("twice", code, key="twice v1")[1])
+
+
+def test_processes_needing_a_library_at_once_compile_it_once(tmp_path):
+    # Two workers of one solve (jobs=2) need the same functions at the same moment: one
+    # compiles, the other waits and loads its library, instead of both compiling.
+    import multiprocessing
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    ctx = multiprocessing.get_context("fork")
+    barrier, results = ctx.Barrier(2), ctx.Queue()
+    workers = [ctx.Process(target=_compile_in_a_process, args=(str(tmp_path), barrier, results))
+               for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(60)
+    assert [w.exitcode for w in workers] == [0, 0]
+    assert sorted([results.get(timeout=5), results.get(timeout=5)]) == [False, True]
+    assert len([p for p in tmp_path.iterdir() if p.suffix == ".so"]) == 1
+
+
+def test_functions_compiled_side_by_side_agree_with_casadi(tmp_path, monkeypatch, problem):
+    # jit_functions compiles what is not cached in parallel, at the solvers' -O1: the same
+    # bits as CasADi's virtual machine, and cached for the next process.
+    import shutil
+
+    import casadi as ca
+
+    import controllers.optimal._bvp as bvp
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv(bvp.JIT_CACHE_ENV, str(tmp_path))
+    z = ca.SX.sym("z", 2 * problem.n_state)
+    functions = {"rhs": ca.Function("par_rhs", [z], [problem._rhs(z)]),
+                 "jac": ca.Function("par_jac", [z], [problem._rhs_jac_nz(z)]),
+                 "u": ca.Function("par_u", [z], [problem._u(z)])}
+    names = {label: fn.name() for label, fn in functions.items()}
+    compiled = bvp.jit_functions(names, "side by side v1", lambda: functions)
+    assert all(bvp.JIT_SOURCE[name] == "compiled" for name in names.values())
+    assert all(bvp.is_cached(name, f"side by side v1\n{name}") for name in names.values())
+    x = np.random.default_rng(3).normal(size=2 * problem.n_state)
+    for label, fn in functions.items():
+        np.testing.assert_array_equal(np.asarray(compiled[label](x)), np.asarray(fn(x)))
+
+
+def test_the_clocked_optimisation_gives_the_kernels_bits(tmp_path, monkeypatch, problem):
+    # The re-plan's functions are compiled at -O2, the solvers' at -O1: the same results.
+    import shutil
+
+    import controllers.optimal._bvp as bvp
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv(bvp.JIT_CACHE_ENV, str(tmp_path))
+    fast = bvp.jit_compiled(problem._rhs_jac_nz, bvp.CLOCKED_OPTIMIZATION)
+    kernel = bvp.jit_compiled(problem._rhs_jac_nz)
+    assert len([p for p in tmp_path.iterdir() if p.suffix == ".so"]) == 2
+    z = np.random.default_rng(4).normal(size=(2 * problem.n_state, 50))
+    np.testing.assert_array_equal(np.asarray(fast(z)), np.asarray(kernel(z)))
 
 
 def test_batch_evaluator_matches_casadi(problem):

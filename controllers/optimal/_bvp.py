@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
 import numpy as np
 
 __all__ = ["effort_quadrature", "batch_jacobian", "constant_jacobian_rows", "check_tf",
-           "jit_compiled", "jit_functions", "jit_available", "shared_library",
-           "jit_cache_directory", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
+           "jit_compiled", "jit_functions", "jit_available", "shared_library", "is_cached",
+           "jit_cache_directory", "KERNEL_OPTIMIZATION", "CLOCKED_OPTIMIZATION", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
            "BatchEvaluator", "model_dynamics", "model_terms"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
@@ -28,7 +31,14 @@ JIT_CACHE_ENV = "DIP_SWINGUP_CACHE"
 JIT_BUILD_SECONDS: dict = {}
 #: How each function was obtained in this process: "compiled" or "cached" (loaded).
 JIT_SOURCE: dict = {}
-_COMPILER_FLAGS = ("-O2", "-shared", "-fPIC")
+#: gcc's optimisation level for the solvers' functions: straight-line arithmetic, as fast at
+#: -O1 as at -O2 (a new pendulum's solve, warm: 8.2-8.3 s and 8.1-9.8 s) and compiled in 0.75
+#: of the time. Without -ffast-math and FMA both give the same bits.
+KERNEL_OPTIMIZATION = "-O1"
+#: The level of the functions a re-plan evaluates against its lead (its NLP, the lumped
+#: model, the identification's regressor), compiled once per controller build.
+CLOCKED_OPTIMIZATION = "-O2"
+_COMPILER_FLAGS = ("-shared", "-fPIC")
 _TMP_DIR = []
 
 
@@ -48,60 +58,104 @@ def jit_cache_directory() -> str:
     return os.path.join(base, "dip-swingup")
 
 
-def _shared_library(fn: ca.Function) -> tuple:
+def _shared_library(fn: ca.Function, optimization: str | None = None) -> tuple:
     """Path of ``fn`` compiled to a shared library, and whether it was already there
     (:func:`shared_library` of its generated C code)."""
     gen = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
     gen.add(fn)
-    return shared_library(fn.name(), gen.dump())
+    return shared_library(fn.name(), gen.dump(), optimization=optimization)
 
 
-def shared_library(stem: str, code, key: str | None = None) -> tuple:
+def _flags(optimization: str | None) -> tuple:
+    return (optimization or KERNEL_OPTIMIZATION, *_COMPILER_FLAGS)
+
+
+def _library_name(stem: str, text: str, optimization: str | None = None) -> str:
+    """The cached library's file name (no suffix): ``stem`` and a hash of ``text``, CasADi's
+    version and the compiler flags."""
+    key = hashlib.sha256("\n".join([text, ca.__version__, *_flags(optimization)]).encode())
+    return f"{stem}_{key.hexdigest()[:20]}"
+
+
+def is_cached(stem: str, key: str) -> bool:
+    """Whether :func:`shared_library` (``stem``, a code or ``key`` string, the default
+    optimisation) would load a library compiled earlier rather than compile one."""
+    return os.path.exists(os.path.join(jit_cache_directory(), _library_name(stem, key) + ".so"))
+
+
+@contextlib.contextmanager
+def _exclusive(path: str):
+    """An exclusive lock on ``path`` between processes (a no-op where ``fcntl`` is missing), so
+    that processes needing the same library at once compile it once: the others wait, then
+    load it."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def shared_library(stem: str, code, key: str | None = None,
+                   optimization: str | None = None) -> tuple:
     """Path of C ``code`` compiled to a shared library, and whether it was already there.
 
     The file name is ``stem`` and a hash of the code, CasADi's version and the
     compiler flags, so a changed model or CasADi compiles anew and a stale file is
     never loaded. Written to a temporary name and renamed, so concurrent processes
-    never load a half-written file. If the cache folder cannot be written, the
-    library goes to a folder removed at exit.
+    never load a half-written file, and compiled under a lock, so that they compile it
+    once. If the cache folder cannot be written, the library goes to a folder removed
+    at exit.
 
     With ``key`` (a string that determines the code), the name hashes the key
     instead, and ``code`` may be a callable returning the code, called only if
-    the library has to be compiled.
+    the library has to be compiled. ``optimization`` is gcc's ``-O`` flag (default
+    :data:`KERNEL_OPTIMIZATION`).
 
     Raises
     ------
     OSError
         If no folder can be written; ``subprocess.CalledProcessError`` if gcc fails.
     """
-    text = code if key is None else key
-    key = hashlib.sha256("\n".join([text, ca.__version__, *_COMPILER_FLAGS]).encode()).hexdigest()
-    name = f"{stem}_{key[:20]}"
+    name = _library_name(stem, code if key is None else key, optimization)
     for folder in (jit_cache_directory(), None):
         try:
             folder = folder if folder is not None else _temporary_directory()
             target = os.path.join(folder, name + ".so")
             if os.path.exists(target):
                 return target, True
-            os.makedirs(folder, exist_ok=True)
-            if callable(code):
-                code = code()
-            fd, c_path = tempfile.mkstemp(suffix=".c", prefix=name + "_", dir=folder)
-            with os.fdopen(fd, "w") as fh:
-                fh.write(code)
-            so_tmp = c_path[:-2] + ".so"
-            try:
-                subprocess.run(["gcc", *_COMPILER_FLAGS, c_path, "-o", so_tmp, "-lm"],
-                               check=True, capture_output=True)
-                os.replace(so_tmp, target)
-            finally:
-                for leftover in (c_path, so_tmp):
-                    if os.path.exists(leftover):
-                        os.remove(leftover)
+            locks = os.path.join(folder, ".locks")
+            os.makedirs(locks, exist_ok=True)
+            with _exclusive(os.path.join(locks, name)):
+                if os.path.exists(target):  # another process compiled it meanwhile
+                    return target, True
+                _compile(folder, name, code() if callable(code) else code, target,
+                         _flags(optimization))
             return target, False
         except OSError:
             continue
     raise OSError("no writable folder for the compiled functions")
+
+
+def _compile(folder: str, name: str, code: str, target: str, flags: tuple):
+    """gcc ``code`` to the shared library ``target``, through a temporary name."""
+    fd, c_path = tempfile.mkstemp(suffix=".c", prefix=name + "_", dir=folder)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(code)
+    so_tmp = c_path[:-2] + ".so"
+    try:
+        subprocess.run(["gcc", *flags, c_path, "-o", so_tmp, "-lm"],
+                       check=True, capture_output=True)
+        os.replace(so_tmp, target)
+    finally:
+        for leftover in (c_path, so_tmp):
+            if os.path.exists(leftover):
+                os.remove(leftover)
 
 
 def jit_available() -> bool:
@@ -109,7 +163,7 @@ def jit_available() -> bool:
     return os.environ.get(JIT_ENV, "1") != "0" and shutil.which("gcc") is not None
 
 
-def jit_compiled(fn: ca.Function) -> ca.Function:
+def jit_compiled(fn: ca.Function, optimization: str | None = None) -> ca.Function:
     """``fn`` compiled to machine code, or ``fn`` itself if that is not possible.
 
     The solvers evaluate their right-hand sides and Jacobians on hundreds of
@@ -120,13 +174,14 @@ def jit_compiled(fn: ca.Function) -> ca.Function:
     milliseconds). The time is recorded in ``JIT_BUILD_SECONDS``, how it was
     obtained in ``JIT_SOURCE``. Without a compiler, with ``DIP_SWINGUP_JIT=0``,
     or if compilation fails for any reason, the uncompiled function is
-    returned: same results, slower.
+    returned: same results, slower. ``optimization``: gcc's ``-O`` flag (default
+    :data:`KERNEL_OPTIMIZATION`).
     """
     if not jit_available():
         return fn
     t0 = time.perf_counter()
     try:
-        path, cached = _shared_library(fn)
+        path, cached = _shared_library(fn, optimization)
         compiled = ca.external(fn.name(), path)
         compiled(*[np.zeros(fn.sparsity_in(i).shape) for i in range(fn.n_in())])
     except Exception:  # noqa: BLE001 - any failure means: use the VM version
@@ -135,9 +190,21 @@ def jit_compiled(fn: ca.Function) -> ca.Function:
     JIT_SOURCE[fn.name()] = "cached" if cached else "compiled"
     return compiled
 
+def _compile_workers() -> int:
+    """How many gcc processes :func:`jit_functions` runs at once: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def jit_functions(names: dict, key: str, build) -> dict:
     """The CasADi functions ``build()`` returns, compiled, loaded without building them
     when an earlier process compiled them.
+
+    Those not compiled yet are generated one after another and compiled side by side, one
+    gcc per core: the collocation solver's largest functions take seconds each to
+    compile, once per installation.
 
     Parameters
     ----------
@@ -159,23 +226,43 @@ def jit_functions(names: dict, key: str, build) -> dict:
     """
     if not jit_available():
         return build()
-    built, out = {}, {}
+    keys = {label: f"{key}\n{name}" for label, name in names.items()}
+    built = {}
+    generating = threading.RLock()  # build() and CasADi's code generation: one at a time
 
     def functions():
-        if not built:
-            built.update(build())
-        return built
+        with generating:
+            if not built:
+                built.update(build())
+            return built
 
-    for label, name in names.items():
-        t0 = time.perf_counter()
-
-        def code(label=label, name=name):
-            gen = ca.CodeGenerator(name + ".c", {"with_header": False})
+    def code(label):
+        with generating:
+            gen = ca.CodeGenerator(names[label] + ".c", {"with_header": False})
             gen.add(functions()[label])
             return gen.dump()
 
+    # The code of those to compile, generated here, so that the threads below only run gcc.
+    codes = {label: code(label) for label in names if not is_cached(names[label], keys[label])}
+
+    def library(label):
+        t0 = time.perf_counter()
         try:
-            path, cached = shared_library(name, code, key=f"{key}\n{name}")
+            return (*shared_library(names[label], codes.get(label) or (lambda: code(label)),
+                                    key=keys[label]), t0)
+        except Exception:  # noqa: BLE001 - any failure means: use the VM version
+            return None
+
+    workers = min(len(codes), _compile_workers())
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            libraries = dict(zip(names, pool.map(library, names)))
+    else:
+        libraries = {label: library(label) for label in names}
+    out = {}
+    for label, name in names.items():
+        try:
+            path, cached, t0 = libraries[label]
             fn = ca.external(name, path)
             fn(*[np.zeros(fn.sparsity_in(i).shape) for i in range(fn.n_in())])
         except Exception:  # noqa: BLE001 - any failure means: use the VM version

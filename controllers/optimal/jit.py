@@ -9,8 +9,8 @@ obtained how and in how long, for benchmarks that separate that one-off cost fro
 
 from __future__ import annotations
 
-from controllers.optimal._bvp import (JIT_BUILD_SECONDS, JIT_SOURCE, BatchEvaluator,
-                                      jit_cache_directory, jit_compiled)
+from controllers.optimal._bvp import (CLOCKED_OPTIMIZATION, JIT_BUILD_SECONDS, JIT_SOURCE,
+                                      BatchEvaluator, jit_cache_directory, jit_compiled)
 
 __all__ = ["cache_directory", "compiled_evaluator", "jit_builds"]
 
@@ -18,7 +18,8 @@ __all__ = ["cache_directory", "compiled_evaluator", "jit_builds"]
 def compiled_evaluator(fn) -> BatchEvaluator:
     """``fn`` compiled to machine code as the solvers' functions are (cached between
     processes; CasADi's virtual machine without a compiler, to the same results), called on
-    m columns at once straight into NumPy arrays.
+    m columns at once straight into NumPy arrays. Compiled at gcc's -O2, as the functions a
+    re-plan evaluates against its lead.
 
     Parameters
     ----------
@@ -31,7 +32,7 @@ def compiled_evaluator(fn) -> BatchEvaluator:
         Called with 2-D arrays of shape (rows of input i, m), it returns what
         ``np.asarray(fn.map(m)(...))`` gives: output i of shape (rows_i, m cols_i).
     """
-    return BatchEvaluator(jit_compiled(fn))
+    return BatchEvaluator(jit_compiled(fn, CLOCKED_OPTIMIZATION))
 
 
 def cache_directory() -> str:

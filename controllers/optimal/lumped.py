@@ -20,7 +20,7 @@ import numpy as np
 from dip_env.model import (PendulumParams, accelerations_from_terms, lumped_parameter_names,
                            lumped_parameters, lumped_terms)
 
-from controllers.optimal._bvp import BatchEvaluator, jit_compiled
+from controllers.optimal._bvp import CLOCKED_OPTIMIZATION, BatchEvaluator, jit_compiled
 
 __all__ = ["LumpedDynamics"]
 
@@ -45,7 +45,8 @@ def _functions(n_links: int, gravity: float):
     xdot = f(x, u, theta)
     jac = ca.Function(f"lumped_jac_{n_links}links", [x, u, theta],
                       [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
-    return BatchEvaluator(jit_compiled(f)), BatchEvaluator(jit_compiled(jac))
+    return (BatchEvaluator(jit_compiled(f, CLOCKED_OPTIMIZATION)),
+            BatchEvaluator(jit_compiled(jac, CLOCKED_OPTIMIZATION)))
 
 
 @lru_cache(maxsize=16)
@@ -69,7 +70,8 @@ def _rk4(n_links: int, gravity: float, substeps: int) -> ca.Function:
         k4 = f(x + h * k3, u1, theta)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return BatchEvaluator(jit_compiled(ca.Function(f"lumped_rk4_{n_links}links_{substeps}",
-                                                   [x0, forces, h, theta], [x])))
+                                                   [x0, forces, h, theta], [x]),
+                                       CLOCKED_OPTIMIZATION))
 
 
 class LumpedDynamics:

@@ -22,7 +22,8 @@ from dip_env.model import (PendulumParams, accelerations_from_terms, lumped_para
                            lumped_parameters, lumped_terms)
 
 from controllers.errors import SolverDidNotConverge
-from controllers.optimal._bvp import JIT_BUILD_SECONDS, JIT_SOURCE, jit_available, shared_library
+from controllers.optimal._bvp import (CLOCKED_OPTIMIZATION, JIT_BUILD_SECONDS, JIT_SOURCE,
+                                      jit_available, shared_library)
 from controllers.optimal._hermite_simpson import HermiteSimpsonMesh
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, winding_of
@@ -222,7 +223,7 @@ def _compiled_nlpsol(solver: ca.Function, stem: str, opts: dict) -> ca.Function:
         gen.add(solver.oracle())
         for name in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad"):
             gen.add(solver.get_function(name))
-        path, cached = shared_library(stem, gen.dump())
+        path, cached = shared_library(stem, gen.dump(), optimization=CLOCKED_OPTIMIZATION)
         compiled = ca.nlpsol(solver.name(), "ipopt", path, opts)
     except Exception:  # noqa: BLE001 - any failure means: use the VM version
         return solver

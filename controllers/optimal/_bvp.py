@@ -18,7 +18,8 @@ import numpy as np
 
 __all__ = ["effort_quadrature", "batch_jacobian", "constant_jacobian_rows", "check_tf",
            "jit_compiled", "jit_functions", "jit_available", "shared_library", "is_cached",
-           "jit_cache_directory", "KERNEL_OPTIMIZATION", "CLOCKED_OPTIMIZATION", "JIT_ENV", "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
+           "jit_cache_directory", "KERNEL_OPTIMIZATION", "CLOCKED_OPTIMIZATION", "JIT_ENV",
+           "JIT_CACHE_ENV", "JIT_BUILD_SECONDS", "JIT_SOURCE",
            "BatchEvaluator", "model_dynamics", "model_terms"]
 
 #: Set this environment variable to "0" to evaluate the CasADi functions in CasADi's
@@ -190,6 +191,7 @@ def jit_compiled(fn: ca.Function, optimization: str | None = None) -> ca.Functio
     JIT_SOURCE[fn.name()] = "cached" if cached else "compiled"
     return compiled
 
+
 def _compile_workers() -> int:
     """How many gcc processes :func:`jit_functions` runs at once: the cores this process may use."""
     try:
@@ -243,7 +245,13 @@ def jit_functions(names: dict, key: str, build) -> dict:
             return gen.dump()
 
     # The code of those to compile, generated here, so that the threads below only run gcc.
-    codes = {label: code(label) for label in names if not is_cached(names[label], keys[label])}
+    codes = {}
+    for label in names:
+        if not is_cached(names[label], keys[label]):
+            try:
+                codes[label] = code(label)
+            except Exception:  # noqa: BLE001 - library() tries again and falls back to the VM
+                pass
 
     def library(label):
         t0 = time.perf_counter()

@@ -86,7 +86,8 @@ def _run_solve(args) -> int:
           f"{summary['mesh_nodes']} nodes, residual {summary['max_residual']:.1e})")
     for key, result in summary["windings"].items():
         print(f"  winding {key}: " + (f"J = {result['J']:.4f} N^2 s ({result['start']} start)"
-                                      if "J" in result else f"failed ({result['error']})"))
+                                      if "J" in result else _winding_failure(result["error"],
+                                                                             args.json)))
     if inversion is None:
         print(f"  inversion-based (winding {winding}): did not converge "
               f"({summary['inversion_error']})")
@@ -118,6 +119,17 @@ def _run_solve(args) -> int:
     if args.json:
         write_json(args.json, summary)
     return 0
+
+
+def _winding_failure(error: str, json_file) -> str:
+    """A failed winding's clause of the summary: the pipeline's message names every start's
+    outcome, hundreds of characters for a pendulum with no library, so it is left to the
+    JSON summary."""
+    lead = "no start converged"
+    if not error.startswith(lead):
+        return f"failed ({error})"
+    where = f"in {json_file}" if json_file else "with --json FILE"
+    return f"failed ({lead}; each start's outcome {where})"
 
 
 def _add_sweep_parser(sub):

@@ -249,3 +249,33 @@ def test_track_cli_reports_the_replan(tmp_path, capsys):
     assert summary["diagnostics"]["J_replanned_remainder"] > 0
     assert (tmp_path / "track_hard_tvlqr-adaptive.png").stat().st_size > 10_000
     assert "at 0.65 s: replanned" in capsys.readouterr().out
+
+
+def test_the_default_cart_bound_gives_way_to_the_reference_it_re_plans(nominal):
+    # A reference that passes closer to the end of the track than the default bound (90% of
+    # it) left IPOPT to reshape it under that bound or fail at its iteration limit (a top-heavy
+    # DIP on a short track: every re-plan failed, 470 ms each); the bound is widened to the
+    # reference's reach, as the rig's is. The DIP's reference, on a track just longer than it.
+    sc = validate_scenario({**nominal, "name": "perturbed", "param_scales": {"m2": 1.15}})
+    shipped = make_controller("tvlqr-adaptive", sc)
+    t_switch = shipped.k_switch * shipped.dt
+    horizon = shipped.trajectory.tf - t_switch
+    path = shifted_guess(shipped.trajectory, t_switch)(np.linspace(0.0, horizon, 50))[0][:, 0]
+    reach = np.abs(path).max()
+    short = replace(shipped.trajectory.params, track_half_length=reach / 0.95)
+    controller = ReplanningTVLQRController(replace(shipped.trajectory, params=short),
+                                           shipped.nominal.design)
+    run_trial(controller, sc, seed=0, trial=0)
+    assert controller.last_event == "replanned", controller.last_event
+    assert 0.9 * short.track_half_length < reach
+    assert controller.plan.settings["cart_limit"] == reach
+
+
+def test_a_cart_bound_is_widened_only_as_far_as_it_must_be():
+    from controllers.optimal.replan import widened_cart_limit
+
+    path = np.array([0.1, -0.45, 0.3])
+    assert widened_cart_limit(0.6, 0.2, path, 1.0) == 0.6  # as asked: nothing reaches it
+    assert widened_cart_limit(0.4, 0.2, path, 1.0) == 0.45  # the path's reach
+    assert widened_cart_limit(0.4, -0.7, path, 1.0) == 0.7  # the start's
+    assert widened_cart_limit(0.4, 1.3, path, 1.0) == 1.0  # never beyond the track

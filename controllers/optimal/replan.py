@@ -29,7 +29,8 @@ from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, winding_of
 
 __all__ = ["MAX_ITERATIONS", "REFERENCE_INTERVAL", "ReplanProblem", "default_interval",
-           "mesh_intervals", "replan", "replan_problem", "shifted_guess"]
+           "mesh_intervals", "replan", "replan_problem", "shifted_guess", "DEFAULT_CART_FRACTION",
+           "widened_cart_limit"]
 
 #: IPOPT's iteration limit for a re-plan, which bounds its time. Warm-started from the plan
 #: being tracked, every re-plan that converged took at most 13 iterations (281 re-plans of
@@ -39,6 +40,9 @@ __all__ = ["MAX_ITERATIONS", "REFERENCE_INTERVAL", "ReplanProblem", "default_int
 #: infeasible re-plans of ``tvlqr-rig`` ran 38 to 200 iterations, up to 1.2 s, before IPOPT
 #: gave up; past 50 a re-plan would not be ready within its lead anyway.
 MAX_ITERATIONS = 50
+
+#: The re-plan's default cart bound, as a fraction of the track's half length.
+DEFAULT_CART_FRACTION = 0.9
 
 #: Collocation interval (s) of the two-link pendulum's re-planning mesh, on which the DIP's
 #: re-plans fit their leads at the 99th percentile with half of the lead to spare
@@ -245,6 +249,31 @@ def shifted_guess(trajectory: Trajectory, t_start: float):
     return guess
 
 
+def widened_cart_limit(cart_limit: float, x_start: float, path, track_half_length: float
+                       ) -> float:
+    """A re-plan's cart bound (m), widened to what the re-plan must hold.
+
+    A bound inside the path being re-planned, or behind the cart's predicted start, makes the
+    re-plan infeasible from its start: IPOPT then runs to its iteration limit and the plan
+    being tracked goes on. That happens where a reference passes close to the end of the
+    track, as a long-armed pendulum's on a short track may. So the bound is widened to them;
+    the track still bounds it. Where neither reaches it, ``cart_limit`` is returned as it is.
+
+    Parameters
+    ----------
+    cart_limit : float
+        The bound asked for (m).
+    x_start : float
+        The cart's position at the re-plan's start (m).
+    path : array_like, shape (m,)
+        The cart's positions along the guess (m).
+    track_half_length : float
+        The track's half length (m).
+    """
+    return min(max(float(cart_limit), abs(float(x_start)), float(np.max(np.abs(path)))),
+               float(track_half_length))
+
+
 def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: int | None = None,
            cart_limit: float | None = None, force_limit: float | None = None,
            winding=None) -> Trajectory:
@@ -263,7 +292,7 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
     n_intervals : int, optional
         Default :func:`mesh_intervals` (one interval per :func:`default_interval` of N).
     cart_limit : float, optional
-        Default 90% of ``params.track_half_length``.
+        Default :data:`DEFAULT_CART_FRACTION` of ``params.track_half_length``.
     force_limit : float, optional
         Default ``params.force_limit``.
     winding : sequence of odd int, optional
@@ -273,7 +302,8 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
     -------
     Trajectory
     """
-    cart = 0.9 * params.track_half_length if cart_limit is None else float(cart_limit)
+    cart = (DEFAULT_CART_FRACTION * params.track_half_length if cart_limit is None
+            else float(cart_limit))
     force = params.force_limit if force_limit is None else float(force_limit)
     return replan_problem(params, horizon, n_intervals).solve(
         x0, horizon, params, guess, cart_limit=cart, force_limit=force, winding=winding)

@@ -41,7 +41,8 @@ from controllers.errors import SolverDidNotConverge
 from controllers.estimation.identification import momentum_regressor, identify_lumped
 from controllers.optimal.lumped import LumpedDynamics
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
-from controllers.optimal.replan import mesh_intervals, replan, replan_problem, shifted_guess
+from controllers.optimal.replan import (DEFAULT_CART_FRACTION, mesh_intervals, replan,
+                                        replan_problem, shifted_guess, widened_cart_limit)
 from controllers.tracking.tvlqr import (_SUBSTEPS, TVLQRController, bryson_weights, design_tvlqr,
                                        with_balance, with_balance_gain)
 from controllers.tuning import load_settings
@@ -152,7 +153,10 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         Add the identified cart Coulomb friction after the switch (default True).
     cart_limit : float, optional
         ``|x|`` bound (m) of the re-planned cart path; default 90% of the track
-        (:func:`controllers.optimal.replan.replan`).
+        (:func:`controllers.optimal.replan.replan`), widened where the reference's remainder
+        or the predicted start go beyond it
+        (:func:`controllers.optimal.replan.widened_cart_limit`). A bound given here is kept: a
+        re-plan that cannot hold it does not converge, and the nominal plan goes on.
     balance_excursions : dict, optional
         Bryson excursions (:func:`controllers.tracking.tvlqr.bryson_weights` keywords) of the
         balance regulator after t_f, for the nominal and the re-planned TVLQR (whose
@@ -322,9 +326,16 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         x = x_ref + wrap_angle_error(states[-1] - x_ref, self.params.n_dof)
         x_switch = self._predict(dynamics, x, commands, k_id, k_sw)
         horizon = self.trajectory.tf - k_sw * self.dt
+        guess = shifted_guess(self.trajectory, k_sw * self.dt)
+        cart_limit = self.cart_limit
+        if cart_limit is None:  # the default margin gives way to what the re-plan must hold
+            cart_limit = widened_cart_limit(DEFAULT_CART_FRACTION * model.track_half_length,
+                                            x_switch[0],
+                                            guess(np.linspace(0.0, horizon, 50))[0][:, 0],
+                                            self.params.track_half_length)
         try:
-            plan = replan(x_switch, horizon, model, shifted_guess(self.trajectory, k_sw * self.dt),
-                          cart_limit=self.cart_limit, n_intervals=self.replan_intervals)
+            plan = replan(x_switch, horizon, model, guess, cart_limit=cart_limit,
+                          n_intervals=self.replan_intervals)
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", identified)
         design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics,

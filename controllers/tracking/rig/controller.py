@@ -51,7 +51,8 @@ from controllers.estimation.disturbance import DisturbanceKalmanEstimator
 from controllers.estimation.identification import identify_lumped, momentum_regressor
 from controllers.estimation.smoothing import smoothed_states
 from controllers.optimal.lumped import LumpedDynamics
-from controllers.optimal.replan import mesh_intervals, replan, replan_problem
+from controllers.optimal.replan import (mesh_intervals, replan, replan_problem,
+                                        widened_cart_limit)
 from controllers.optimal.trajectory import Trajectory
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
 from controllers.tracking.rig.actuator import Dither, actuator_forces
@@ -547,12 +548,9 @@ class RigController(RunsBackgroundWork):
         def guess(t, trajectory=plan.trajectory):
             tt = np.asarray(t, float) + t0
             return trajectory.state(tt), trajectory.control(tt)
-        # A bound inside the path being re-planned, or behind the cart's predicted start,
-        # makes the re-plan infeasible from the start; it is widened to them (the track
-        # still bounds it).
         path = plan.trajectory.state(t0 + np.linspace(0.0, horizon, 50))[:, 0]
-        cart_limit = min(max(self.cart_limit, abs(x_switch[0]), float(np.abs(path).max())),
-                         self.params.track_half_length)
+        cart_limit = widened_cart_limit(self.cart_limit, x_switch[0], path,
+                                        self.params.track_half_length)
         try:
             new = replan(x_switch, horizon, model, guess, cart_limit=cart_limit,
                          n_intervals=mesh_intervals(horizon, self.params.n_links,

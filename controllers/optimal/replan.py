@@ -253,11 +253,13 @@ def widened_cart_limit(cart_limit: float, x_start: float, path, track_half_lengt
                        ) -> float:
     """A re-plan's cart bound (m), widened to what the re-plan must hold.
 
-    A bound inside the path being re-planned, or behind the cart's predicted start, makes the
-    re-plan infeasible from its start: IPOPT then runs to its iteration limit and the plan
-    being tracked goes on. That happens where a reference passes close to the end of the
-    track, as a long-armed pendulum's on a short track may. So the bound is widened to them;
-    the track still bounds it. Where neither reaches it, ``cart_limit`` is returned as it is.
+    A bound behind the cart's predicted start makes the re-plan infeasible from its start; one
+    inside the path being re-planned makes it reshape the path under the bound, which the
+    cart, heading for the end of the track, often cannot. IPOPT then runs to its iteration
+    limit and the plan being tracked goes on. That happens where a reference passes close to
+    the end of the track, as a long-armed pendulum's on a short track may. So the bound is
+    widened to them; the track still bounds it. Where neither reaches it, ``cart_limit`` is
+    returned as it is.
 
     Parameters
     ----------

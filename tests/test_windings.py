@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from controllers.errors import SolverDidNotConverge
-from controllers.optimal.direct import solve_direct
+from controllers.optimal.direct import held_on_track, solve_direct
 from controllers.optimal.library import ExtremalLibrary, shipped_library
 from controllers.optimal.library_build import DESCENT_TOLERANCE
 from controllers.optimal.swingup import BOUND_SLACK, _library_for, solve, sweep
@@ -59,6 +59,27 @@ def test_best_winding_at_2_2_is_the_cheapest_and_a_minimum(best_2_2):
     # not descend (it lands within its own discretisation error, 2e-6 relative).
     check = solve_direct(2.2, best_2_2.params, guess=best_2_2, n_intervals=400)
     assert check.cost == pytest.approx(best_2_2.cost, rel=1e-5)
+
+
+def test_a_swing_up_held_on_a_shorter_track_keeps_within_it_at_a_little_more_effort(best_2_2):
+    """held_on_track: the extremal's cart reaches 0.271 m; held within 0.25 m the cheapest
+    swing-up of the same winding keeps there, costs more, and starts and ends as the task
+    says. A bound the extremal keeps within changes nothing."""
+    reach = np.abs(best_2_2.x[:, 0]).max()
+    assert held_on_track(best_2_2, reach + 1e-3) is best_2_2
+    held = held_on_track(best_2_2, 0.25)
+    assert np.abs(held.x[:, 0]).max() <= 0.25 + 1e-8
+    assert np.isclose(np.abs(held.x[:, 0]).max(), 0.25, atol=1e-6)   # the bound is active
+    assert best_2_2.cost < held.cost < 1.05 * best_2_2.cost
+    assert held.extra["held_on_track"] == {"cart_limit": 0.25, "cost": best_2_2.cost,
+                                           "reach": reach, "method": "indirect"}
+    assert tuple(held.extra["winding"]) == (1, -1)
+    np.testing.assert_allclose(held.x[-1], end_state(2, (1, -1)), atol=1e-8)
+    np.testing.assert_allclose(held.x[0], best_2_2.x[0], atol=1e-12)
+    with pytest.raises(ValueError, match="cart_limit must be a positive number"):
+        solve_direct(2.2, best_2_2.params, guess=best_2_2, cart_limit=-0.1)
+    with pytest.raises(SolverDidNotConverge):   # no swing-up of 2.2 s keeps within 2 cm
+        held_on_track(best_2_2, 0.02)
 
 
 def test_mirror_winding_is_the_mirror_image(best_2_2):

@@ -18,6 +18,7 @@ U = B' nu where Pontryagin gives u = -B' lambda).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from functools import lru_cache
 
 import casadi as ca
@@ -31,7 +32,7 @@ from controllers.optimal._hermite_simpson import HermiteSimpsonMesh
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, paper_winding, winding_of
 
-__all__ = ["DirectCollocation", "solve_direct"]
+__all__ = ["DirectCollocation", "held_on_track", "solve_direct"]
 
 
 class DirectCollocation:
@@ -92,7 +93,7 @@ class DirectCollocation:
         return lbw, ubw
 
     def solve(self, tf, guess: Trajectory | None = None, start: str | None = None,
-              winding=None) -> Trajectory:
+              winding=None, cart_limit: float | None = None) -> Trajectory:
         """Solve the NLP for swing-up time ``tf`` (s) from a guess trajectory.
 
         Parameters
@@ -107,13 +108,18 @@ class DirectCollocation:
         winding : sequence of odd int, optional
             The end state th_i(t_f) = pi w_i (:mod:`controllers.optimal.winding`);
             default the winding the guess ends in, or (1, ..., 1) without one.
+        cart_limit : float, optional
+            A bound (m) on ``|x|`` of the cart at every node and midpoint; default none,
+            the minimum-effort problem of the paper. Where the bound is active the costate
+            from the multipliers is not the unconstrained problem's.
 
         Returns
         -------
         Trajectory
             ``method="direct"``, sampled at nodes and midpoints (2K+1 samples);
             costate from the defect multipliers, interpolated from the
-            midpoints (end values extrapolated); ``extra["winding"]``.
+            midpoints (end values extrapolated); ``extra["winding"]``, and
+            ``settings["cart_limit"]`` when a bound was given.
 
         Raises
         ------
@@ -128,6 +134,14 @@ class DirectCollocation:
                        else paper_winding(n_links))
         winding = check_winding(winding, n_links)
         lbw, ubw = self._bounds(winding)
+        if cart_limit is not None:
+            cart_limit = float(cart_limit)
+            if not (np.isfinite(cart_limit) and cart_limit > 0):
+                raise ValueError(f"cart_limit must be a positive number of metres, got "
+                                 f"{cart_limit!r}")
+            rows = self._mesh.node_rows(0)
+            lbw[rows] = np.maximum(lbw[rows], -cart_limit)
+            ubw[rows] = np.minimum(ubw[rows], cart_limit)
         t_nodes = np.linspace(0.0, tf, K + 1)
         t_mid = 0.5 * (t_nodes[:-1] + t_nodes[1:])
         nq = n // 2
@@ -153,8 +167,10 @@ class DirectCollocation:
         X0, U0 = guess_xu(t_nodes)
         Xm0, Um0 = guess_xu(t_mid)
         t0 = time.perf_counter()
-        sol = self._solver(x0=self._mesh.pack(X0, U0, Xm0, Um0), p=tf, lbx=lbw, ubx=ubw,
-                           lbg=0.0, ubg=0.0)
+        w0 = self._mesh.pack(X0, U0, Xm0, Um0)
+        if cart_limit is not None:  # a guess past the bound starts on it
+            w0 = np.clip(w0, lbw, ubw)
+        sol = self._solver(x0=w0, p=tf, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
         stats = self._solver.stats()
         seconds = time.perf_counter() - t0
         w = np.asarray(sol["x"]).ravel()
@@ -177,6 +193,8 @@ class DirectCollocation:
         cost = float(sol["f"])
         settings = {"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
                     "ipopt_status": stats["return_status"], "solve_seconds": seconds}
+        if cart_limit is not None:
+            settings["cart_limit"] = cart_limit
         return Trajectory(t=t_all, x=x_all, u=u_all, costate=lam_all.T, params=self.params,
                           tf=tf, cost=cost, max_residual=viol, method="direct",
                           settings=settings, extra={"start": label, "winding": list(winding)})
@@ -189,7 +207,7 @@ def _collocation(params: PendulumParams, n_intervals: int) -> DirectCollocation:
 
 def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory | None = None,
                  n_intervals: int = 200, start: str | None = None,
-                 winding=None) -> Trajectory:
+                 winding=None, cart_limit: float | None = None) -> Trajectory:
     """Hermite-Simpson collocation of the swing-up (cached NLP per model and mesh size).
 
     Parameters
@@ -206,6 +224,8 @@ def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory 
         Label stored in ``extra["start"]``.
     winding : sequence of odd int, optional
         End state th_i(t_f) = pi w_i; default the guess's, or (1, ..., 1).
+    cart_limit : float, optional
+        Bound (m) on the cart's ``|x|``; default none.
 
     Returns
     -------
@@ -215,4 +235,50 @@ def solve_direct(tf, params: PendulumParams | None = None, *, guess: Trajectory 
     """
     if params is None:
         params = guess.params if guess is not None else PendulumParams()
-    return _collocation(params, int(n_intervals)).solve(tf, guess, start, winding)
+    return _collocation(params, int(n_intervals)).solve(tf, guess, start, winding, cart_limit)
+
+
+def held_on_track(reference: Trajectory, cart_limit: float, *, n_intervals: int = 200
+                  ) -> Trajectory:
+    """``reference``, or where its cart goes past ``cart_limit`` the minimum-effort swing-up
+    of the same t_f and winding that keeps it within.
+
+    The minimum-effort problem has no track: its extremal may pass the end of the track by
+    millimetres or leave it. A tracking controller then has no room for its error there,
+    and every trial whose cart is a little ahead of the reference leaves the track. This
+    solves the same problem with ``|x| <= cart_limit`` on the cart (the direct NLP,
+    :meth:`DirectCollocation.solve`, seeded by ``reference``): the constrained optimum,
+    which costs the least effort among swing-ups that keep that room.
+
+    Parameters
+    ----------
+    reference : Trajectory
+        A swing-up (an extremal of :func:`controllers.optimal.swingup.solve`).
+    cart_limit : float
+        Bound (m) on the cart's ``|x|``.
+    n_intervals : int
+        K of the direct NLP (default 200, the direct cross-check's).
+
+    Returns
+    -------
+    Trajectory
+        ``reference`` itself when its cart stays within ``cart_limit``; else the constrained
+        optimum (``method="direct"``) with ``extra["held_on_track"]``: the bound
+        (``cart_limit``, m) and the extremal's ``cost`` (N^2 s), ``reach`` (its largest
+        ``|x|``, m) and ``method``.
+
+    Raises
+    ------
+    SolverDidNotConverge
+        If the constrained NLP does not converge (no swing-up of that t_f and winding keeps
+        within the bound, or IPOPT did not find one).
+    """
+    reach = float(np.abs(np.asarray(reference.x)[:, 0]).max())
+    if reach <= cart_limit:
+        return reference
+    held = solve_direct(reference.tf, reference.params, guess=reference, n_intervals=n_intervals,
+                        start="held on track", winding=reference.extra.get("winding"),
+                        cart_limit=cart_limit)
+    return replace(held, extra={**held.extra, "held_on_track": {
+        "cart_limit": float(cart_limit), "cost": float(reference.cost), "reach": reach,
+        "method": reference.method}})

@@ -34,7 +34,7 @@ import json
 import time
 import warnings
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 from typing import Callable
 
@@ -165,19 +165,33 @@ def reference_trajectory(kind: str, tf: float, params: PendulumParams | None = N
     -------
     controllers.optimal.trajectory.Trajectory
         A copy of the reference solved once per process for each kind, t_f, pendulum and
-        winding: changing it leaves the cached one as it was.
+        winding: changing it leaves the cached one as it was. An optimal extremal whose
+        cart passes the re-plans' bound (:data:`controllers.optimal.replan.
+        DEFAULT_CART_FRACTION` of the track) is replaced by the cheapest swing-up of its
+        winding that keeps within it (:func:`controllers.optimal.direct.held_on_track`;
+        ``extra["held_on_track"]`` has the extremal's J and reach): the minimum-effort
+        problem has no track, and a reference that passes the end of the track by
+        millimetres leaves its tracking no room. With ``"best"`` that is the cheapest held
+        swing-up over the windings.
 
     Warns
     -----
     UserWarning
-        When the reference's cart leaves the track: the minimum-effort problem has
-        no track constraint, and tracking such a reference ends every episode early.
+        When the reference's cart leaves the track, or passes the bound and no swing-up
+        within it was found: tracking such a reference ends episodes early.
     """
     params = params if params is not None else PendulumParams()
     winding = winding if isinstance(winding, str) else tuple(winding)
     reference = copy.deepcopy(_solved_reference(kind, float(tf), params, winding))
     cart = np.asarray(reference.x)[:, 0]
     farthest = float(cart[np.argmax(np.abs(cart))])
+    if "not_held" in reference.extra:
+        warnings.warn(
+            f"the {kind} swing-up of t_f = {float(tf):g} s (winding {winding}) moves the cart "
+            f"to {farthest:+.3f} m, past the +-{params.track_half_length:g} m track's "
+            f"re-planning bound, and no swing-up within that bound was found "
+            f"({reference.extra['not_held']}): its tracking has little room on the track",
+            stacklevel=2)
     if abs(farthest) > params.track_half_length:
         warnings.warn(
             f"the {kind} swing-up of t_f = {float(tf):g} s (winding {winding}) moves the cart "
@@ -213,7 +227,9 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
         return solve_inversion(tf, params,
                                winding=None if winding in ("best", "paper") else winding)
     if kind == "optimal":
-        from controllers.optimal.swingup import DEFAULT_TIME_LIMIT, SwingupSettings, solve
+        from controllers.optimal.swingup import (DEFAULT_TIME_LIMIT, SwingupSettings, solve,
+                                                 solve_windings)
+        from controllers.optimal.trajectory import Trajectory
 
         settings = SwingupSettings.for_pendulum(params)
         limit = DEFAULT_TIME_LIMIT
@@ -225,10 +241,40 @@ def _solved_reference(kind: str, tf: float, params: PendulumParams, winding):
                                            f"choice's time limit of {DEFAULT_TIME_LIMIT:g} s "
                                            f"ran out")
         if winding == "paper":
-            return solve(tf, params, winding=(1,) * params.n_links, library=False,
-                         settings=settings, time_limit=limit)
-        return solve(tf, params, winding=winding, settings=settings, time_limit=limit)
+            extremal = solve(tf, params, winding=(1,) * params.n_links, library=False,
+                             settings=settings, time_limit=limit)
+            return _kept_on_track(extremal, params)
+        if winding != "best":
+            return _kept_on_track(solve(tf, params, winding=winding, settings=settings,
+                                        time_limit=limit), params)
+        cheapest, per_winding = solve_windings(tf, params, winding=winding, settings=settings,
+                                               time_limit=limit)
+        held = _kept_on_track(cheapest, params)
+        if held is cheapest:  # within the bound: no held swing-up can cost less
+            return held
+        others = [_kept_on_track(tr, params) for tr in per_winding.values()
+                  if isinstance(tr, Trajectory) and tr is not cheapest
+                  and (tr.cost < held.cost or "not_held" in held.extra)]
+        return min([held] + [tr for tr in others if "not_held" not in tr.extra],
+                   key=lambda tr: ("not_held" in tr.extra, tr.cost))
     raise ValueError(f"unknown reference kind {kind!r}; use 'optimal' or 'inversion'")
+
+
+def _kept_on_track(extremal, params: PendulumParams):
+    """The reference to track for an optimal extremal: the extremal itself, or where its cart
+    goes past the re-plans' bound (:data:`controllers.optimal.replan.DEFAULT_CART_FRACTION`
+    of the track) the cheapest swing-up that keeps within it
+    (:func:`controllers.optimal.direct.held_on_track`); a tracking controller needs that
+    room for its error, and its re-plans hold the same bound. Where no such swing-up is
+    found, the extremal, with ``extra["not_held"]`` saying why."""
+    from controllers.optimal.direct import held_on_track
+    from controllers.optimal.replan import DEFAULT_CART_FRACTION
+
+    try:
+        return held_on_track(extremal, DEFAULT_CART_FRACTION * params.track_half_length)
+    except SolverDidNotConverge as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return replace(extremal, extra={**extremal.extra, "not_held": why})
 
 
 @lru_cache(maxsize=16)

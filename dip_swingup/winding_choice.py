@@ -6,8 +6,10 @@ under model error and noise: on the triple's ``tip-realistic`` the cheapest, (1,
 succeeds in about a third as many trials as (1, 1, -1). The choice is made in two steps,
 both on the scenario itself:
 
-1. **A measure along every candidate.** For each winding whose cheapest extremal stays on
-   the track, the catalog's TVLQR design along it and the expected LQR cost of its closed
+1. **A measure along every candidate.** For each winding whose reference stays on the track
+   (its cheapest extremal, or where that passes the re-plans' cart bound the cheapest
+   swing-up that keeps within it: :func:`dip_swingup.catalog.reference_trajectory`), the
+   catalog's TVLQR design along it and the expected LQR cost of its closed
    loop under the scenario's imperfections at their typical levels, by linear covariance
    propagation (:func:`controllers.tracking.sensitivity.closed_loop_sensitivity`: parameter
    spread, Coulomb friction, sensor and force noise, start spread). The references share
@@ -62,7 +64,7 @@ SCREENING_LOOK = 10
 SCREENING_SEED = 1000
 #: The version of the rule: a choice recorded under another is not used. Raise it when the
 #: measure, the screening or the references it compares change.
-CHOICE_RULE = 2
+CHOICE_RULE = 3
 #: The shipped scenarios' choices (data made by ``benchmarks/reference_choices.py``).
 SHIPPED_CHOICES = "reference_choices.json"
 #: One-sided 5% critical value of the standard normal (the screening's z test).
@@ -77,13 +79,14 @@ class NoCandidate(ValueError):
 
 @dataclass(frozen=True)
 class Candidate:
-    """One winding's cheapest extremal and how its closed loop fares.
+    """One winding's reference (its cheapest extremal, held on the track where it needs to be)
+    and how its closed loop fares.
 
     Attributes
     ----------
     winding : tuple of int
     cost : float
-        J of the extremal (N^2 s).
+        J of the reference (N^2 s).
     expected_cost : float or None
         Expected LQR cost of the TVLQR closed loop under the scenario's imperfections; None
         where the candidate was left out (``excluded`` says why).
@@ -95,6 +98,9 @@ class Candidate:
         (successes, trials) of the screening, where it ran.
     excluded : str or None
         Why the winding is no candidate (its extremal leaves the track, none was found).
+    held_within : float or None
+        Where the extremal passed the re-plans' cart bound: that bound (m), which the
+        reference keeps within (:func:`controllers.optimal.direct.held_on_track`).
     """
 
     winding: tuple
@@ -104,6 +110,7 @@ class Candidate:
     final_angle_std: tuple | None = None
     screened: tuple | None = None
     excluded: str | None = None
+    held_within: float | None = None
 
     def to_dict(self) -> dict:
         """A JSON-ready record (lists for tuples)."""
@@ -163,7 +170,9 @@ class WindingChoice:
                 continue
             screened = ("" if c.screened is None else
                         f", screening {c.screened[0]}/{c.screened[1]}")
-            lines.append(f"  {_text(c.winding):>12}: J {c.cost:.2f} N^2 s, expected closed-loop "
+            held = ("" if c.held_within is None else
+                    f" (held within +-{c.held_within:.3g} m of the track)")
+            lines.append(f"  {_text(c.winding):>12}: J {c.cost:.2f} N^2 s{held}, expected closed-loop "
                          f"cost {c.expected_cost:.3g} (at t_f {c.handover_cost:.3g}), final angle "
                          f"RMS {', '.join(f'{v:.3f}' for v in c.final_angle_std)} rad{screened}")
         return "\n".join(lines)
@@ -211,8 +220,9 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
     scenario : dict
         A validated scenario or family; its ``winding`` is ignored.
     reference : callable
-        ``reference(tf, params, winding)``: the cheapest extremal of a winding (a
-        Trajectory); one whose cart leaves the track is no candidate.
+        ``reference(tf, params, winding)``: the reference of a winding (a Trajectory; with
+        ``extra["held_on_track"]`` where it was held within a cart bound); one whose cart
+        leaves the track is no candidate.
     design : callable
         ``design(tf, dt, params, winding)``: the TVLQR design along it.
     tracker : callable
@@ -264,8 +274,10 @@ def choose_winding(scenario: dict, *, reference, design, tracker,
             candidates.append(Candidate(winding, float(extremal.cost), excluded=_OFF_TRACK))
             continue
         s = closed_loop_sensitivity(design(tf, dt, params, winding), params, imperfections)
+        held = extremal.extra.get("held_on_track")
         candidates.append(Candidate(winding, float(extremal.cost), s.expected_cost,
-                                    s.handover_cost, tuple(float(v) for v in s.final_angle_std)))
+                                    s.handover_cost, tuple(float(v) for v in s.final_angle_std),
+                                    held_within=None if held is None else held["cart_limit"]))
     usable = [c for c in candidates if c.excluded is None]
     if not usable:
         hint = ("; a longer swing-up (the scenario's tf) or a longer track may keep the cart "

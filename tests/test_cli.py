@@ -149,3 +149,24 @@ def test_track_pins_the_reference_winding(tmp_path, capsys):
     assert "odd integers" in _one_line_error(capsys, "track")
     assert main(["track", "--winding", "1,x"]) == 2
     assert "--winding" in _one_line_error(capsys, "track")
+
+
+def test_a_reference_held_on_the_track_is_said_and_recorded(tmp_path, capsys):
+    """The triple's (1, 1, -1) extremal at 2.8 s leaves the +-1 m track: `solve` says so, and
+    `track` tracks the cheapest swing-up within the re-plans' 0.9 m, says so, and writes it."""
+    assert main(["solve", "--pendulum", "tip", "--tf", "2.8", "--winding", "1,1,-1"]) == 0
+    said = capsys.readouterr().out
+    assert "off the +-1 m track: `track` and `robustness` track the cheapest swing-up within " \
+           "+-0.9 m instead" in said
+    scenario = tmp_path / "short.json"
+    scenario.write_text(json.dumps({"name": "short", "pendulum": "tip", "tf": 2.8,
+                                    "winding": [1, 1, -1]}))
+    out = tmp_path / "track.json"
+    assert main(["track", "--scenario", str(scenario), "--controller", "feedforward",
+                 "--json", str(out)]) == 0
+    said = capsys.readouterr().out
+    held = _strict_load(out)["reference_held_on_track"]
+    assert held["cart_limit"] == pytest.approx(0.9) and held["reach"] > 1.0
+    assert (f"reference held within +-0.9 m of the +-1 m track: the extremal reaches "
+            f"{held['reach']:.3f} m, J {held['cost']:.2f} -> ") in said
+    assert _strict_load(out)["J_reference"] > held["cost"]

@@ -13,6 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
+from controllers.errors import SolverDidNotConverge
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import IndirectProblem
 from controllers.optimal.winding import end_state
@@ -118,12 +119,42 @@ def test_a_scenario_winding_reaches_the_reference():
     assert validate_scenario({"name": "x", "pendulum": "tip"})["winding"] == "robust"
 
 
-def test_a_reference_that_leaves_the_track_is_announced():
+def test_a_reference_past_the_replanning_bound_is_held_within_it():
     # The minimum-effort problem has no track constraint: at 2.8 s the cheapest (1, 1, -1)
-    # swing-up of the triple drives the cart past -1 m.
-    with pytest.warns(UserWarning, match=r"off the track of \+-1 m"):
-        reference = reference_trajectory("optimal", 2.8, TIP, (1, 1, -1))
-    assert np.abs(reference.x[:, 0]).max() > TIP.track_half_length
+    # extremal of the triple drives the cart past -1 m. The reference tracked is the
+    # cheapest swing-up of that winding within the re-plans' 0.9 m, without a warning.
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        reference_trajectory("optimal", 3.0, TIP, (1, 1, -1))
+        reference = reference_trajectory("optimal", 2.8, TIP, (1, 1, -1))
+        shipped = reference_trajectory("optimal", 3.0, TIP, (1, 1, -1))
+    held = reference.extra["held_on_track"]
+    assert held["reach"] > TIP.track_half_length and held["cart_limit"] == pytest.approx(0.9)
+    assert np.abs(reference.x[:, 0]).max() <= 0.9 + 1e-8
+    assert held["cost"] < reference.cost < 1.1 * held["cost"]
+    # tip-realistic's reference (0.85 m) is the extremal itself.
+    assert "held_on_track" not in shipped.extra and shipped.method == "indirect"
+
+
+def test_a_reference_that_cannot_be_held_is_announced(monkeypatch):
+    import controllers.optimal.direct as direct
+    from dip_swingup import catalog
+
+    held_on_track = direct.held_on_track
+
+    def fails(reference, cart_limit, **kwargs):
+        if np.abs(reference.x[:, 0]).max() <= cart_limit:
+            return held_on_track(reference, cart_limit, **kwargs)
+        raise SolverDidNotConverge("direct", reference.tf, 1.0, 401, "Infeasible_Problem_Detected")
+
+    monkeypatch.setattr(direct, "held_on_track", fails)
+    catalog._solved_reference.cache_clear()      # solve it again, with the failing hold
+    try:
+        with pytest.warns(UserWarning) as caught:
+            reference = reference_trajectory("optimal", 2.8, TIP, (1, 1, -1))
+    finally:
+        catalog._solved_reference.cache_clear()  # leave no failed hold in the cache
+    assert np.abs(reference.x[:, 0]).max() > TIP.track_half_length
+    assert "Infeasible_Problem_Detected" in reference.extra["not_held"]
+    said = [str(w.message) for w in caught]
+    assert len(said) == 2 and "off the track of +-1 m" in said[1], said
+    assert "no swing-up within that bound was found" in said[0]

@@ -10,9 +10,9 @@ from dip_env.bench import load_scenario, validate_scenario
 from dip_swingup.catalog import (_tvlqr_design, make_controller, reference_trajectory,
                                  resolve_winding, winding_choice)
 from dip_env.bench.scenario import scenario_names
-from dip_swingup.winding_choice import (SCREENING_LOOK, SCREENING_TRIALS, WindingChoice,
-                                        _two_proportion_z, choice_key, imperfections_of,
-                                        recorded_choice, shipped_choices)
+from dip_swingup.winding_choice import (SCREENING_LOOK, SCREENING_TRIALS, Candidate,
+                                        WindingChoice, _two_proportion_z, choice_key,
+                                        imperfections_of, recorded_choice, shipped_choices)
 
 
 def _leaves(value, path=""):
@@ -145,6 +145,12 @@ def test_a_choice_round_trips_and_a_bad_record_is_refused():
     assert WindingChoice.from_dict(choice.to_dict()) == choice
     with pytest.raises(ValueError, match="not a recorded winding choice"):
         WindingChoice.from_dict({"winding": [1, -1]})
+    # A candidate held on the track says so, and keeps it through its record.
+    held = WindingChoice((1, 1), "the cheapest swing-up also strays least", (
+        Candidate((1, 1), 157.65, 6.7, 0.874, (0.035, 0.031), held_within=0.72),))
+    assert WindingChoice.from_dict(held.to_dict()) == held
+    assert "J 157.65 N^2 s (held within +-0.72 m of the track), expected" in held.summary()
+    assert "held within" not in choice.summary()
 
 
 def test_the_key_is_the_content_not_the_name():

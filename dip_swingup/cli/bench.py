@@ -68,9 +68,12 @@ def _run_track(args) -> int:
         "residual_rms_rad": result.residual_rms,
         "solve_and_design_seconds": design_seconds,
     }
+    held = reference.extra.get("held_on_track") if reference is not None else None
     if reference is not None:
         summary["J_reference"] = reference.cost
         summary["reference_method"] = reference.method
+        if held is not None:
+            summary["reference_held_on_track"] = held
     if isinstance(controller, ReportsDiagnostics):
         summary["diagnostics"] = controller.diagnostics()
     print(f"{args.controller} on '{scenario['name']}' with pendulum "
@@ -81,6 +84,10 @@ def _run_track(args) -> int:
           f"J of applied force {result.effort:.2f} N^2 s"
           + (f" (reference {reference.cost:.2f})" if reference is not None else "")
           + f", peak force {result.max_force:.1f} N")
+    if held is not None:
+        print(f"  reference held within +-{held['cart_limit']:.3g} m of the "
+              f"+-{scenario['pendulum']['track_half_length']:g} m track: the extremal "
+              f"reaches {held['reach']:.3f} m, J {held['cost']:.2f} -> {reference.cost:.2f} N^2 s")
     diagnostics = summary.get("diagnostics", {})
     if "switch_time" in diagnostics:
         took = diagnostics["replan_seconds"]

@@ -52,6 +52,9 @@ class _Progress:
 
 def _run_solve(args) -> int:
     from controllers.errors import SolverDidNotConverge
+    import numpy as np
+
+    from controllers.optimal.replan import DEFAULT_CART_FRACTION
     from controllers.optimal.swingup import DEFAULT_STARTS, DEFAULT_TIME_LIMIT, report
     from dip_env.model import resolve_pendulum
 
@@ -106,6 +109,14 @@ def _run_solve(args) -> int:
     else:
         print(f"  cart range: optimal {summary['cart_range_optimal']:.3f} m")
         print(f"  peak force: optimal {summary['max_force_optimal']:.1f} N")
+    reach = float(np.abs(np.asarray(optimum.x)[:, 0]).max())
+    bound = DEFAULT_CART_FRACTION * params.track_half_length
+    if reach > bound:
+        where = ("off the" if reach > params.track_half_length
+                 else f"past {DEFAULT_CART_FRACTION:.0%} of the")
+        print(f"  the cart reaches {reach:.3f} m, {where} +-{params.track_half_length:g} m "
+              f"track: `track` and `robustness` track the cheapest swing-up within "
+              f"+-{bound:.3g} m instead")
     if args.out:
         print(f"trajectory: {optimum.save(args.out)}")
     if args.plots:

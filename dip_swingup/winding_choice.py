@@ -172,9 +172,10 @@ class WindingChoice:
                         f", screening {c.screened[0]}/{c.screened[1]}")
             held = ("" if c.held_within is None else
                     f" (held within +-{c.held_within:.3g} m of the track)")
-            lines.append(f"  {_text(c.winding):>12}: J {c.cost:.2f} N^2 s{held}, expected closed-loop "
-                         f"cost {c.expected_cost:.3g} (at t_f {c.handover_cost:.3g}), final angle "
-                         f"RMS {', '.join(f'{v:.3f}' for v in c.final_angle_std)} rad{screened}")
+            lines.append(f"  {_text(c.winding):>12}: J {c.cost:.2f} N^2 s{held}, expected "
+                         f"closed-loop cost {c.expected_cost:.3g} (at t_f "
+                         f"{c.handover_cost:.3g}), final angle RMS "
+                         f"{', '.join(f'{v:.3f}' for v in c.final_angle_std)} rad{screened}")
         return "\n".join(lines)
 
 

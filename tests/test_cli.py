@@ -156,8 +156,8 @@ def test_a_reference_held_on_the_track_is_said_and_recorded(tmp_path, capsys):
     `track` tracks the cheapest swing-up within the re-plans' 0.9 m, says so, and writes it."""
     assert main(["solve", "--pendulum", "tip", "--tf", "2.8", "--winding", "1,1,-1"]) == 0
     said = capsys.readouterr().out
-    assert "off the +-1 m track: `track` and `robustness` track the cheapest swing-up within " \
-           "+-0.9 m instead" in said
+    assert ("off the +-1 m track: `track` and `robustness` track the cheapest swing-up "
+            "within +-0.9 m instead") in said
     scenario = tmp_path / "short.json"
     scenario.write_text(json.dumps({"name": "short", "pendulum": "tip", "tf": 2.8,
                                     "winding": [1, 1, -1]}))

@@ -51,9 +51,9 @@ class _Progress:
 
 
 def _run_solve(args) -> int:
-    from controllers.errors import SolverDidNotConverge
     import numpy as np
 
+    from controllers.errors import SolverDidNotConverge
     from controllers.optimal.replan import DEFAULT_CART_FRACTION
     from controllers.optimal.swingup import DEFAULT_STARTS, DEFAULT_TIME_LIMIT, report
     from dip_env.model import resolve_pendulum

@@ -377,3 +377,23 @@ def test_a_new_pendulum_solves_as_with_its_numbers_folded_in(monkeypatch):
         inversion._problem.cache_clear()
     assert folded.cost == pytest.approx(parametric.cost, rel=1e-10)
     np.testing.assert_allclose(folded.state(parametric.t), parametric.x, atol=1e-7)
+
+
+def test_a_heavy_carts_costates_converge_to_their_round_off_floor():
+    """A 10 kg cart under two 0.35 kg links: the costates are thousands, and Newton's relative
+    residual stalls at its round-off floor (1e-10 to 4e-10), above the 1e-10 it asks for. The
+    solve stops there instead of failing, and agrees with the direct transcription."""
+    from dataclasses import replace
+
+    from controllers.optimal.guesses import shape_guess
+    from dip_env.model import PendulumParams
+
+    heavy = replace(PendulumParams(), cart_mass=10.0, link_masses=(0.4, 0.3),
+                    com_distances=(0.25, 0.25), joint_distances=(0.5,),
+                    inertias=(0.00833, 0.00625), link_lengths=(0.5, 0.5), force_limit=150.0)
+    direct = solve_direct(2.2, heavy, guess=shape_guess(2.2, heavy, "monotone"),
+                          n_intervals=100, winding=(1, 1))
+    assert np.abs(direct.costate).max() > 1e3
+    optimum = solve_indirect(direct)
+    assert optimum.max_residual <= 1e-6
+    assert optimum.cost == pytest.approx(direct.cost, rel=1e-5)

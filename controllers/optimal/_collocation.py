@@ -58,6 +58,14 @@ from controllers.optimal._lapack_batch import BlockFactors, band_layout, factori
 
 __all__ = ["GaussCollocation", "CollocationResult", "gauss_points"]
 
+#: Newton stops at the round-off floor of its residual when that floor is above its tolerance
+#: but within this factor of ``newton_tol``: the relative residual then stalls (the cart's
+#: costates of a 10 kg cart are thousands, those of a 30 kg cart tens of thousands, and
+#: their floors 1e-10 to 3e-8).
+ROUND_OFF_GATE = 1e3
+#: Steps in a row without halving the residual that mark the round-off floor.
+STALLED_STEPS = 3
+
 
 def gauss_points(s: int):
     """Gauss-Legendre nodes and weights on [0, 1], shapes (s,)."""
@@ -572,7 +580,7 @@ class GaussCollocation:
 
     # --- solving ----------------------------------------------------------------------
     def _newton(self, w, mesh, newton_tol, bc_tol, max_iter, chord=None, reuse=0.3,
-                previous=None, start=None):
+                previous=None, start=None, floor=None):
         """Damped Newton on one mesh, reusing the Jacobian while it contracts well.
 
         After a full step whose simplified (next-step) norm is at most ``reuse``
@@ -585,6 +593,12 @@ class GaussCollocation:
         counts as stale (refreshed, not damped, if its step fails the test).
 
         ``start``: the residual (R, F, y_pts, p) at ``w`` on this mesh, if already known.
+
+        ``floor``: where the largest relative collocation residual stops falling below
+        this (for :data:`STALLED_STEPS` steps in a row, the boundary residuals within
+        ``bc_tol``), the iterate is at the round-off floor of the residual and is taken as
+        converged. With costates of thousands (a cart of 10 kg) that floor is above
+        ``newton_tol``; None (the default) never takes it.
 
         Returns
         -------
@@ -613,7 +627,7 @@ class GaussCollocation:
             return (w, True, 0, 0, "converged", chord,
                     None if chord is None else chord[0].blocks, (R, F, y_pts, p))
         solve_step, pending = chord if chord is not None else (None, None)
-        jacobians = 0
+        jacobians, lowest, flat = 0, math.inf, 0
         for it in range(1, max_iter + 1):
             fresh = pending is None
             if fresh:
@@ -656,6 +670,15 @@ class GaussCollocation:
                 return (w, True, it, jacobians, "converged",
                         None if pending is None else (solve_step, pending), solve_step.blocks,
                         (R, F, y_pts, p))
+            if floor is not None and np.all(np.abs(R[:nb]) <= bc_tol):
+                col = self._collocation_rows(R, K) / hh3
+                relative = float(np.max(np.abs(col) / (1.0 + np.abs(F))))
+                flat = flat + 1 if relative > 0.5 * lowest else 0
+                lowest = min(lowest, relative)
+                if lowest <= floor and flat >= STALLED_STEPS:
+                    return (w, True, it, jacobians,
+                            f"converged to the residual's round-off floor ({lowest:.1e})",
+                            None, solve_step.blocks, (R, F, y_pts, p))
         return (w, False, max_iter, jacobians, f"Newton did not converge in {max_iter} iterations",
                 None, None, None)
 
@@ -727,11 +750,12 @@ class GaussCollocation:
         w = self.initial_unknowns(mesh, guess, p_guess)
         total, jacobians, meshes, blocks = 0, 0, [], None
         loose = max(newton_tol, coarse_newton_tol * tol)
+        floor = ROUND_OFF_GATE * newton_tol
         for refinement in range(max_refinements + 1):
             K = mesh.size - 1
             meshes.append(K)
             w, ok, its, jacs, message, chord, blocks, state = self._newton(
-                w, mesh, loose, bc_tol, max_iter, previous=blocks)
+                w, mesh, loose, bc_tol, max_iter, previous=blocks, floor=floor)
             total, jacobians = total + its, jacobians + jacs
             rms = None  # the dense residual, while it is that of the current w
             if ok and loose > newton_tol:
@@ -739,7 +763,8 @@ class GaussCollocation:
                 rms = self.rms_residuals(mesh, V, p)
                 if np.all(rms <= tol):
                     w, ok, its, jacs, message, _, _, _ = self._newton(
-                        w, mesh, newton_tol, bc_tol, max_iter, chord=chord, start=state)
+                        w, mesh, newton_tol, bc_tol, max_iter, chord=chord, start=state,
+                        floor=floor)
                     total, jacobians = total + its, jacobians + jacs
                     if its:
                         rms = None

@@ -106,8 +106,10 @@ class IdentificationResult:
     theta : ndarray, shape (n_theta,)
         Estimated lumped parameters, ordered as ``names``.
     theta_std : ndarray, shape (n_theta,)
-        Rough standard deviations: the diagonal of the inverse of the weighted
-        normal equations' matrix. Overlapping windows make them optimistic.
+        Rough standard deviations: the instrumental-variable sandwich
+        H^-1 (Z'Z + P) H^-T of the weighted equations (H = Z'A + P, P the prior's
+        precision), which stays positive where H is not symmetric. Overlapping windows
+        make them optimistic.
     cart_coulomb : float
         Estimated Coulomb friction of the cart (N).
     names : list of str
@@ -386,7 +388,7 @@ def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses
     nq, nt = A.shape[1], len(names)
 
     def solve(row_std, pulse=None):
-        """The weighted MAP estimate, its normal matrix and the residuals."""
+        """The weighted MAP estimate, its covariance and the residuals."""
         W = A / row_std[None, :, None]
         V = Z / row_std[None, :, None]
         r = rhs / row_std[None, :]
@@ -397,10 +399,13 @@ def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses
             column[:, 0, 0] = pulse / row_std[0]
             W, V = np.concatenate([W, column], axis=2), np.concatenate([V, column], axis=2)
             mean, std = np.append(mean, 0.0), np.append(std, pulse_prior_std)
-        H = np.einsum("kri,krj->ij", V, W) + np.diag(1.0 / std ** 2)
+        precision = np.diag(1.0 / std ** 2)
+        H = np.einsum("kri,krj->ij", V, W) + precision
         g = np.einsum("kri,kr->i", V, r) + mean / std ** 2
         est = np.linalg.solve(H, g)
-        return est, H, (r - np.einsum("kri,i->kr", W, est)) * row_std[None, :]
+        H_inv = np.linalg.inv(H)
+        covariance = H_inv @ (np.einsum("kri,krj->ij", V, V) + precision) @ H_inv.T
+        return est, covariance, (r - np.einsum("kri,i->kr", W, est)) * row_std[None, :]
 
     # Rows have different units (N s, N m s); weight each by its own residual scatter.
     est, _, res = solve(np.ones(nq))
@@ -415,9 +420,9 @@ def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses
         # The pulse inflated the cart row's scatter: weigh the rows again without it.
         _, _, res = solve(row_std, pulse_column)
         row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
-    est, H, res = solve(row_std, pulse_column)
+    est, covariance, res = solve(row_std, pulse_column)
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
-    std = np.sqrt(np.diag(np.linalg.inv(H)))
+    std = np.sqrt(np.diag(covariance))
     if pulse_column is not None:
         # Its column sits with the unknowns on the left, opposite the applied force.
         pulse = (-float(est[nt + 1]), start * dt, (start + steps) * dt)

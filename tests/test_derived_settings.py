@@ -6,6 +6,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from controllers.derived import per_link, scaling
@@ -15,7 +16,7 @@ from controllers.tracking.rig import RigSettings
 from controllers.tracking.tvlqr import TVLQRSettings
 from controllers.tuning import (load_settings, reference_pendulum, settings_with_origin,
                                 tuned_values)
-from dip_env.bench.scenario import load_scenario, scaled_scenario
+from dip_env.bench.scenario import load_scenario, scaled_scenario, validate_scenario
 from dip_env.model import PendulumParams, load_pendulum, resolve_pendulum
 from dip_env.model.scales import pendulum_scales
 
@@ -176,6 +177,9 @@ def test_a_scenario_scaled_to_a_pendulum_twice_the_size(dip, big):
     assert scaled["quantization"][0] == pytest.approx([2 * v for v in lab["quantization"][0]])
     assert scaled["quantization"][1] == lab["quantization"][1]
     assert scaled["pulse_duration"] == pytest.approx(SQRT2 * lab["pulse_duration"])
+    # Twice the size is sqrt(2) times slower: as still in its own time, its rates are lower.
+    assert lab["rate_tolerance"] == 1.0
+    assert scaled["rate_tolerance"] == pytest.approx(1.0 / SQRT2)
     for key in ("tf", "delay", "force_lag", "control_period", "param_spread", "pulse_window"):
         assert scaled[key] == lab[key]
     assert resolve_pendulum(scaled["pendulum"]) == big
@@ -200,10 +204,15 @@ def test_another_pendulum_meets_the_scenario_scaled_unless_asked_as_written(dip,
     assert scaled["name"] == "lab-scaled"
     written = with_pendulum(lab, big)
     assert written["cart_friction"] == lab["cart_friction"] and written["name"] == "lab"
-    # Nothing to carry: the scenario's own pendulum, or a scenario without imperfections.
+    # Nothing to carry to the scenario's own pendulum; a scenario without imperfections
+    # carries only its success criterion's rate tolerance.
     assert with_pendulum(lab, "dip", scaled=True) == lab
     nominal = load_scenario("nominal")
-    assert with_pendulum(nominal, big, scaled=True) == with_pendulum(nominal, big)
+    carried, written = with_pendulum(nominal, big, scaled=True), with_pendulum(nominal, big)
+    assert carried["rate_tolerance"] == pytest.approx(1.0 / SQRT2)
+    same = ("name", "description", "rate_tolerance")
+    assert ({k: v for k, v in carried.items() if k not in same}
+            == {k: v for k, v in written.items() if k not in same})
 
 
 def test_a_sweep_carries_its_disturbance_levels_to_the_pendulum(dip, big):
@@ -244,3 +253,19 @@ def test_the_commands_scale_a_scenario_to_their_pendulum_by_default(command):
     assert with_options(realistic, written)["cart_friction"] == realistic["cart_friction"]
     with pytest.raises(SystemExit):
         parse([command, "--imperfections", "halved"])
+
+
+def test_success_holds_the_rates_to_the_scenarios_tolerance():
+    """A balance whose link rate peaks at 1.2 rad/s fails the DIP's 1 rad/s and passes a
+    scenario carried to a pendulum fast enough to allow 1.5; a tolerance must be positive."""
+    from dip_env.bench.rollout import score_trial
+
+    states = np.zeros((400, 6))
+    states[:, 1:3] = [np.pi, -np.pi]
+    states[200, 4] = 1.2
+    kwargs = dict(terminated=False, steps=400, window=300, dt=0.005, track=1.0)
+    assert not score_trial(states, [0.0] * 400, **kwargs).success
+    assert score_trial(states, [0.0] * 400, rate_tolerance=1.5, **kwargs).success
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="'rate_tolerance' must be a positive number"):
+            validate_scenario({"rate_tolerance": bad})

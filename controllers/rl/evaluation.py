@@ -2,8 +2,8 @@
 
 Evaluation never uses the training reward: it is the robustness benchmark's
 swing-up task and success criterion (:func:`dip_env.bench.run_trial`): both
-links within 0.1 rad of upright with rates below 1 rad/s over the last 2 s of a
-5.2 s episode, cart on the track.
+links within 0.1 rad of upright with rates below the scenario's ``rate_tolerance``
+(1 rad/s on the DIP) over the last 2 s of a 5.2 s episode, cart on the track.
 """
 
 from __future__ import annotations

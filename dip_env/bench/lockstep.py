@@ -335,7 +335,8 @@ def run_batch(controller, scenario: dict, seed: int, trials: Sequence[int], *,
         forces_b = applied[:m, b].tolist()
         out.append(score_trial(states[:m, b], forces_b, terminated=terminated[b], steps=steps,
                                window=window, dt=dt,
-                               track=float(envs[b].params.track_half_length)))
+                               track=float(envs[b].params.track_half_length),
+                               rate_tolerance=float(scenario["rate_tolerance"])))
         if records is not None:
             records[trial] = [(j * dt + dt, states[j, b].copy(), u) for j, u in enumerate(forces_b)]
     return out

@@ -6,8 +6,9 @@ runs many at once. Both hand what they recorded to :func:`score_trial`, the one
 place where success is decided and a trial's figures are computed.
 
 Success: over the last ``success_window`` seconds every link stays within
-:data:`ANGLE_TOLERANCE` of upright with rates below :data:`RATE_TOLERANCE`, and the
-cart stays on the track, until the episode's last step.
+:data:`ANGLE_TOLERANCE` of upright with rates below the scenario's ``rate_tolerance``
+(:data:`RATE_TOLERANCE` as written; carried to another pendulum in proportion to its
+natural frequency), and the cart stays on the track, until the episode's last step.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ __all__ = ["ANGLE_TOLERANCE", "RATE_TOLERANCE", "TrialResult", "ActTiming", "sco
            "run_trial"]
 
 ANGLE_TOLERANCE = 0.1  # rad from upright
-RATE_TOLERANCE = 1.0   # rad/s
+RATE_TOLERANCE = 1.0   # rad/s, a scenario's rate_tolerance unless it says otherwise
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ class ActTiming:
 
 
 def score_trial(states, applied, *, terminated: bool, steps: int, window: int, dt: float,
-                track: float) -> TrialResult:
+                track: float, rate_tolerance: float = RATE_TOLERANCE) -> TrialResult:
     """Decide a trial's success and compute its figures from what its episode recorded.
 
     Parameters
@@ -88,6 +89,8 @@ def score_trial(states, applied, *, terminated: bool, steps: int, window: int, d
         The control period (s).
     track : float
         Half-length of the trial's track (m).
+    rate_tolerance : float
+        The largest link rate (rad/s) of a held upright: the scenario's ``rate_tolerance``.
 
     Returns
     -------
@@ -99,7 +102,7 @@ def score_trial(states, applied, *, terminated: bool, steps: int, window: int, d
     worst = np.full(steps, np.nan)
     worst[:m] = upright_error(states[:, 1:1 + n]).max(axis=1)
     held[:m] = ((worst[:m] < ANGLE_TOLERANCE)
-                & (np.abs(states[:, 2 + n:]).max(axis=1) < RATE_TOLERANCE)
+                & (np.abs(states[:, 2 + n:]).max(axis=1) < rate_tolerance)
                 & (np.abs(states[:, 0]) <= track))
     # A running sum, not np.sum's pairwise one: the figures of record stay those of before.
     effort = max_force = 0.0
@@ -236,7 +239,8 @@ def run_trial(controller: Controller, scenario: dict, seed: int, trial: int, *, 
                                 background_seconds=tuple(background_seconds),
                                 background_lead=lead))
     result = score_trial(states, forces, terminated=terminated, steps=steps,
-                         window=window_steps(scenario), dt=dt, track=track)
+                         window=window_steps(scenario), dt=dt, track=track,
+                         rate_tolerance=float(scenario["rate_tolerance"]))
     if not background:
         return result
     return replace(result, background_jobs=len(background_seconds), background_late=int(late),

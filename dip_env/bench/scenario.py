@@ -27,6 +27,8 @@ winding                the reference's upright end state: "robust" (the default:
                        (th_i(t_f) = pi w_i), the cheapest of that winding
 hold_seconds           time after t_f until the episode ends (s)
 success_window         final window in which balance must hold (s)
+rate_tolerance         the largest link rate of a held balance (rad/s, default 1);
+                       the angle's is 0.1 rad (``dip_env.bench.rollout``)
 control_period         controller sample period (s)
 param_scales           fixed factors by paper symbol, e.g. {"m1": 1.1}; the symbols
                        of the scenario's pendulum (:func:`parameter_symbols`)
@@ -96,6 +98,8 @@ SCENARIO_DEFAULTS = {
     "tf": 2.2,
     "hold_seconds": 3.0,
     "success_window": 2.0,
+    # rad/s: the largest link rate of a held upright (dip_env.bench.rollout.RATE_TOLERANCE)
+    "rate_tolerance": 1.0,
     "control_period": 0.005,
     "param_scales": {},
     "param_spread": 0.0,
@@ -185,7 +189,7 @@ def validate_scenario(data: dict) -> dict:
                          f"known: {sorted(SCENARIO_DEFAULTS)}")
     sc = dict(SCENARIO_DEFAULTS)
     sc.update(data)
-    for key in ("tf", "hold_seconds", "success_window", "control_period"):
+    for key in ("tf", "hold_seconds", "success_window", "rate_tolerance", "control_period"):
         if not (isinstance(sc[key], (int, float)) and math.isfinite(sc[key]) and sc[key] > 0):
             raise ValueError(f"scenario key {key!r} must be a positive number, got {sc[key]!r}")
     for key in RANGE_KEYS:
@@ -302,7 +306,7 @@ def with_pendulum(scenario: dict, pendulum, *, scaled: bool = False) -> dict:
         False keeps the scenario's numbers as written (0.5 N of friction stays 0.5 N on
         any pendulum). True carries them to the new pendulum's weight, size and time
         scale by :func:`scaled_scenario`, named ``<name>-scaled``; where that changes
-        nothing (the scenario's own pendulum, or a scenario without imperfections) the
+        nothing (the scenario's own pendulum, or one as fast without imperfections) the
         name is kept too. The command line's ``--imperfections scaled`` (its default) is
         True.
 
@@ -353,7 +357,9 @@ def scaled_scenario(scenario: dict, params, name: str | None = None) -> dict:
       noise (m/s) by track x frequency; angle noise and quantization (rad) unchanged, angle
       rate noise (rad/s) by the frequency (a single number for cart and angles becomes a
       [cart, angle] pair);
-    - ``pulse_duration`` (s) by the time scale 1 / frequency.
+    - ``pulse_duration`` (s) by the time scale 1 / frequency;
+    - the success criterion's ``rate_tolerance`` (rad/s) by the frequency: a pendulum twice
+      as fast, as still in its own time, has twice the rates.
 
     The rest is the scenario's: t_f, hold and success windows (the benchmark's choices; the
     push window is a part of the swing of t_f), the control period, delay and motor lag
@@ -391,6 +397,7 @@ def scaled_scenario(scenario: dict, params, name: str | None = None) -> dict:
         # Without a push its duration means nothing; left as it is, a scenario without
         # imperfections is the same on every pendulum.
         out["pulse_duration"] = _times(scenario["pulse_duration"], 1.0 / rate)
+    out["rate_tolerance"] = scenario["rate_tolerance"] * rate
     out["name"] = name or f"{scenario['name']}-scaled"
     out["description"] = (f"{scenario['description']} Scaled to another pendulum "
                           f"(dip_env.bench.scenario.scaled_scenario).").strip()

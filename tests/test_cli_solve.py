@@ -97,13 +97,15 @@ def test_progress_only_on_a_terminal(capsys, monkeypatch):
 
 
 def test_a_failed_winding_is_one_short_clause_and_its_starts_are_in_the_json(tmp_path, capsys):
-    # At 1.3 s the DIP's winding (1, 1) has no extremal any start reaches, (1, -1) has one: the
-    # summary says so in a clause, and the JSON keeps what each start did.
+    # From the inversion start alone, the DIP's winding (1, -1) at 2.2 s has no extremal and
+    # (1, 1) has the paper's: the summary says so in a clause, and the JSON keeps what each
+    # start did.
     summary_path = tmp_path / "s.json"
-    assert main(["solve", "--tf", "1.3", "--json", str(summary_path)]) == 0
+    assert main(["solve", "--tf", "2.2", "--starts", "inversion",
+                 "--json", str(summary_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    failed = [line for line in lines if line.startswith("  winding 1,1:")]
-    assert failed == [f"  winding 1,1: failed (no start converged; each start's outcome in "
+    failed = [line for line in lines if line.startswith("  winding 1,-1:")]
+    assert failed == [f"  winding 1,-1: failed (no start converged; each start's outcome in "
                       f"{summary_path})"]
-    error = json.loads(summary_path.read_text())["windings"]["1,1"]["error"]
+    error = json.loads(summary_path.read_text())["windings"]["1,-1"]["error"]
     assert error.startswith("no start converged: ") and "inversion" in error

@@ -58,12 +58,9 @@ from controllers.optimal._lapack_batch import BlockFactors, band_layout, factori
 
 __all__ = ["GaussCollocation", "CollocationResult", "gauss_points"]
 
-#: Newton stops at the round-off floor of its residual when that floor is above its tolerance
-#: but within this factor of ``newton_tol``: the relative residual then stalls (the cart's
-#: costates of a 10 kg cart are thousands, those of a 30 kg cart tens of thousands, and
-#: their floors 1e-10 to 3e-8).
+#: Newton stops where its relative residual stalls (:data:`STALLED_STEPS` steps without
+#: halving) below this times ``newton_tol``: its round-off floor (costates of thousands).
 ROUND_OFF_GATE = 1e3
-#: Steps in a row without halving the residual that mark the round-off floor.
 STALLED_STEPS = 3
 
 
@@ -594,11 +591,8 @@ class GaussCollocation:
 
         ``start``: the residual (R, F, y_pts, p) at ``w`` on this mesh, if already known.
 
-        ``floor``: where the largest relative collocation residual stops falling below
-        this (for :data:`STALLED_STEPS` steps in a row, the boundary residuals within
-        ``bc_tol``), the iterate is at the round-off floor of the residual and is taken as
-        converged. With costates of thousands (a cart of 10 kg) that floor is above
-        ``newton_tol``; None (the default) never takes it.
+        ``floor``: a stalled relative residual below it (boundary residuals within
+        ``bc_tol``) is the round-off floor, taken as converged; None never takes it.
 
         Returns
         -------

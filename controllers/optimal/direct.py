@@ -247,8 +247,10 @@ def held_on_track(reference: Trajectory, cart_limit: float, *, n_intervals: int 
     millimetres or leave it. A tracking controller then has no room for its error there,
     and every trial whose cart is a little ahead of the reference leaves the track. This
     solves the same problem with ``|x| <= cart_limit`` on the cart (the direct NLP,
-    :meth:`DirectCollocation.solve`, seeded by ``reference``): the constrained optimum,
-    which costs the least effort among swing-ups that keep that room.
+    :meth:`DirectCollocation.solve`, seeded by ``reference``): the constrained local optimum
+    IPOPT reaches from the extremal. That may also be another extremal of the winding, which
+    never touches the bound and costs less than ``reference`` (the long DIP of
+    ``benchmarks/pendulums/`` at 2.2 s: 66.58 against 73.73 N^2 s).
 
     Parameters
     ----------

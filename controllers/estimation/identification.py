@@ -387,8 +387,8 @@ def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses
     record; ``pulses`` (steps, first samples, columns) the candidate pushes, or None."""
     nq, nt = A.shape[1], len(names)
 
-    def solve(row_std, pulse=None):
-        """The weighted MAP estimate, its covariance and the residuals."""
+    def solve(row_std, pulse=None, covariance=False):
+        """The weighted MAP estimate, the residuals and (asked for) the estimate's covariance."""
         W = A / row_std[None, :, None]
         V = Z / row_std[None, :, None]
         r = rhs / row_std[None, :]
@@ -403,12 +403,14 @@ def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses
         H = np.einsum("kri,krj->ij", V, W) + precision
         g = np.einsum("kri,kr->i", V, r) + mean / std ** 2
         est = np.linalg.solve(H, g)
+        res = (r - np.einsum("kri,i->kr", W, est)) * row_std[None, :]
+        if not covariance:
+            return est, res
         H_inv = np.linalg.inv(H)
-        covariance = H_inv @ (np.einsum("kri,krj->ij", V, V) + precision) @ H_inv.T
-        return est, covariance, (r - np.einsum("kri,i->kr", W, est)) * row_std[None, :]
+        return est, res, H_inv @ (np.einsum("kri,krj->ij", V, V) + precision) @ H_inv.T
 
     # Rows have different units (N s, N m s); weight each by its own residual scatter.
-    est, _, res = solve(np.ones(nq))
+    est, res = solve(np.ones(nq))
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
     pulse, pulse_column = None, None
     if pulses is not None:
@@ -418,9 +420,9 @@ def _fit_forces(rhs, *, A, Z, dt, prior_mean, prior_std, pulse_prior_std, pulses
         best = int(np.argmin(objectives))
         start, pulse_column = int(firsts[best]), columns[best]
         # The pulse inflated the cart row's scatter: weigh the rows again without it.
-        _, _, res = solve(row_std, pulse_column)
+        _, res = solve(row_std, pulse_column)
         row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
-    est, covariance, res = solve(row_std, pulse_column)
+    est, res, covariance = solve(row_std, pulse_column, covariance=True)
     row_std = np.maximum(np.sqrt(np.mean(res ** 2, axis=0)), 1e-9)
     std = np.sqrt(np.diag(covariance))
     if pulse_column is not None:

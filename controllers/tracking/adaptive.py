@@ -329,7 +329,7 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         guess = shifted_guess(self.trajectory, k_sw * self.dt)
         cart_limit = self.cart_limit
         if cart_limit is None:  # the default margin gives way to what the re-plan must hold
-            cart_limit = widened_cart_limit(DEFAULT_CART_FRACTION * model.track_half_length,
+            cart_limit = widened_cart_limit(DEFAULT_CART_FRACTION * self.params.track_half_length,
                                             x_switch[0],
                                             guess(np.linspace(0.0, horizon, 50))[0][:, 0],
                                             self.params.track_half_length)

@@ -116,6 +116,25 @@ def test_solve_on_a_heavy_dip_finds_a_cheaper_extremal_than_the_cold_starts():
     assert best.max_residual <= 1e-6 and best.params == heavy
 
 
+def test_the_descent_leaves_a_saddle_for_a_cheaper_extremal_and_keeps_a_minimum():
+    """An extremal satisfies only the first-order conditions. The long DIP's (1, -1)
+    extremal carried over from the DIP at 2.2 s is not a minimum of the effort: the direct
+    NLP seeded by it descends to a cheaper extremal. The heavy DIP's is one, and stays."""
+    pendulums = ROOT / "benchmarks" / "pendulums"
+    long_dip = load_pendulum(pendulums / "long_dip.yaml")
+    carried = solve(2.2, long_dip, winding=(1, -1), starts=("transfer",))
+    best = solve(2.2, long_dip, winding=(1, -1), starts=("transfer", "descent"))
+    assert "descent" in DEFAULT_STARTS and DEFAULT_STARTS[-1] == "descent"
+    assert best.extra["start"] == "descent"
+    assert best.extra["descended_from"] == {"start": "transfer", "J": carried.cost}
+    assert best.cost < 0.95 * carried.cost and best.max_residual <= 1e-6
+    heavy = load_pendulum(pendulums / "heavy_dip.yaml")
+    carried = solve(2.2, heavy, winding=(1, -1), starts=("transfer",))
+    kept = solve(2.2, heavy, winding=(1, -1), starts=("transfer", "descent"))
+    assert kept.extra["start"] == "transfer" and repr(kept.cost) == repr(carried.cost)
+    assert kept.extra["starts"]["descent"]["indirect"] == "returned to the same extremal"
+
+
 def test_library_false_means_no_stored_extremal_at_all():
     heavy = dataclasses.replace(PendulumParams(), cart_mass=1.5)
     best = solve(2.2, heavy, winding=(1, 1), starts=("transfer", "inversion"), library=False)

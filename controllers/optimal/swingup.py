@@ -48,6 +48,10 @@ distinct direct optima -> indirect):
 ``"continuation"``
     A given solution for a shorter time, started late (waiting while hanging is free), or
     for a longer time, squeezed; used by :func:`sweep`.
+``"descent"``
+    Last, from each winding's cheapest extremal: the direct NLP seeded by it, refined by the
+    indirect solver, kept if cheaper (:mod:`controllers.optimal.descent`: an extremal may be
+    a saddle of the effort).
 
 ``solve(tf)`` is the robust call; the paper's fast path (what ``benchmarks/bench_solver.py``
 times as (a)) is ``solve(tf, winding=(1, 1), starts=("inversion",), direct_seed=False)``:
@@ -84,6 +88,7 @@ from controllers.errors import SolverDidNotConverge
 from controllers.optimal._budget import (SolveBudget, checked_jobs, failure_line,
                                         windings_in_processes)
 from controllers.optimal._bvp import check_tf
+from controllers.optimal.descent import DESCENT, descend
 from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.guesses import SHAPE_STARTS, delayed, shape_guess
@@ -97,13 +102,13 @@ from controllers.optimal.winding import (canonical, canonical_windings, check_wi
 
 __all__ = ["solve", "solve_windings", "sweep", "report",
            "windings_to_solve", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
-           "KNOWN_STARTS", "SwingupSettings", "library_intervals", "DEFAULT_TIME_LIMIT",
+           "KNOWN_STARTS", "DESCENT", "SwingupSettings", "library_intervals", "DEFAULT_TIME_LIMIT",
            "BEYOND_REFINE_FACTOR"]
 
 #: The starts that need no library: the paper's, the shape guesses, a delayed shorter solution.
 COLD_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
 #: Starts tried by :func:`solve` by default, in order.
-DEFAULT_STARTS = ("library", "transfer") + COLD_STARTS
+DEFAULT_STARTS = ("library", "transfer") + COLD_STARTS + (DESCENT,)
 #: Starts of :func:`sweep`: its continuation from the previous optimum replaces "delayed".
 SWEEP_STARTS = ("library", "transfer", "inversion") + SHAPE_STARTS
 #: Relative slack of the bound check (the cheapest stored extremal of a shorter time): the
@@ -341,7 +346,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
         best = _beyond_cold_range(tf, params, winding, starts, solve_kwargs, outcomes)
         return _finish(best, tf, params, winding, starts, outcomes, None, t0, solve_kwargs)
     for start in starts:
-        if start == "library":
+        if start in ("library", DESCENT):
             continue
         if budget.spent(f"start {start} (winding {format_winding(winding)})"):
             outcomes[start] = "not run: time limit"
@@ -424,6 +429,8 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
             break
     if extremals:
         best = min(extremals + ([best] if best is not None else []), key=lambda tr: tr.cost)
+    if best is not None and DESCENT in starts:
+        best = _descend(best, tf, params, winding, solve_kwargs, outcomes)
     if best is None:
         resid = last_error.max_residual if last_error is not None else float("nan")
         mesh = last_error.mesh_size if last_error is not None else 0
@@ -440,6 +447,22 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
                           f"feasible here after a wait); returning J = {best.cost:.6g}",
                           RuntimeWarning, stacklevel=3)
     return _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kwargs)
+
+
+def _descend(best, tf, params, winding, solve_kwargs, outcomes):
+    """The ``"descent"`` start (:func:`controllers.optimal.descent.descend`) within the budget."""
+    budget = solve_kwargs["budget"]
+    if budget.spent(f"start {DESCENT} (winding {format_winding(winding)})"):
+        outcomes[DESCENT] = "not run: time limit"
+        return best
+    budget.step(DESCENT, start=False)
+    found, outcomes[DESCENT] = descend(
+        best, winding=winding, n_intervals=solve_kwargs["coarse_intervals"], tol=solve_kwargs["tol"],
+        max_nodes=solve_kwargs["max_nodes"],
+        max_iter=solve_kwargs["settings"].refine_newton_iterations)
+    if found is not best:
+        budget.found(found.cost)
+    return found
 
 
 def _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kwargs):

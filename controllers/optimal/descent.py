@@ -7,7 +7,10 @@ same winding next to it (the long DIP of ``benchmarks/pendulums/`` at 2.2 s, win
 (IPOPT's inertia correction does not stop at a saddle), and the indirect solver refines
 where it stops. At a minimum it returns to the same extremal, which is then kept as it was.
 :func:`controllers.optimal.swingup.solve` runs it last, from each winding's cheapest
-extremal (docs/guide/solving.md).
+extremal (docs/guide/solving.md), as a library build checks every extremal it stores
+(:mod:`controllers.optimal.library_build`, step 3). There the check runs on the finer
+``refine_intervals`` mesh and refines only where the direct cost is lower; at solve time the
+coarse mesh's optimum is always refined, since its cost carries the mesh's error.
 """
 
 from __future__ import annotations

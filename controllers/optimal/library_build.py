@@ -156,8 +156,9 @@ def _search(params, winding, grid, tol, log, search="multistart"):
     if search == "solve":
         for tf in grid:
             try:
-                tr = solve(tf, params, winding=winding, starts=("transfer",) + COLD_STARTS + (DESCENT,),
-                           tol=tol, time_limit=None)
+                tr = solve(tf, params, winding=winding,
+                           starts=("transfer",) + COLD_STARTS + (DESCENT,), tol=tol,
+                           time_limit=None)
             except SolverDidNotConverge:
                 _say(log, winding, f"tf={tf:.2f} solve: no start converged")
                 continue

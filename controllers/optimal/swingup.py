@@ -102,8 +102,8 @@ from controllers.optimal.winding import (canonical, canonical_windings, check_wi
 
 __all__ = ["solve", "solve_windings", "sweep", "report",
            "windings_to_solve", "COLD_STARTS", "DEFAULT_STARTS", "SWEEP_STARTS",
-           "KNOWN_STARTS", "DESCENT", "SwingupSettings", "library_intervals", "DEFAULT_TIME_LIMIT",
-           "BEYOND_REFINE_FACTOR"]
+           "KNOWN_STARTS", "DESCENT", "SwingupSettings", "library_intervals",
+           "DEFAULT_TIME_LIMIT", "BEYOND_REFINE_FACTOR"]
 
 #: The starts that need no library: the paper's, the shape guesses, a delayed shorter solution.
 COLD_STARTS = ("inversion",) + SHAPE_STARTS + ("delayed",)
@@ -430,7 +430,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
     if extremals:
         best = min(extremals + ([best] if best is not None else []), key=lambda tr: tr.cost)
     if best is not None and DESCENT in starts:
-        best = _descend(best, tf, params, winding, solve_kwargs, outcomes)
+        best = _descend(best, winding, solve_kwargs, outcomes)
     if best is None:
         resid = last_error.max_residual if last_error is not None else float("nan")
         mesh = last_error.mesh_size if last_error is not None else 0
@@ -449,7 +449,7 @@ def _solve_winding(tf, params, winding, starts, seed, *, settings, coarse_interv
     return _finish(best, tf, params, winding, starts, outcomes, inversion, t0, solve_kwargs)
 
 
-def _descend(best, tf, params, winding, solve_kwargs, outcomes):
+def _descend(best, winding, solve_kwargs, outcomes):
     """The ``"descent"`` start (:func:`controllers.optimal.descent.descend`) within the budget."""
     budget = solve_kwargs["budget"]
     if budget.spent(f"start {DESCENT} (winding {format_winding(winding)})"):
@@ -457,8 +457,8 @@ def _descend(best, tf, params, winding, solve_kwargs, outcomes):
         return best
     budget.step(DESCENT, start=False)
     found, outcomes[DESCENT] = descend(
-        best, winding=winding, n_intervals=solve_kwargs["coarse_intervals"], tol=solve_kwargs["tol"],
-        max_nodes=solve_kwargs["max_nodes"],
+        best, winding=winding, n_intervals=solve_kwargs["coarse_intervals"],
+        tol=solve_kwargs["tol"], max_nodes=solve_kwargs["max_nodes"],
         max_iter=solve_kwargs["settings"].refine_newton_iterations)
     if found is not best:
         budget.found(found.cost)

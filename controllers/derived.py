@@ -136,9 +136,12 @@ def scaled_replan_interval(interval: float | None, s: Scaling) -> float | None:
 
     Times (n_state / n_state_ref)^3, n_state = 2(N + 1), the growth of a re-plan's work per
     node and iteration with the state dimension
-    (:func:`controllers.optimal.replan.default_interval`), and not by the time scale: the
-    horizon and the lead both follow the time scale, so at the same interval the re-plan
-    fills the same part of its lead. None (the default mesh of the pendulum's N) stays None.
+    (:func:`controllers.optimal.replan.default_interval`), and not by the time scale. Where
+    t_f follows the time scale too, the horizon and the lead do, and at the same interval the
+    re-plan fills the same part of its lead. A scenario's t_f is its own, though
+    (:func:`dip_env.bench.scenario.scaled_scenario` keeps it), so on a faster pendulum the
+    same horizon meets a shorter lead (docs/design/realtime.md). None (the default mesh of
+    the pendulum's N) stays None.
 
     Parameters
     ----------

@@ -57,9 +57,9 @@ def default_interval(n_links: int) -> float:
     IPOPT iteration per mesh node grows with the cube of the state dimension (the KKT
     system's band; measured 2.3-2.9x from N = 2 to N = 3, the cube's ratio is 2.37), so a
     pendulum of N links gets as many nodes per unit of that work as the DIP, and a re-plan
-    that costs what the DIP's does. The leads and horizons follow the pendulum's time scale
-    together, so the interval does not (:mod:`controllers.derived`). N = 2: 10 ms; N = 3:
-    23.7 ms; N = 4: 46.3 ms.
+    that costs what the DIP's does. The interval does not follow the pendulum's time scale
+    (:func:`controllers.derived.scaled_replan_interval`). N = 2: 10 ms; N = 3: 23.7 ms;
+    N = 4: 46.3 ms.
 
     Parameters
     ----------

@@ -3,9 +3,9 @@
 The indirect solver finds extremals, trajectories that satisfy Pontryagin's first-order
 conditions. An extremal may still be a saddle of the effort, with a cheaper swing-up of the
 same winding next to it (the long DIP of ``benchmarks/pendulums/`` at 2.2 s, winding (1, -1):
-73.73 N^2 s, with 66.58 next to it). The direct NLP seeded by such an extremal moves downhill
-(IPOPT's inertia correction does not stop at a saddle), and the indirect solver refines
-where it stops. At a minimum it returns to the same extremal, which is then kept as it was.
+73.73 N^2 s, with 66.58 next to it). The direct NLP seeded by such an extremal can move
+downhill from it (on the coarse mesh the extremal is not even a stationary point), and the
+indirect solver refines where IPOPT stops. At a minimum it returns to the same extremal, which is then kept as it was.
 :func:`controllers.optimal.swingup.solve` runs it last, from each winding's cheapest
 extremal (docs/guide/solving.md), as a library build checks every extremal it stores
 (:mod:`controllers.optimal.library_build`, step 3). There the check runs on the finer

@@ -58,7 +58,7 @@ from controllers.optimal.direct import solve_direct
 from controllers.optimal.indirect import solve_indirect
 from controllers.optimal.inversion import solve_inversion
 from controllers.optimal.guesses import SHAPE_STARTS, delayed, shape_guess
-from controllers.optimal.swingup import COLD_STARTS, DESCENT, solve
+from controllers.optimal.swingup import COLD_STARTS, solve
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import canonical_windings, check_winding, format_winding
 
@@ -156,9 +156,8 @@ def _search(params, winding, grid, tol, log, search="multistart"):
     if search == "solve":
         for tf in grid:
             try:
-                tr = solve(tf, params, winding=winding,
-                           starts=("transfer",) + COLD_STARTS + (DESCENT,), tol=tol,
-                           time_limit=None)
+                tr = solve(tf, params, winding=winding, starts=("transfer",) + COLD_STARTS,
+                           tol=tol, time_limit=None)
             except SolverDidNotConverge:
                 _say(log, winding, f"tf={tf:.2f} solve: no start converged")
                 continue

@@ -9,7 +9,7 @@ from scipy.integrate import quad
 from controllers.tracking.adaptive import AdaptiveSettings, ReplanningTVLQRController
 from dip_swingup.catalog import make_controller
 from controllers.estimation.identification import identify_lumped, identify_lumped_candidates
-from controllers.optimal.replan import replan, shifted_guess
+from controllers.optimal.replan import mesh_intervals, reference_duals, replan, shifted_guess
 from dip_env.model import ChainDynamics, PendulumParams, lumped_parameters, params_from_lumped
 from dip_env.bench import load_scenario, run_trial, trial_pulse, validate_scenario
 
@@ -167,6 +167,39 @@ def test_replan_from_the_reference_reproduces_its_remainder(optimal):
     assert abs(plan.cost - tail_cost) < 1e-4 * tail_cost
     assert np.abs(plan.state(t) - optimal.state(t + t0)).max() < 2e-3
     assert np.allclose(plan.state(plan.tf), [0, np.pi, np.pi, 0, 0, 0], atol=1e-8)
+
+
+def test_the_reference_s_multipliers_start_a_re_plan_nearer_its_optimum(optimal):
+    # Re-plans as the adaptive controller makes them: another model, from a state off the
+    # reference. Warm-started with the multipliers of the reference's own re-plan, IPOPT
+    # reaches the same optimum, never in more iterations than from zero multipliers and in
+    # fewer over the five.
+    t0 = 0.65
+    horizon = optimal.tf - t0
+    K = mesh_intervals(horizon, 2)
+    duals = reference_duals(optimal, t0, K, cart_limit=0.9 * optimal.params.track_half_length)
+    assert duals is not None and duals.n_intervals == K
+    cases = [({"m2": 1.15}, [0.01, -0.02, 0.02, 0.05, -0.3, 0.2]),
+             ({"m2": 1.1, "I2": 0.9}, [0.01, -0.02, 0.02, 0.08, -0.4, -0.2]),
+             ({"m1": 0.9, "m2": 1.1}, [0.0, 0.03, -0.02, 0.1, 0.4, -0.3]),
+             ({"c1": 1.4, "c2": 1.3}, [0.01, -0.02, 0.02, 0.05, -0.3, 0.2]),
+             ({"a2": 1.1, "I1": 0.9}, [0.02, 0.02, 0.0, -0.1, 0.3, 0.3])]
+    iterations = []
+    for scales, dx in cases:
+        model = optimal.params.scaled(**scales)
+        x0 = optimal.state(t0) + np.array(dx)
+        cold, warm = (replan(x0, horizon, model, shifted_guess(optimal, t0), n_intervals=K,
+                             duals=d) for d in (None, duals))
+        assert (cold.settings["dual_warm_start"], warm.settings["dual_warm_start"]) == (False, True)
+        assert abs(warm.cost - cold.cost) < 1e-7 * cold.cost
+        t = np.linspace(0.0, horizon, 200)
+        assert np.abs(warm.state(t) - cold.state(t)).max() < 1e-5
+        iterations.append((cold.settings["ipopt_iterations"], warm.settings["ipopt_iterations"]))
+    print("IPOPT iterations (zero multipliers, the reference's):", iterations)
+    assert all(w <= c for c, w in iterations) and sum(w for _, w in iterations) < sum(
+        c for c, _ in iterations)
+    with pytest.raises(ValueError, match="intervals"):
+        replan(x0, horizon, model, shifted_guess(optimal, t0), n_intervals=K + 1, duals=duals)
 
 
 @pytest.mark.parametrize("scales", [{"m2": 1.15}, {"I2": 0.85}])

@@ -7,12 +7,14 @@ parameters, so one NLP, built once per mesh, serves every identified model.
 The force is bounded by the actuator limit and the cart by a margin inside the
 track, which the unconstrained optimum need not respect once the model changes.
 Hermite-Simpson collocation, solved by IPOPT with exact CasADi derivatives and
-warm-started from the remainder of the current reference.
+warm-started from the remainder of the current reference; the multipliers come from the
+re-plan of the reference itself (:func:`reference_duals`), solved before the episode.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
@@ -28,9 +30,9 @@ from controllers.optimal._hermite_simpson import HermiteSimpsonMesh
 from controllers.optimal.trajectory import Trajectory
 from controllers.optimal.winding import check_winding, end_state, winding_of
 
-__all__ = ["MAX_ITERATIONS", "REFERENCE_INTERVAL", "ReplanProblem", "default_interval",
-           "mesh_intervals", "replan", "replan_problem", "shifted_guess", "DEFAULT_CART_FRACTION",
-           "widened_cart_limit"]
+__all__ = ["MAX_ITERATIONS", "REFERENCE_INTERVAL", "ReplanDuals", "ReplanProblem",
+           "default_interval", "mesh_intervals", "reference_duals", "replan", "replan_problem",
+           "shifted_guess", "DEFAULT_CART_FRACTION", "widened_cart_limit"]
 
 #: IPOPT's iteration limit for a re-plan, which bounds its time. Warm-started from the plan
 #: being tracked, every re-plan that converged took at most 13 iterations (281 re-plans of
@@ -74,6 +76,30 @@ def mesh_intervals(horizon: float, n_links: int, interval: float | None = None) 
     (s; default :func:`default_interval` of N), at least 20."""
     h = default_interval(n_links) if interval is None else float(interval)
     return max(20, int(round(float(horizon) / h)))
+
+
+@dataclass(frozen=True)
+class ReplanDuals:
+    """The multipliers of a solved re-plan, a warm start for IPOPT on a re-plan near it.
+
+    With no multipliers IPOPT starts from zero ones, so its first Hessian of the Lagrangian
+    is the cost's alone, singular in the states, and its first steps are regularised and
+    cut back. The multipliers of a nearby optimum give it the curvature of the dynamics from
+    the first iteration (docs/design/realtime.md).
+
+    Attributes
+    ----------
+    lam_x : ndarray, shape (n_w,)
+        Multipliers of the variables' bounds, in :class:`ReplanProblem`'s ordering.
+    lam_g : ndarray, shape (n_g,)
+        Multipliers of the constraints (start state, Simpson and midpoint defects).
+    n_intervals : int
+        K of the mesh they belong to; they fit only a problem on the same mesh.
+    """
+
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    n_intervals: int
 
 
 class ReplanProblem:
@@ -131,8 +157,19 @@ class ReplanProblem:
             f"replan_nlp_{n}links_{K}", opts)
 
     def solve(self, x0, horizon: float, params: PendulumParams, guess, *, cart_limit: float,
-              force_limit: float, winding=None) -> Trajectory:
+              force_limit: float, winding=None, duals: ReplanDuals | None = None) -> Trajectory:
         """Minimum-effort transfer from ``x0`` to the upright in ``horizon`` seconds.
+
+        The plan of :meth:`solve_with_duals`, without the multipliers.
+        """
+        return self.solve_with_duals(x0, horizon, params, guess, cart_limit=cart_limit,
+                                     force_limit=force_limit, winding=winding, duals=duals)[0]
+
+    def solve_with_duals(self, x0, horizon: float, params: PendulumParams, guess, *,
+                         cart_limit: float, force_limit: float, winding=None,
+                         duals: ReplanDuals | None = None) -> tuple[Trajectory, ReplanDuals]:
+        """Minimum-effort transfer from ``x0`` to the upright in ``horizon`` seconds, and its
+        multipliers.
 
         Parameters
         ----------
@@ -151,20 +188,30 @@ class ReplanProblem:
         winding : sequence of odd int, optional
             The upright to end in, th_i(T) = pi w_i (:mod:`controllers.optimal.winding`);
             default the one the guess ends in (that of the reference being re-planned).
+        duals : ReplanDuals, optional
+            IPOPT's starting multipliers, e.g. :func:`reference_duals`; default zero ones.
 
         Returns
         -------
-        Trajectory
-            ``method="replan"`` on [0, T], its ``params`` = ``params``.
+        plan : Trajectory
+            ``method="replan"`` on [0, T], its ``params`` = ``params``;
+            ``settings["dual_warm_start"]`` says whether ``duals`` were given.
+        duals : ReplanDuals
+            The multipliers at the optimum.
 
         Raises
         ------
         SolverDidNotConverge
             If IPOPT does not report success.
+        ValueError
+            If ``duals`` belong to another mesh.
         """
         if params.n_links != self.n_links:
             raise ValueError(f"the problem is built for {self.n_links} links, params have {params.n_links}")
         nx, K = self.n_state, self.n_intervals
+        if duals is not None and (not isinstance(duals, ReplanDuals) or duals.n_intervals != K):
+            raise ValueError(f"duals must be the ReplanDuals of a re-plan on {K} intervals, got "
+                             f"{getattr(duals, 'n_intervals', type(duals).__name__)}")
         x0 = np.asarray(x0, float)
         if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0 must be a finite state of shape ({nx},), got {x0!r}")
@@ -188,9 +235,10 @@ class ReplanProblem:
         end = end_state(self.n_links, winding)
         lbw[mesh.node_state_slice(K)] = ubw[mesh.node_state_slice(K)] = end
         theta = lumped_parameters(params)
+        warm = {} if duals is None else {"lam_x0": duals.lam_x, "lam_g0": duals.lam_g}
         start = time.perf_counter()
         sol = self._solver(x0=np.clip(w0, lbw, ubw), p=np.concatenate([[T], x0, theta]),
-                           lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
+                           lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0, **warm)
         stats = self._solver.stats()
         seconds = time.perf_counter() - start
         wopt = np.asarray(sol["x"]).ravel()
@@ -200,13 +248,14 @@ class ReplanProblem:
         t_all, x_all, u_all = HermiteSimpsonMesh.interleave(t_nodes, *mesh.unpack(wopt))
         # The state derivative from the NLP's own model, so the trajectory need not build one.
         x_dot = np.asarray(self._f(x_all.T, u_all[None, :], theta)).T
-        return Trajectory(t=t_all, x=x_all, u=u_all, x_dot=x_dot, params=params, tf=T,
+        plan = Trajectory(t=t_all, x=x_all, u=u_all, x_dot=x_dot, params=params, tf=T,
                           cost=float(sol["f"]),
                           max_residual=viol, method="replan",
                           settings={"n_intervals": K, "ipopt_iterations": int(stats["iter_count"]),
                                     "ipopt_status": stats["return_status"], "solve_seconds": seconds,
-                                    "cart_limit": cart_limit},
+                                    "cart_limit": cart_limit, "dual_warm_start": duals is not None},
                           extra={"winding": list(winding)})
+        return plan, ReplanDuals(np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel(), K)
 
 
 def _compiled_nlpsol(solver: ca.Function, stem: str, opts: dict) -> ca.Function:
@@ -278,7 +327,7 @@ def widened_cart_limit(cart_limit: float, x_start: float, path, track_half_lengt
 
 def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: int | None = None,
            cart_limit: float | None = None, force_limit: float | None = None,
-           winding=None) -> Trajectory:
+           winding=None, duals: ReplanDuals | None = None) -> Trajectory:
     """Re-plan the swing-up's remainder (cached NLP per N, g and mesh).
 
     Parameters
@@ -299,6 +348,8 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
         Default ``params.force_limit``.
     winding : sequence of odd int, optional
         The upright to end in; default the guess's (see :meth:`ReplanProblem.solve`).
+    duals : ReplanDuals, optional
+        IPOPT's starting multipliers (:func:`reference_duals`); default zero ones.
 
     Returns
     -------
@@ -308,7 +359,46 @@ def replan(x0, horizon: float, params: PendulumParams, guess, *, n_intervals: in
             else float(cart_limit))
     force = params.force_limit if force_limit is None else float(force_limit)
     return replan_problem(params, horizon, n_intervals).solve(
-        x0, horizon, params, guess, cart_limit=cart, force_limit=force, winding=winding)
+        x0, horizon, params, guess, cart_limit=cart, force_limit=force, winding=winding,
+        duals=duals)
+
+
+def reference_duals(trajectory: Trajectory, t_start: float, n_intervals: int, *,
+                    cart_limit: float) -> ReplanDuals | None:
+    """The multipliers of the re-plan of ``trajectory`` from its own state at ``t_start``.
+
+    The re-plan of the reference's remainder for the reference's own model, the one a
+    controller would make if the pendulum were nominal, solved once before the episode. Its
+    multipliers start IPOPT on the re-plans the episode makes, whose models and start states
+    lie near it: they took 3-6 IPOPT iterations where zero multipliers took 4-10 (the DIP and
+    the triple on their realistic and lab scenarios, docs/design/realtime.md).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The reference being tracked, on [0, t_f].
+    t_start : float
+        Where the re-plan starts (s), 0 <= t_start < t_f.
+    n_intervals : int
+        K of the re-plans' mesh.
+    cart_limit : float
+        The re-plans' cart bound (m).
+
+    Returns
+    -------
+    ReplanDuals or None
+        None where that re-plan does not converge (the re-plans then start from zero
+        multipliers).
+    """
+    params = trajectory.params
+    horizon = float(trajectory.tf) - float(t_start)
+    guess = shifted_guess(trajectory, float(t_start))
+    try:
+        return replan_problem(params, horizon, n_intervals).solve_with_duals(
+            trajectory.state(float(t_start)), horizon, params, guess, cart_limit=cart_limit,
+            force_limit=params.force_limit)[1]
+    except SolverDidNotConverge:
+        return None
 
 
 def replan_problem(params: PendulumParams, horizon: float, n_intervals: int | None = None

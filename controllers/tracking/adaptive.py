@@ -41,8 +41,8 @@ from controllers.errors import SolverDidNotConverge
 from controllers.estimation.identification import momentum_regressor, identify_lumped
 from controllers.optimal.lumped import LumpedDynamics
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
-from controllers.optimal.replan import (DEFAULT_CART_FRACTION, mesh_intervals, replan,
-                                        replan_problem, shifted_guess, widened_cart_limit)
+from controllers.optimal.replan import (DEFAULT_CART_FRACTION, mesh_intervals, reference_duals,
+                                        replan, replan_problem, shifted_guess, widened_cart_limit)
 from controllers.tracking.tvlqr import (_SUBSTEPS, TVLQRController, bryson_weights, design_tvlqr,
                                        with_balance, with_balance_gain)
 from controllers.tuning import load_settings
@@ -179,6 +179,9 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         Wall time (s) that identification, prediction, re-planning and the new
         TVLQR design took in this episode (NaN before ``identify_at``); on a real
         rig it must stay below ``replan_lead``.
+    replan_duals : controllers.optimal.replan.ReplanDuals or None
+        IPOPT's starting multipliers of the re-plan: those of the reference's own re-plan
+        (:func:`controllers.optimal.replan.reference_duals`), solved in the constructor.
     """
 
     def __init__(self, trajectory, design, *, delay_steps: int = 0,
@@ -229,6 +232,10 @@ class ReplanningTVLQRController(RunsBackgroundWork):
             raise ValueError(f"AdaptiveSettings.replan_interval must be at most 1/20 of the "
                              f"re-planned horizon {horizon:.3f} s, got {replan_interval}")
         self.replan_intervals = mesh_intervals(horizon, self.params.n_links, replan_interval)
+        t_switch = k_switch * self.dt
+        self.replan_duals = reference_duals(
+            trajectory, t_switch, self.replan_intervals,
+            cart_limit=self._replan_cart_limit(trajectory.state(t_switch)[0]))
         self.background = BackgroundWork(self.dt)
         self._prepare()
         self.reset()
@@ -315,6 +322,17 @@ class ReplanningTVLQRController(RunsBackgroundWork):
             x = dynamics.rk4(x, np.full(2 * _PREDICT_SUBSTEPS + 1, u), h)
         return x
 
+    def _replan_cart_limit(self, cart_start: float) -> float:
+        """The re-plan's cart bound (m) from a start with the cart at ``cart_start`` (m)."""
+        if self.cart_limit is not None:
+            return self.cart_limit
+        # The default margin gives way to what the re-plan must hold.
+        t_switch = self.k_switch * self.dt
+        horizon = self.trajectory.tf - t_switch
+        path = self.trajectory.state(np.linspace(0.0, horizon, 50) + t_switch)[:, 0]
+        return widened_cart_limit(DEFAULT_CART_FRACTION * self.params.track_half_length,
+                                  cart_start, path, self.params.track_half_length)
+
     def _replan(self, states, commands) -> "_Replanned":
         """Identify, predict, re-plan and design from a copy of the record (no side effects)."""
         k_id, k_sw = self.k_identify, self.k_switch
@@ -327,15 +345,10 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         x_switch = self._predict(dynamics, x, commands, k_id, k_sw)
         horizon = self.trajectory.tf - k_sw * self.dt
         guess = shifted_guess(self.trajectory, k_sw * self.dt)
-        cart_limit = self.cart_limit
-        if cart_limit is None:  # the default margin gives way to what the re-plan must hold
-            cart_limit = widened_cart_limit(DEFAULT_CART_FRACTION * self.params.track_half_length,
-                                            x_switch[0],
-                                            guess(np.linspace(0.0, horizon, 50))[0][:, 0],
-                                            self.params.track_half_length)
         try:
-            plan = replan(x_switch, horizon, model, guess, cart_limit=cart_limit,
-                          n_intervals=self.replan_intervals)
+            plan = replan(x_switch, horizon, model, guess,
+                          cart_limit=self._replan_cart_limit(x_switch[0]),
+                          n_intervals=self.replan_intervals, duals=self.replan_duals)
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", identified)
         design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics,

@@ -51,7 +51,7 @@ from controllers.estimation.disturbance import DisturbanceKalmanEstimator
 from controllers.estimation.identification import identify_lumped, momentum_regressor
 from controllers.estimation.smoothing import smoothed_states
 from controllers.optimal.lumped import LumpedDynamics
-from controllers.optimal.replan import (mesh_intervals, replan, replan_problem,
+from controllers.optimal.replan import (mesh_intervals, reference_duals, replan, replan_problem,
                                         widened_cart_limit)
 from controllers.optimal.trajectory import Trajectory
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
@@ -160,6 +160,9 @@ class RigController(RunsBackgroundWork):
     replan_intervals : tuple of int
         K, the collocation intervals of each scheduled re-plan's mesh (one per
         ``replan.interval`` of its horizon, :func:`controllers.optimal.replan.mesh_intervals`).
+    replan_duals : dict of int to ReplanDuals or None
+        IPOPT's starting multipliers of the re-plan switching at each step: those of the
+        reference's own re-plan (:func:`controllers.optimal.replan.reference_duals`).
 
     Raises
     ------
@@ -241,6 +244,13 @@ class RigController(RunsBackgroundWork):
                              f"re-planned horizon {min(horizons):.3f} s, got {s.replan.interval}")
         self.replan_intervals = tuple(mesh_intervals(h, self.params.n_links, s.replan.interval)
                                       for h in horizons)
+        self.replan_duals = {}
+        for (_, k_sw), h, intervals in zip(self._schedule, horizons, self.replan_intervals):
+            t_sw = k_sw * dt
+            path = trajectory.state(t_sw + np.linspace(0.0, h, 50))[:, 0]
+            self.replan_duals[k_sw] = reference_duals(
+                trajectory, t_sw, intervals, cart_limit=widened_cart_limit(
+                    self.cart_limit, path[0], path, self.params.track_half_length))
         self.background = BackgroundWork(dt)
         self._prepare()
         self.reset()
@@ -554,7 +564,8 @@ class RigController(RunsBackgroundWork):
         try:
             new = replan(x_switch, horizon, model, guess, cart_limit=cart_limit,
                          n_intervals=mesh_intervals(horizon, self.params.n_links,
-                                                    self.settings.replan.interval))
+                                                    self.settings.replan.interval),
+                         duals=self.replan_duals.get(k_sw))
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", push)
         design = design_tvlqr(new, dt=self.dt, Q=self.design.Q, R=self.design.R, dynamics=dynamics,

@@ -70,6 +70,30 @@ def test_identification_recovers_the_lumped_parameters_from_half_a_second(nomina
     assert err_default.max() < 0.02 < nominal_err.max()
 
 
+def test_the_damping_prior_follows_the_pendulum_s_own_damping():
+    # A record at rest says nothing about the dampings, so their spread is the prior's: 30% of
+    # the pendulum's own damping, small pendulum or large, and for a pendulum without damping
+    # DAMPING_FLOOR of its damping unit (its gravity moment over its natural frequency).
+    from pathlib import Path
+
+    from controllers.estimation.identification import DAMPING_FLOOR
+    from dip_env.model.pendulums import load_pendulum
+    from dip_env.model.scales import pendulum_scales
+
+    tiny = load_pendulum(Path(__file__).parent.parent / "benchmarks/pendulums/tiny_dip.yaml")
+    undamped = replace(tiny, joint_damping=(0.0, 0.0))
+    rest = np.zeros((101, 6)), np.zeros(100), 0.005
+    for params in (NOMINAL, tiny):
+        result = identify_lumped(*rest, params)
+        c = result.names.index("c1"), result.names.index("c2")
+        own = lumped_parameters(params)[list(c)]
+        assert np.allclose(result.theta_std[list(c)], 0.3 * own, rtol=1e-6), params
+    unit = pendulum_scales(undamped)
+    result = identify_lumped(*rest, undamped)
+    assert np.allclose(result.theta_std[list(c)], 0.3 * DAMPING_FLOOR * unit.moment / unit.rate,
+                       rtol=1e-6)
+
+
 def test_instruments_remove_the_bias_of_noisy_regressors(nominal, optimal):
     scales = {"m2": 1.1, "l1": 0.92, "I1": 1.08, "M": 0.95}
     states, forces, dt = _swing_record(nominal, scales, 0.5)

@@ -35,11 +35,22 @@ import casadi as ca
 import numpy as np
 
 from dip_env.model import PendulumParams, lumped_parameter_names, lumped_parameters, lumped_terms
+from dip_env.model.scales import pendulum_scales
 
 from controllers.optimal.jit import compiled_evaluator
 
-__all__ = ["MomentumRegressor", "momentum_regressor", "IdentificationResult", "identify_lumped",
-           "identify_lumped_candidates"]
+__all__ = ["DAMPING_FLOOR", "MomentumRegressor", "momentum_regressor", "IdentificationResult",
+           "identify_lumped", "identify_lumped_candidates"]
+
+#: The smallest joint damping the prior's spread is relative to, as a fraction of the
+#: pendulum's damping unit: its gravity moment sum_i m_i a_i g (N m) over its natural
+#: frequency (rad/s), :func:`dip_env.model.scales.pendulum_scales`. It keeps the prior of a
+#: pendulum without damping well posed. 2.4e-3 is 1e-3 N m s on the paper's DIP, the floor
+#: this used to be for every pendulum; held at 1e-3 N m s, the tiny DIP of
+#: ``benchmarks/pendulums/`` (damping 5e-4 N m s, 1/76 of the DIP's unit) had a damping prior
+#: twice as wide as its own 30% and identified its dampings 16% off at the median, 45% at
+#: worst (docs/design/adaptive.md).
+DAMPING_FLOOR = 2.4e-3
 
 
 class MomentumRegressor:
@@ -248,8 +259,8 @@ def identify_lumped(states, forces, dt: float, prior: PendulumParams, *, window:
         Samples between the starts of consecutive windows.
     prior_relative_std : float
         Prior standard deviation of each lumped parameter relative to its
-        nominal value (for a zero nominal value, relative to the largest
-        damping).
+        nominal value; for the joint dampings, relative to the largest of them, or to
+        :data:`DAMPING_FLOOR` of the pendulum's damping unit where that is larger.
     coulomb_prior_std : float
         Prior standard deviation of the cart's Coulomb friction (N), mean zero.
     instruments : ndarray, shape (m+1, 2(N+1)), optional
@@ -361,7 +372,8 @@ def identify_lumped_candidates(states, forces, dt: float, prior: PendulumParams,
     theta0 = lumped_parameters(prior)
     scale = np.abs(theta0)
     damping_idx = [i for i, name in enumerate(reg.names) if name.startswith("c")]
-    floor = max(np.max(scale[damping_idx]), 1e-3)
+    unit = pendulum_scales(prior)
+    floor = max(np.max(scale[damping_idx]), DAMPING_FLOOR * unit.moment / unit.rate)
     scale[damping_idx] = np.maximum(scale[damping_idx], floor)
     prior_mean = np.append(theta0, 0.0)
     prior_std = np.append(prior_relative_std * scale, coulomb_prior_std)

@@ -18,11 +18,18 @@ direct solve, closed-loop rollouts against the physics floor.
    same trials' models stepped the same number of RK4 steps in one ``mj_step(m, d, n)``
    call each. Rollout rate / floor rate per core (goal >= 0.8).
 
+``--pendulum FILE`` carries the re-planning scenarios to another pendulum
+(:func:`dip_env.bench.scenario.scaled_scenario`: forces by its weight, times by its time
+scale), ``--tf T`` sets their swing-up time; the re-planning controllers then use the settings
+derived for that pendulum.
+
 ``--load L`` first starts L - 1 processes that keep a core busy (a spinning loop each), so
 that the figures are those at a load of about L; the load average is printed.
 
     .venv/bin/python benchmarks/bench_realtime.py [--trials 20] [--repeats 7] [--load 1]
     .venv/bin/python benchmarks/bench_realtime.py --load 2 --only replan
+    .venv/bin/python benchmarks/bench_realtime.py --only replan --trials 10 \
+        --pendulum benchmarks/pendulums/tiny_dip.yaml --scenarios realistic
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ from controllers.optimal.inversion import solve_inversion
 from controllers.optimal.swingup import solve
 from dip_env.bench import (env_kwargs, load_scenario, run_chunk, run_trial, trial_scales,
                            trial_scenario)
-from dip_env.bench.scenario import episode_steps
+from dip_env.bench.scenario import episode_steps, scaled_scenario
 from dip_env.env import DIPSwingUpEnv
 from dip_swingup.catalog import make_controller
 
@@ -67,13 +74,24 @@ def replan_times(name: str, scenario: dict, trials: int, realtime: bool = False)
     return by_kind, float(controller.background_lead), late, successes
 
 
-def report_replans(scenarios, trials, realtime):
-    print(f"\n1. Re-plans: {trials} trials each, one at a time in this process")
+def replan_scenario(name: str, pendulum: str | None = None, tf: float | None = None) -> dict:
+    """Scenario ``name``, its swing-up time set to ``tf`` and carried to ``pendulum`` (a file)
+    where given."""
+    scenario = load_scenario(name)
+    if tf is not None:
+        scenario = {**scenario, "tf": float(tf)}
+    return scenario if pendulum is None else scaled_scenario(scenario, pendulum)
+
+
+def report_replans(scenarios, trials, realtime, pendulum=None, tf=None):
+    where = "" if pendulum is None else f", carried to {pendulum}"
+    where += "" if tf is None else f", t_f = {tf} s"
+    print(f"\n1. Re-plans: {trials} trials each, one at a time in this process{where}")
     print(f"{'controller':>15} {'scenario':>14} {'job':>7} {'n':>4} {'p50 ms':>7} {'p99 ms':>7} "
           f"{'max ms':>7} {'lead ms':>7} {'p99/lead':>8} {'late':>5}")
     worst = 0.0
     for scenario_name in scenarios:
-        scenario = load_scenario(scenario_name)
+        scenario = replan_scenario(scenario_name, pendulum, tf)
         for name in REPLANNERS:
             by_kind, lead, late, successes = replan_times(name, scenario, trials)
             for kind, seconds in by_kind.items():
@@ -152,6 +170,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--trials", type=int, default=20, help="re-planning trials (default 20)")
     parser.add_argument("--scenarios", default="realistic,lab,tip-realistic")
+    parser.add_argument("--pendulum", metavar="FILE",
+                        help="carry the re-planning scenarios to this pendulum")
+    parser.add_argument("--tf", type=float, help="the re-planning scenarios' swing-up time (s)")
     parser.add_argument("--realtime", action="store_true",
                         help="also run the re-planning trials in real time")
     parser.add_argument("--repeats", type=int, default=7, help="timing repeats (default 7)")
@@ -170,7 +191,7 @@ def main():
         print(f"load average before: {os.getloadavg()[0]:.2f} (with {len(busy)} busy processes)")
         if "replan" in parts:
             report_replans([s.strip() for s in args.scenarios.split(",")], args.trials,
-                           args.realtime)
+                           args.realtime, args.pendulum, args.tf)
         if "fastpath" in parts:
             report_fast_path(args.repeats)
         if "rollouts" in parts:

@@ -73,6 +73,7 @@ def test_the_adaptive_rule_on_a_pendulum_twice_the_size(dip, big):
     assert derived.replan_lead == pytest.approx(SQRT2 * tuned.replan_lead)
     assert derived.replan_interval is None
     assert derived.friction_smoothing == pytest.approx(SQRT2 * tuned.friction_smoothing)
+    assert derived.coulomb_prior_std == pytest.approx(2 * tuned.coulomb_prior_std)
 
 
 def test_the_rig_rule_on_a_pendulum_twice_the_size(dip, big):

@@ -74,18 +74,24 @@ class AdaptiveSettings:
         two links). A coarser mesh solves faster, to fit the re-plan into ``replan_lead``.
     friction_smoothing : float
         v_s (m/s) of the cart friction compensation F_c tanh(x' / v_s).
+    coulomb_prior_std : float
+        Prior standard deviation (N) of the cart's Coulomb friction in the identification
+        (:func:`controllers.estimation.identification.identify_lumped`, whose default the
+        DIP's tuning used).
     """
 
     identify_at: float = 0.5
     replan_lead: float = 0.15
     replan_interval: float | None = None
     friction_smoothing: float = 0.05
+    coulomb_prior_std: float = 2.0
 
     def __post_init__(self):
         checks = (("identify_at", "a positive time (s)", lambda v: v > 0),
                   ("replan_lead", "a non-negative time (s)", lambda v: v >= 0),
                   ("replan_interval", "a positive time (s) or None", lambda v: v > 0),
-                  ("friction_smoothing", "a positive rate (m/s)", lambda v: v > 0))
+                  ("friction_smoothing", "a positive rate (m/s)", lambda v: v > 0),
+                  ("coulomb_prior_std", "a positive force (N)", lambda v: v > 0))
         for name, kind, ok in checks:
             value = getattr(self, name)
             if value is None and name == "replan_interval":
@@ -109,12 +115,14 @@ class AdaptiveSettings:
         The times ``identify_at`` and ``replan_lead`` by the time scale, 1 / natural
         frequency; ``replan_interval`` by the re-plan's work per node
         (:func:`controllers.derived.scaled_replan_interval`); ``friction_smoothing`` (m/s) by track
-        x natural frequency (:mod:`controllers.derived`).
+        x natural frequency; ``coulomb_prior_std`` (N) by the weight, as the rig's force priors
+        (:mod:`controllers.derived`).
         """
         s = scaling(params, reference)
         return cls(identify_at=tuned.identify_at * s.time, replan_lead=tuned.replan_lead * s.time,
                    replan_interval=scaled_replan_interval(tuned.replan_interval, s),
-                   friction_smoothing=tuned.friction_smoothing * s.speed)
+                   friction_smoothing=tuned.friction_smoothing * s.speed,
+                   coulomb_prior_std=tuned.coulomb_prior_std * s.force)
 
 
 @dataclass(frozen=True)
@@ -148,7 +156,8 @@ class ReplanningTVLQRController(RunsBackgroundWork):
     Q, R : optional
         Weights of the new TVLQR (default: those of ``design``).
     identification : dict, optional
-        Keyword arguments of :func:`controllers.estimation.identification.identify_lumped`.
+        Keyword arguments of :func:`controllers.estimation.identification.identify_lumped`;
+        ``coulomb_prior_std`` defaults to the settings'.
     friction_compensation : bool
         Add the identified cart Coulomb friction after the switch (default True).
     cart_limit : float, optional
@@ -223,7 +232,8 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         self.k_identify, self.k_switch = k_id, k_switch
         self.Q = design.Q if Q is None else Q
         self.R = design.R if R is None else R
-        self.identification = dict(identification or {})
+        self.identification = {"coulomb_prior_std": settings.coulomb_prior_std,
+                               **(identification or {})}
         self.friction_compensation = bool(friction_compensation)
         self.friction_smoothing = settings.friction_smoothing
         horizon = trajectory.tf - k_switch * self.dt

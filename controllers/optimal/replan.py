@@ -370,8 +370,9 @@ def reference_duals(trajectory: Trajectory, t_start: float, n_intervals: int, *,
     The re-plan of the reference's remainder for the reference's own model, the one a
     controller would make if the pendulum were nominal, solved once before the episode. Its
     multipliers start IPOPT on the re-plans the episode makes, whose models and start states
-    lie near it: they took 3-6 IPOPT iterations where zero multipliers took 4-10 (the DIP and
-    the triple on their realistic and lab scenarios, docs/design/realtime.md).
+    lie near it. The triple's re-plans on ``tip-realistic`` then took 4-6 IPOPT iterations
+    where zero multipliers took 6-10, the DIP's on ``lab`` 4-11 where they took 5-12, to the
+    same optimum (docs/design/realtime.md).
 
     Parameters
     ----------

@@ -149,6 +149,10 @@ def test_a_four_link_pendulum_derives_from_the_triple():
     derived = TVLQRSettings.for_pendulum(chain)
     assert derived.e_th == 0.05 and derived.friction_robust_joint == 4
     assert derived.e_thd == pytest.approx(5.0 * scaling(chain, tip).rate)
+    # The dampings the balance is made robust over, in N m s/rad: a moment times a time.
+    s = scaling(chain, tip)
+    assert derived.friction_robust_scale == pytest.approx(s.moment * s.time)
+    assert TVLQRSettings.for_pendulum(tip).friction_robust_scale == 1.0
     # The re-plan's work per node grows with the cube of the state dimension, 10 against 8.
     assert AdaptiveSettings.for_pendulum(chain).replan_interval == pytest.approx(
         0.02 * (5 / 4) ** 3)

@@ -178,6 +178,19 @@ def test_bad_robust_gain_requests_are_refused(tip_balance):
         damping_robust_gain(dynamics, lqr.K, 0.005, joint=3, radius_bound=1.0)
     with pytest.raises(ValueError, match="shape"):
         damping_robust_gain(dynamics, lqr.K[:4], 0.005, joint=3)
+    with pytest.raises(ValueError, match="damping_scale"):
+        damping_robust_gain(dynamics, lqr.K, 0.005, joint=3, damping_scale=0.0)
+
+
+def test_the_robust_gain_s_dampings_follow_the_damping_scale(tip_balance):
+    # A pendulum with another damping unit seeks robustness over dampings in its own unit.
+    dynamics, lqr, _ = tip_balance
+    tops = (0.02, 0.05)
+    for scale in (1.0, 0.25):
+        robust = damping_robust_gain(dynamics, lqr.K, 0.005, joint=3, tops=tops,
+                                     damping_scale=scale)
+        assert robust.added_damping in [t * scale for t in tops]
+        assert robust.spectral_radius < DAMPING_RADIUS_BOUND
     with pytest.raises(ValueError, match="gain"):
         lqr.with_gain(np.full(8, np.nan))
 

@@ -430,10 +430,11 @@ def closed_loop_radii(K, Ads, Bds) -> np.ndarray:
     return np.abs(np.linalg.eigvals(Ads - Bds @ K.reshape(1, 1, -1))).max(axis=1)
 
 
-def _joint_family(dynamics: ChainDynamics, joint: int, top: float, dt: float):
-    """Stacked ``damped_upright`` with 0 and ``_FAMILY_LEVELS`` added dampings up to top in joint."""
+def _joint_family(dynamics: ChainDynamics, joint: int, smallest: float, top: float, dt: float):
+    """Stacked ``damped_upright`` with 0 and ``_FAMILY_LEVELS`` added dampings from smallest
+    to top in joint."""
     systems = []
-    for added in [0.0, *np.geomspace(_SMALLEST_ADDED_DAMPING, top, _FAMILY_LEVELS)]:
+    for added in [0.0, *np.geomspace(smallest, top, _FAMILY_LEVELS)]:
         extra = np.zeros(dynamics.params.n_links)
         extra[joint - 1] = added
         systems.append(damped_upright(dynamics, extra, dt))
@@ -441,8 +442,8 @@ def _joint_family(dynamics: ChainDynamics, joint: int, top: float, dt: float):
 
 
 def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
-                        tops=DAMPING_TOPS,
-                        radius_bound: float = DAMPING_RADIUS_BOUND) -> DampingRobustGain:
+                        tops=DAMPING_TOPS, radius_bound: float = DAMPING_RADIUS_BOUND,
+                        damping_scale: float = 1.0) -> DampingRobustGain:
     """A static balance gain that stays stable with one joint damped far beyond the model.
 
     Coulomb friction F in a joint acts on a loop oscillating at amplitude A and
@@ -475,6 +476,11 @@ def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
         Increasing largest added dampings (N m s/rad, each above 0.01) of the continuation.
     radius_bound : float
         In (0, 1): the largest spectral radius per period allowed over the family.
+    damping_scale : float
+        Every added damping of the family (its smallest member and ``tops``) times this:
+        1 for the triple the family was chosen on, the ratio of another pendulum's damping
+        unit (gravity moment / natural frequency) to the triple's for that pendulum
+        (:attr:`controllers.tracking.tvlqr.TVLQRSettings.friction_robust_scale`).
 
     Returns
     -------
@@ -498,11 +504,14 @@ def damping_robust_gain(dynamics: ChainDynamics, K, dt: float, *, joint: int,
                          f"got {tops}")
     if not 0 < radius_bound < 1:
         raise ValueError(f"radius_bound must lie in (0, 1), got {radius_bound}")
+    if not (np.isfinite(damping_scale) and damping_scale > 0):
+        raise ValueError(f"damping_scale must be positive and finite, got {damping_scale!r}")
     scale = np.abs(K)
     z = np.zeros_like(K)
     best = None  # (gain, top, radius, family) of the last top that met the bound
-    for top in tops:
-        family = _joint_family(dynamics, int(joint), top, dt)
+    smallest = _SMALLEST_ADDED_DAMPING * damping_scale
+    for top in (t * damping_scale for t in tops):
+        family = _joint_family(dynamics, int(joint), smallest, top, dt)
 
         def largest(z, family=family):
             return float(closed_loop_radii(K + z * scale, *family).max())

@@ -126,6 +126,9 @@ class TVLQRSettings:
         The joint (1 = the lowest link's) whose Coulomb friction the balance gain after t_f
         is made robust to (:func:`friction_robust_balance_gain`), or None for the balance
         LQR's own gain.
+    friction_robust_scale : float
+        The added dampings (N m s/rad) that robustness is sought over, as a multiple of
+        those chosen on the triple (:data:`controllers.tracking.lqr.DAMPING_TOPS`): 1 there.
     """
 
     e_x: float = 0.4311
@@ -134,6 +137,7 @@ class TVLQRSettings:
     e_thd: float | tuple = 18.1308
     u: float = 2.2144
     friction_robust_joint: int | None = None
+    friction_robust_scale: float = 1.0
 
     def __post_init__(self):
         for name in ("e_x", "e_th", "e_xd", "e_thd", "u"):
@@ -145,6 +149,8 @@ class TVLQRSettings:
                                   or joint < 1):
             raise ValueError(f"TVLQRSettings.friction_robust_joint must be a joint number "
                              f"(1 or more) or None, got {joint!r}")
+        object.__setattr__(self, "friction_robust_scale", _positive(
+            "TVLQRSettings", "friction_robust_scale", self.friction_robust_scale))
 
     @classmethod
     def for_pendulum(cls, params: PendulumParams) -> "TVLQRSettings":
@@ -160,13 +166,16 @@ class TVLQRSettings:
         The excursions by :func:`controllers.derived.scaled_excursions` (``e_x`` by the
         track, ``e_th`` unchanged, ``e_xd`` by track x natural frequency, ``e_thd`` by the
         natural frequency, ``u`` by the weight); ``friction_robust_joint`` the same joint
-        counted from the top (the triple's 3 is a four-link pendulum's 4).
+        counted from the top (the triple's 3 is a four-link pendulum's 4);
+        ``friction_robust_scale`` by the damping unit, gravity moment / natural frequency
+        (a damping in N m s/rad is a moment times a time).
         """
         s = scaling(params, reference)
         joint = tuned.friction_robust_joint
         if joint is not None:
             joint = max(1, joint + params.n_links - reference.n_links)
-        return cls(**scaled_excursions(tuned.excursions, s), friction_robust_joint=joint)
+        return cls(**scaled_excursions(tuned.excursions, s), friction_robust_joint=joint,
+                   friction_robust_scale=tuned.friction_robust_scale * s.moment * s.time)
 
     @property
     def excursions(self) -> dict:
@@ -343,7 +352,8 @@ def friction_robust_balance_gain(design: "TVLQRResult", params: PendulumParams,
     joint = settings.friction_robust_joint
     if joint is None:
         return None
-    return damping_robust_gain(ChainDynamics(params), design.balance.K, design.dt, joint=joint).K
+    return damping_robust_gain(ChainDynamics(params), design.balance.K, design.dt, joint=joint,
+                               damping_scale=settings.friction_robust_scale).K
 
 
 def with_balance_gain(design: TVLQRResult, K) -> TVLQRResult:

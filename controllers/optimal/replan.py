@@ -371,7 +371,7 @@ def reference_duals(trajectory: Trajectory, t_start: float, n_intervals: int, *,
     controller would make if the pendulum were nominal, solved once before the episode. Its
     multipliers start IPOPT on the re-plans the episode makes, whose models and start states
     lie near it. The triple's re-plans on ``tip-realistic`` then took 4-6 IPOPT iterations
-    where zero multipliers took 6-10, the DIP's on ``lab`` 4-11 where they took 5-12, to the
+    where zero multipliers took 6-11, the DIP's on ``lab`` 4-11 where they took 5-12, to the
     same optimum (docs/design/realtime.md).
 
     Parameters

@@ -66,8 +66,8 @@ def main():
     if args.pendulum:
         scenario = scaled_scenario(scenario, args.pendulum)
     records = recorded_replans(args.controller, scenario, args.trials)
-    # The controller's own construction solves the reference's re-plan; a record made
-    # before the episode (no multipliers passed) is that one, not an episode's.
+    # A re-plan made without multipliers (where the reference's own re-plan did not
+    # converge) has nothing to compare; the count printed says how many are left.
     records = [r for r in records if r[2].get("duals") is not None]
     cold, warm, gaps = [], [], []
     for problem, a, kw in records:

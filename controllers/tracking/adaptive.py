@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dip_env.model import ChainDynamics, PendulumParams, params_from_lumped, wrap_angle_error
+from dip_env.model.scales import pendulum_scales
 from dip_env.observation import observation_from_state, state_from_observation
 
 from controllers.derived import scaled_replan_interval, scaling
@@ -257,6 +258,7 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         horizon = self.trajectory.tf - self.k_switch * self.dt
         replan_problem(self.params, horizon, self.replan_intervals)
         momentum_regressor(self.params.n_links, float(self.params.gravity))
+        pendulum_scales(self.params)  # the identification's damping unit (cached)
         model = LumpedDynamics(self.params)
         x = self.trajectory.state(0.0)
         model.rk4(x, np.zeros(2 * _PREDICT_SUBSTEPS + 1), self.dt / _PREDICT_SUBSTEPS)

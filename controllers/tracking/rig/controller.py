@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dip_env.model import ChainDynamics, params_from_lumped, wrap_angle_error
+from dip_env.model.scales import pendulum_scales
 from dip_env.observation import observation_from_state, state_from_observation
 
 from controllers.errors import SolverDidNotConverge
@@ -295,6 +296,7 @@ class RigController(RunsBackgroundWork):
             stages = int(round(horizon / dt)) * 2 * _DESIGN_SUBSTEPS + 1  # design_tvlqr's points
             model.linearisations(np.repeat(x[None, :], stages, axis=0), np.zeros(stages))
         momentum_regressor(self.params.n_links, float(self.params.gravity))
+        pendulum_scales(self.params)  # the identification's damping unit (cached)
 
 
     def reset(self):

@@ -90,6 +90,12 @@ def test_the_rig_rule_on_a_pendulum_twice_the_size(dip, big):
     assert derived.estimation.disturbance_std == pytest.approx(
         2 * tuned.estimation.disturbance_std / 2 ** 0.25)
     assert derived.estimation.accel_std == pytest.approx(tuned.estimation.accel_std / 2)
+    est, est0 = derived.estimation, tuned.estimation
+    assert est.initial_rate_variance == pytest.approx(est0.initial_rate_variance / 2)
+    assert est.initial_disturbance_variance == pytest.approx(
+        4 * est0.initial_disturbance_variance)
+    assert est.initial_joint_accel_variance == pytest.approx(
+        est0.initial_joint_accel_variance / 4)
     assert derived.balance.accel_std == pytest.approx(tuned.balance.accel_std / 2)
     assert derived.balance.delay_after == pytest.approx(SQRT2 * tuned.balance.delay_after)
     assert derived.balance.delay == tuned.balance.delay == "identified"

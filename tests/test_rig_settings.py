@@ -30,6 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
     (EstimationSettings, {"filter": False}, "EstimationSettings.disturbance_compensation"),
     (EstimationSettings, {"disturbance_std": -1.0}, "EstimationSettings.disturbance_std"),
     (EstimationSettings, {"accel_std": float("inf")}, "EstimationSettings.accel_std"),
+    (EstimationSettings, {"initial_disturbance_variance": -4.0},
+     "EstimationSettings.initial_disturbance_variance"),
     (FrictionSettings, {"smoothing": 0.0}, "FrictionSettings.smoothing"),
     (FrictionSettings, {"compensation": "yes"}, "FrictionSettings.compensation"),
     (BalanceSettings, {"friction": 1.0}, "BalanceSettings.friction needs"),

@@ -56,17 +56,30 @@ class DisturbanceKalmanEstimator:
         smaller value passes less encoder noise into the rates.
     balance_disturbance_std : float, optional
         ``disturbance_std`` after t_f (N / sqrt(s)); default ``disturbance_std``.
+    initial_rate_variance : float
+        Prior variance ((m/s)^2, (rad/s)^2) of each rate's error at the start; the
+        default, (0.1)^2, was set on the DIP.
+    initial_disturbance_variance : float
+        Prior variance (N^2) of d at the start; the default, (2 N)^2, was set on the DIP.
+    initial_joint_accel_variance : float
+        Prior variance ((rad/s^2)^2) of each a at the start; the default, (2 rad/s^2)^2,
+        was set on the DIP.
     """
 
     def __init__(self, design, *, position_std=1e-3, quantization=0.0,
                  accel_std=30.0, disturbance_std=100.0, joint_disturbance_std=0.0,
-                 balance_accel_std=None, balance_disturbance_std=None):
+                 balance_accel_std=None, balance_disturbance_std=None,
+                 initial_rate_variance=1e-2, initial_disturbance_variance=4.0,
+                 initial_joint_accel_variance=4.0):
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2
         pos_var, accel = encoder_noise(position_std, quantization, accel_std, nq)
         for name, value in (("disturbance_std", disturbance_std),
-                            ("joint_disturbance_std", joint_disturbance_std)):
+                            ("joint_disturbance_std", joint_disturbance_std),
+                            ("initial_rate_variance", initial_rate_variance),
+                            ("initial_disturbance_variance", initial_disturbance_variance),
+                            ("initial_joint_accel_variance", initial_joint_accel_variance)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be non-negative and finite, got {value}")
         n_joint = nq - 1 if joint_disturbance_std > 0 else 0
@@ -93,9 +106,9 @@ class DisturbanceKalmanEstimator:
         self._W_balance = W_bal
         self._V = np.diag(pos_var)
         self._C = np.hstack([np.eye(nq), np.zeros((nq, m - nq))])
-        # The disturbances are unknown at the start: a few newtons, a few rad/s^2.
-        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, 1e-2), [4.0],
-                                           np.full(n_joint, 4.0)]))
+        self._P0 = np.diag(np.concatenate([
+            pos_var, np.full(nq, initial_rate_variance), [initial_disturbance_variance],
+            np.full(n_joint, initial_joint_accel_variance)]))
         self._F_cache = {}
         self.reset()
 

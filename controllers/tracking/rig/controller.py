@@ -278,7 +278,10 @@ class RigController(RunsBackgroundWork):
                 disturbance_std=s.estimation.disturbance_std,
                 joint_disturbance_std=s.estimation.joint_disturbance_std,
                 balance_accel_std=s.balance.accel_std,
-                balance_disturbance_std=s.balance.disturbance_std)
+                balance_disturbance_std=s.balance.disturbance_std,
+                initial_rate_variance=s.estimation.initial_rate_variance,
+                initial_disturbance_variance=s.estimation.initial_disturbance_variance,
+                initial_joint_accel_variance=s.estimation.initial_joint_accel_variance)
             tracker.reset()
         return tracker
 

@@ -157,6 +157,12 @@ class EstimationSettings:
         0 leaves them out of the filter.
     accel_std : float
         The filter's unmodelled accelerations (m/s^2, rad/s^2).
+    initial_rate_variance : float
+        The filter's prior variance ((m/s)^2, (rad/s)^2) of each rate's error at the start.
+    initial_disturbance_variance : float
+        Its prior variance (N^2) of the cart disturbance at the start.
+    initial_joint_accel_variance : float
+        Its prior variance ((rad/s^2)^2) of each link's unmodelled acceleration at the start.
     """
 
     filter: bool = True
@@ -164,6 +170,9 @@ class EstimationSettings:
     disturbance_std: float = 100.0
     joint_disturbance_std: float = 0.0
     accel_std: float = 30.0
+    initial_rate_variance: float = 1e-2
+    initial_disturbance_variance: float = 4.0
+    initial_joint_accel_variance: float = 4.0
 
     def __post_init__(self):
         owner = type(self).__name__
@@ -176,6 +185,12 @@ class EstimationSettings:
         _number(owner, "joint_disturbance_std", self.joint_disturbance_std,
                 what="intensity (rad/s^2 / sqrt(s))")
         _number(owner, "accel_std", self.accel_std, what="acceleration (m/s^2, rad/s^2)")
+        _number(owner, "initial_rate_variance", self.initial_rate_variance,
+                what="variance ((m/s)^2, (rad/s)^2)")
+        _number(owner, "initial_disturbance_variance", self.initial_disturbance_variance,
+                what="variance (N^2)")
+        _number(owner, "initial_joint_accel_variance", self.initial_joint_accel_variance,
+                what="variance ((rad/s^2)^2)")
 
 
 @dataclass(frozen=True)
@@ -440,6 +455,8 @@ class RigSettings:
           ``pulse_prior_std`` (identify_lumped's 2 and 20 N where not set);
         - the observers' ``disturbance_std`` (N / sqrt(s)) by weight / sqrt(time);
           ``accel_std`` by the frequency squared, ``joint_disturbance_std`` by its power 2.5;
+          the filter's prior variances by the squares of the frequency (rates), the weight
+          (the cart disturbance) and the frequency squared (the links' accelerations);
           ``command_rate`` (N/s) by weight x frequency;
         - cart rates (m/s: ``friction_smoothing``) by track x frequency, ``cart_limit`` by
           the track;
@@ -471,7 +488,11 @@ class RigSettings:
             estimation=dataclasses.replace(
                 est, disturbance_std=est.disturbance_std * s.force_intensity,
                 joint_disturbance_std=est.joint_disturbance_std * s.rate ** 2.5,
-                accel_std=est.accel_std * s.acceleration),
+                accel_std=est.accel_std * s.acceleration,
+                initial_rate_variance=est.initial_rate_variance * s.rate ** 2,
+                initial_disturbance_variance=est.initial_disturbance_variance * s.force ** 2,
+                initial_joint_accel_variance=(est.initial_joint_accel_variance
+                                              * s.acceleration ** 2)),
             friction=dataclasses.replace(fr, smoothing=fr.smoothing * s.speed,
                                          level=forces(fr.level)),
             balance=dataclasses.replace(

@@ -138,3 +138,25 @@ def test_a_command_rate_cost_lowers_the_gains_and_vanishes_when_loose(upright):
     assert memory.memory and memory.K.shape == (7,)
     with pytest.raises(ValueError, match="command_rate"):
         actuated_balance_lqr(dyn, Q, R, 0.005, command_rate=0.0)
+
+
+@pytest.mark.parametrize("n", [4, 6, 8])
+def test_the_compiled_riccati_sweep_gives_the_loop_s_gains(n):
+    """The re-plans' compiled sweep is the same recursion: gains and costs to rounding."""
+    rng = np.random.default_rng(n)
+    steps = 57
+    Ad = np.eye(n) + 0.02 * rng.normal(size=(steps, n, n))
+    Bd = 0.02 * rng.normal(size=(steps, n, 1))
+    Q, R = 0.01 * np.eye(n), np.array([[0.005]])
+    S_final = np.diag(rng.uniform(1.0, 3.0, n))
+    K, S = finite_horizon_dlqr(Ad, Bd, Q, R, S_final)
+    K_c, S_c = finite_horizon_dlqr(Ad, Bd, Q, R, S_final, compiled=True)
+    assert K_c.shape == K.shape and S_c.shape == S.shape
+    assert np.max(np.abs(K_c - K)) <= 1e-12 * np.max(np.abs(K))
+    assert np.max(np.abs(S_c - S)) <= 1e-12 * np.max(np.abs(S))
+    assert np.array_equal(S_c[-1], S_final)
+    # Two inputs have no compiled sweep: the loop's own bits.
+    Bd2 = 0.02 * rng.normal(size=(steps, n, 2))
+    K2, S2 = finite_horizon_dlqr(Ad, Bd2, Q, np.eye(2), S_final)
+    K2_c, S2_c = finite_horizon_dlqr(Ad, Bd2, Q, np.eye(2), S_final, compiled=True)
+    assert np.array_equal(K2, K2_c) and np.array_equal(S2, S2_c)

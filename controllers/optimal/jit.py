@@ -12,7 +12,8 @@ from __future__ import annotations
 from controllers.optimal._bvp import (CLOCKED_OPTIMIZATION, JIT_BUILD_SECONDS, JIT_SOURCE,
                                       BatchEvaluator, jit_cache_directory, jit_compiled)
 
-__all__ = ["cache_directory", "compiled_evaluator", "jit_builds"]
+__all__ = ["cache_directory", "compiled_evaluator", "compiled_function", "array_evaluator",
+           "jit_builds"]
 
 
 def compiled_evaluator(fn) -> BatchEvaluator:
@@ -33,6 +34,38 @@ def compiled_evaluator(fn) -> BatchEvaluator:
         ``np.asarray(fn.map(m)(...))`` gives: output i of shape (rows_i, m cols_i).
     """
     return BatchEvaluator(jit_compiled(fn, CLOCKED_OPTIMIZATION))
+
+
+def compiled_function(fn) -> "casadi.Function":
+    """``fn`` compiled to machine code as :func:`compiled_evaluator` compiles it, as a CasADi
+    function (to build others on, e.g. its ``mapaccum``); ``fn`` itself without a compiler.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Its name keys the cached library, with a hash of its code.
+
+    Returns
+    -------
+    casadi.Function
+    """
+    return jit_compiled(fn, CLOCKED_OPTIMIZATION)
+
+
+def array_evaluator(fn) -> BatchEvaluator:
+    """``fn`` as it is (not compiled), called on m columns at once straight into NumPy
+    arrays, as :func:`compiled_evaluator` calls its compiled function.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Dense column inputs.
+
+    Returns
+    -------
+    BatchEvaluator
+    """
+    return BatchEvaluator(fn)
 
 
 def cache_directory() -> str:

@@ -44,8 +44,9 @@ from controllers.optimal.lumped import LumpedDynamics
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
 from controllers.optimal.replan import (DEFAULT_CART_FRACTION, mesh_intervals, reference_duals,
                                         replan, replan_problem, shifted_guess, widened_cart_limit)
-from controllers.tracking.tvlqr import (_SUBSTEPS, TVLQRController, bryson_weights, design_tvlqr,
-                                       with_balance, with_balance_gain)
+from controllers.tracking.lqr import prepare_compiled_dlqr
+from controllers.tracking.tvlqr import (REPLAN_DESIGN_SUBSTEPS, TVLQRController, bryson_weights,
+                                       design_tvlqr, with_balance, with_balance_gain)
 from controllers.tuning import load_settings
 
 __all__ = ["ReplanningTVLQRController", "AdaptiveSettings"]
@@ -262,8 +263,10 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         model = LumpedDynamics(self.params)
         x = self.trajectory.state(0.0)
         model.rk4(x, np.zeros(2 * _PREDICT_SUBSTEPS + 1), self.dt / _PREDICT_SUBSTEPS)
-        stages = int(round(horizon / self.dt)) * 2 * _SUBSTEPS + 1  # design_tvlqr's points
+        steps = int(round(horizon / self.dt))
+        stages = steps * 2 * REPLAN_DESIGN_SUBSTEPS + 1  # design_tvlqr's points
         model.linearisations(np.repeat(x[None, :], stages, axis=0), np.zeros(stages))
+        prepare_compiled_dlqr(model.n_state, steps)
 
 
     def reset(self):
@@ -364,7 +367,8 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", identified)
         design = design_tvlqr(plan, dt=self.dt, Q=self.Q, R=self.R, dynamics=dynamics,
-                              balance_weights=self.balance_weights)
+                              substeps=REPLAN_DESIGN_SUBSTEPS, balance_weights=self.balance_weights,
+                              compiled_riccati=True)
         if self.balance_gain is not None:
             design = with_balance_gain(design, self.balance_gain)
         return _Replanned("replanned", identified, plan,

@@ -24,7 +24,9 @@ so ``dlqr(A_d, B_d, Q dt, R dt)`` and the gains barely change with dt.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
+import casadi as ca
 import control
 import numpy as np
 from scipy.linalg import expm
@@ -32,7 +34,9 @@ from scipy.optimize import minimize
 
 from dip_env.model import ChainDynamics, wrap_angle_error
 
-__all__ = ["discretize", "finite_horizon_dlqr", "balance_lqr", "BalanceLQR",
+from controllers.optimal.jit import array_evaluator, compiled_function
+
+__all__ = ["discretize", "finite_horizon_dlqr", "prepare_compiled_dlqr", "balance_lqr", "BalanceLQR",
            "actuated_balance_lqr", "ActuatedBalanceLQR", "damping_robust_gain",
            "DampingRobustGain", "DAMPING_TOPS", "DAMPING_RADIUS_BOUND", "damped_upright",
            "closed_loop_radii"]
@@ -63,7 +67,7 @@ def discretize(A, B, dt):
     return phi[:n, :n], phi[:n, n:]
 
 
-def finite_horizon_dlqr(Ad, Bd, Q, R, S_final):
+def finite_horizon_dlqr(Ad, Bd, Q, R, S_final, *, compiled: bool = False):
     """Backward Riccati recursion of the time-varying discrete LQR.
 
     Minimises ``sum_{k<N} (x_k' Q x_k + u_k' R u_k) + x_N' S_final x_N`` subject to
@@ -79,6 +83,14 @@ def finite_horizon_dlqr(Ad, Bd, Q, R, S_final):
         Stage input weight, positive definite.
     S_final : ndarray, shape (n, n)
         Terminal cost.
+    compiled : bool
+        For one input (m = 1): the whole sweep in one call of compiled code (the step
+        below, compiled once per n and cached between processes, run N times by CasADi's
+        ``mapaccum``), 20 times faster than the NumPy loop for n = 6 and N = 310. The
+        same arithmetic, summed in another order: it agrees with the loop to about 1e-15
+        relative, not bit for bit, so the default keeps the loop (every committed design
+        is its bits); the re-planning controllers, whose design counts against the lead,
+        take this.
 
     Returns
     -------
@@ -94,6 +106,8 @@ def finite_horizon_dlqr(Ad, Bd, Q, R, S_final):
     m = Bd.shape[2]
     Q = np.asarray(Q, float)
     R = np.asarray(R, float).reshape(m, m)
+    if compiled and m == 1 and steps > 0:
+        return _compiled_dlqr(Ad, Bd, Q, R, np.asarray(S_final, float))
     K = np.empty((steps, m, n))
     S = np.empty((steps + 1, n, n))
     S[steps] = S_final
@@ -110,6 +124,51 @@ def finite_horizon_dlqr(Ad, Bd, Q, R, S_final):
         Sk = Q + A_T @ Sn @ A - A_T @ SB @ K[k]
         S[k] = 0.5 * (Sk + Sk.T)
     return K, S
+
+
+@lru_cache(maxsize=16)
+def _riccati_step(n: int) -> ca.Function:
+    """One step of the single-input sweep, (S_{k+1}, A_k, B_k, Q, R) -> (S_k, K_k), compiled;
+    matrices as column-major vectors."""
+    S_next, A_vec = ca.SX.sym("S_next", n * n), ca.SX.sym("A", n * n)
+    B, Q_vec, R = ca.SX.sym("B", n), ca.SX.sym("Q", n * n), ca.SX.sym("R", 1)
+    S, A, Q = ca.reshape(S_next, n, n), ca.reshape(A_vec, n, n), ca.reshape(Q_vec, n, n)
+    SB = ca.mtimes(S, B)
+    K = ca.mtimes(SB.T, A) * (1.0 / (R + ca.mtimes(B.T, SB)))
+    Sk = Q + ca.mtimes(ca.mtimes(A.T, S), A) - ca.mtimes(ca.mtimes(A.T, SB), K)
+    step = ca.Function(f"riccati_step_n{n}", [S_next, A_vec, B, Q_vec, R],
+                       [ca.vec(0.5 * (Sk + Sk.T)), K.T])
+    return compiled_function(step)
+
+
+@lru_cache(maxsize=64)
+def _riccati_sweep(n: int, steps: int):
+    """The step run ``steps`` times (last step first), on flat column inputs."""
+    sweep = _riccati_step(n).mapaccum(f"riccati_sweep_n{n}_{steps}", steps, [0], [0])
+    S_final, A = ca.MX.sym("S_final", n * n), ca.MX.sym("A", n * n * steps)
+    B, Q, R = ca.MX.sym("B", n * steps), ca.MX.sym("Q", n * n), ca.MX.sym("R", 1)
+    S, K = sweep(S_final, ca.reshape(A, n * n, steps), ca.reshape(B, n, steps), Q, R)
+    return array_evaluator(ca.Function(f"riccati_n{n}_{steps}", [S_final, A, B, Q, R],
+                                       [ca.vec(S), ca.vec(K)]))
+
+
+def prepare_compiled_dlqr(n_state: int, steps: int) -> None:
+    """Build (or load) the compiled sweep of ``finite_horizon_dlqr(..., compiled=True)`` for
+    ``steps`` steps of an ``n_state``-dimensional system, so that its first call does not
+    (3-10 ms per length, once per process, and the step's compilation once per machine)."""
+    _riccati_sweep(int(n_state), int(steps))
+
+
+def _compiled_dlqr(Ad, Bd, Q, R, S_final):
+    steps, n, _ = Ad.shape
+    column = lambda M: np.ascontiguousarray(M.T).reshape(-1, 1)  # noqa: E731 - column-major
+    S, K = _riccati_sweep(n, steps)(
+        column(S_final), Ad[::-1].transpose(0, 2, 1).reshape(-1, 1),
+        Bd[::-1, :, 0].reshape(-1, 1), column(Q), R.reshape(1, 1))
+    S_all = np.empty((steps + 1, n, n))
+    S_all[:steps] = np.asarray(S).reshape(steps, n, n).transpose(0, 2, 1)[::-1]
+    S_all[steps] = S_final
+    return np.asarray(K).reshape(steps, 1, n)[::-1].copy(), S_all
 
 
 @dataclass(frozen=True)

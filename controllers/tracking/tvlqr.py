@@ -38,9 +38,13 @@ from controllers.tuning import load_settings
 
 __all__ = ["TVLQRResult", "TVLQRSettings", "design_tvlqr", "TVLQRController", "bryson_weights",
            "INITIAL_EXCURSIONS", "with_balance", "with_balance_gain",
-           "friction_robust_balance_gain"]
+           "friction_robust_balance_gain", "REPLAN_DESIGN_SUBSTEPS"]
 
 _SUBSTEPS = 10
+#: RK4 steps per control period of a re-plan's design (``design_tvlqr``'s ``substeps``): its
+#: gains then differ from 10 steps' by 1e-6 relative (the DIP's and the triple's swings at
+#: 5 ms), far below the identified model's own error, at 0.4 of the linearisation's work.
+REPLAN_DESIGN_SUBSTEPS = 4
 
 
 def bryson_weights(e_x, e_th, e_xd, e_thd, u, n_links: int = 2):
@@ -267,7 +271,7 @@ def _sampled_linearisation(dynamics, trajectory, dt, steps, substeps=_SUBSTEPS):
 
 def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics | None = None,
                  substeps: int = _SUBSTEPS, settings: TVLQRSettings | None = None,
-                 balance_weights=None) -> TVLQRResult:
+                 balance_weights=None, compiled_riccati: bool = False) -> TVLQRResult:
     """Design the time-varying LQR along a swing-up trajectory.
 
     Parameters
@@ -294,6 +298,9 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
         density, if they are not ``Q`` and ``R``: the gains along the reference then lead
         into that regulator. The same design as :func:`with_balance` after the design,
         to the last bit, with one Riccati sweep instead of two.
+    compiled_riccati : bool
+        The Riccati sweep in compiled code (``finite_horizon_dlqr``'s ``compiled``): the
+        same gains to about 1e-15 relative, not bit for bit, in a twentieth of the time.
 
     Returns
     -------
@@ -323,7 +330,8 @@ def design_tvlqr(trajectory, *, dt=0.01, Q=None, R=None, dynamics: ChainDynamics
     balance = (balance_lqr(dynamics, Q, R, dt) if balance_weights is None
                else balance_lqr(dynamics, *balance_weights, dt))
     Ad, Bd, u_avg = _sampled_linearisation(dynamics, trajectory, dt, steps, int(substeps))
-    K, S = finite_horizon_dlqr(Ad, Bd, Q * dt, np.array([[R * dt]]), balance.S)
+    K, S = finite_horizon_dlqr(Ad, Bd, Q * dt, np.array([[R * dt]]), balance.S,
+                               compiled=compiled_riccati)
     t = np.arange(steps + 1) * dt
     return TVLQRResult(t=t, x_ref=trajectory.state(t), u_ref=u_avg, K=K[:, 0, :], S=S, Ad=Ad,
                        Bd=Bd, Q=Q, R=R, dt=float(dt), balance=balance)

@@ -59,15 +59,14 @@ from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
 from controllers.tracking.rig.actuator import Dither, actuator_forces
 from controllers.tracking.rig.balance import CatchBalance
 from controllers.tracking.rig.settings import RigSettings
-from controllers.tracking.tvlqr import TVLQRController, TVLQRResult, bryson_weights, design_tvlqr, \
-    with_balance
+from controllers.tracking.lqr import prepare_compiled_dlqr
+from controllers.tracking.tvlqr import (REPLAN_DESIGN_SUBSTEPS, TVLQRController, TVLQRResult,
+                                       bryson_weights, design_tvlqr, with_balance)
 
 __all__ = ["RigController"]
 
-#: RK4 steps per control period of the re-planned TVLQR's linearisation and of the
-#: prediction: enough at 5 ms (1.25 and 2.5 ms steps), and they keep the mid-swing
-#: computation inside its lead.
-_DESIGN_SUBSTEPS = 4
+#: RK4 steps per control period of the prediction: enough at 5 ms (2.5 ms steps), and they
+#: keep the mid-swing computation inside its lead.
 _PREDICT_SUBSTEPS = 2
 
 
@@ -296,8 +295,10 @@ class RigController(RunsBackgroundWork):
         for (_, k_sw), intervals in zip(self._schedule, self.replan_intervals):
             horizon = self.trajectory.tf - k_sw * dt
             replan_problem(self.params, horizon, intervals)
-            stages = int(round(horizon / dt)) * 2 * _DESIGN_SUBSTEPS + 1  # design_tvlqr's points
+            steps = int(round(horizon / dt))
+            stages = steps * 2 * REPLAN_DESIGN_SUBSTEPS + 1  # design_tvlqr's points
             model.linearisations(np.repeat(x[None, :], stages, axis=0), np.zeros(stages))
+            prepare_compiled_dlqr(model.n_state, steps)
         momentum_regressor(self.params.n_links, float(self.params.gravity))
         pendulum_scales(self.params)  # the identification's damping unit (cached)
 
@@ -574,7 +575,8 @@ class RigController(RunsBackgroundWork):
         except SolverDidNotConverge as exc:
             return _Replanned(f"re-plan did not converge: {exc}", push)
         design = design_tvlqr(new, dt=self.dt, Q=self.design.Q, R=self.design.R, dynamics=dynamics,
-                              substeps=_DESIGN_SUBSTEPS, balance_weights=self.balance_weights)
+                              substeps=REPLAN_DESIGN_SUBSTEPS, balance_weights=self.balance_weights,
+                              compiled_riccati=True)
         return _Replanned("replanned", push,
                           _Plan(self._tracker(new, design), k_sw, new, model, friction,
                                 self.balance.regulator(dynamics, design)))

@@ -155,7 +155,7 @@ def _riccati_sweep(n: int, steps: int):
 def prepare_compiled_dlqr(n_state: int, steps: int) -> None:
     """Build (or load) the compiled sweep of ``finite_horizon_dlqr(..., compiled=True)`` for
     ``steps`` steps of an ``n_state``-dimensional system, so that its first call does not
-    (3-10 ms per length, once per process, and the step's compilation once per machine)."""
+    (6-10 ms per length, once per process, and the step's compilation once per machine)."""
     _riccati_sweep(int(n_state), int(steps))
 
 

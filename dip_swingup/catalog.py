@@ -405,18 +405,20 @@ def _tvlqr_initial(scenario):
 @register("tvlqr-kf", summary="tvlqr reading only the encoders; rates from a Kalman filter on "
           "the sampled linearisation", reads=("encoders",))
 def _tvlqr_kf(scenario):
-    from controllers.estimation.kalman import PositionKalmanEstimator
+    from controllers.estimation.kalman import KalmanSettings, PositionKalmanEstimator
     from controllers.tracking.tvlqr import TVLQRController
 
     params, _, delay_steps, trajectory, design = _design_inputs(scenario)
+    settings = KalmanSettings.for_pendulum(params)
     controller = TVLQRController(trajectory, design=design, delay_steps=delay_steps)
     n = params.n_links
     pos_std = [scenario["position_noise"][0]] + [scenario["position_noise"][1]] * n
     quant = [scenario["quantization"][0]] + [scenario["quantization"][1]] * n
     # A floor keeps the filter well posed on a noise-free scenario.
     pos_std = [max(s, 1e-4) for s in pos_std]
-    controller.estimator = PositionKalmanEstimator(controller.design, position_std=pos_std,
-                                                   quantization=quant)
+    controller.estimator = PositionKalmanEstimator(
+        controller.design, position_std=pos_std, quantization=quant,
+        accel_std=settings.accel_std, initial_rate_variance=settings.initial_rate_variance)
     controller.reset()
     return controller
 

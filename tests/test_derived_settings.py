@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from controllers.derived import per_link, scaling
+from controllers.estimation.kalman import KalmanSettings
 from controllers.optimal.swingup import SwingupSettings
 from controllers.tracking.adaptive import AdaptiveSettings
 from controllers.tracking.rig import RigSettings
@@ -105,6 +106,17 @@ def test_the_rig_rule_on_a_pendulum_twice_the_size(dip, big):
     # Derived settings are fitted to the swing like tuned ones.
     assert RigSettings.for_pendulum(big, tf=1.6, dt=0.005).replan.identify_at == pytest.approx(
         [SQRT2 * 0.5])
+
+
+def test_the_kalman_filter_rule_on_a_pendulum_twice_the_size(dip, big):
+    """tvlqr-kf's filter: the DIP's accelerations and rate prior, at the natural frequency's
+    square (the rig's filter's rule), where it was one number for every pendulum."""
+    tuned, derived = KalmanSettings.for_pendulum(dip), KalmanSettings.for_pendulum(big)
+    assert tuned == KalmanSettings()  # the DIP has no file of its own: the defaults
+    assert derived.accel_std == pytest.approx(tuned.accel_std / 2)
+    assert derived.initial_rate_variance == pytest.approx(tuned.initial_rate_variance / 2)
+    with pytest.raises(ValueError, match="KalmanSettings.accel_std"):
+        KalmanSettings(accel_std=float("nan"))
 
 
 def test_the_shipped_pendulums_keep_their_own_files(dip):

@@ -10,15 +10,19 @@ variance q^2/12 to the encoder noise.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from dip_env.model import wrap_angle
+from dip_env.model import PendulumParams, wrap_angle
 
 from controllers._batched import matvec_rows
+from controllers.derived import scaling
+from controllers.tuning import load_settings
 
-__all__ = ["Estimator", "PositionKalmanEstimator", "encoder_noise"]
+__all__ = ["Estimator", "PositionKalmanEstimator", "KalmanSettings", "encoder_noise"]
 
 
 @runtime_checkable
@@ -85,6 +89,50 @@ def encoder_noise(position_std, quantization, accel_std, n_positions: int):
     return pos_var, accel
 
 
+@dataclass(frozen=True)
+class KalmanSettings:
+    """The noise model of ``tvlqr-kf``'s filter (:class:`PositionKalmanEstimator`).
+
+    The defaults are the DIP's; a pendulum nobody tuned gets them :meth:`derived` by rule.
+
+    Attributes
+    ----------
+    accel_std : float
+        Standard deviation (m/s^2, rad/s^2) of the unmodelled accelerations
+        (:class:`PositionKalmanEstimator`'s ``accel_std``; 30, chosen on the DIP's
+        ``realistic``).
+    initial_rate_variance : float
+        Prior variance ((m/s)^2, (rad/s)^2) of each rate's error at the start.
+    """
+
+    accel_std: float = 30.0
+    initial_rate_variance: float = 1e-2
+
+    def __post_init__(self):
+        for name in ("accel_std", "initial_rate_variance"):
+            value = getattr(self, name)
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not math.isfinite(value) or value < 0):
+                raise ValueError(f"KalmanSettings.{name} must be a finite number >= 0, "
+                                 f"got {value!r}")
+
+    @classmethod
+    def for_pendulum(cls, params: PendulumParams) -> "KalmanSettings":
+        """The settings of a pendulum (:func:`controllers.tuning.load_settings`, topic
+        ``"kalman"``): a shipped pendulum's file or the defaults, any other's derived."""
+        return load_settings(cls, params, "kalman")
+
+    @classmethod
+    def derived(cls, params: PendulumParams, reference: PendulumParams,
+                tuned: "KalmanSettings") -> "KalmanSettings":
+        """The settings of a pendulum nobody tuned, from those of ``reference``: the
+        accelerations by the natural frequency squared, the rates' prior variance by its
+        square, as the rig's filter (:mod:`controllers.derived`)."""
+        s = scaling(params, reference)
+        return cls(accel_std=tuned.accel_std * s.acceleration,
+                   initial_rate_variance=tuned.initial_rate_variance * s.rate ** 2)
+
+
 class PositionKalmanEstimator:
     """Time-varying Kalman filter for the tracking error from positions only.
 
@@ -104,10 +152,14 @@ class PositionKalmanEstimator:
         binomial noise) with a mean effort of 144, 186 and 547 N^2 s: larger values
         pass encoder noise on to the force. 30 is the lowest with the best count.
         At 2 the filter trusts the model so much that Coulomb friction drives a
-        0.1 rad limit cycle (0/16 trials; 15/32 at 5).
+        0.1 rad limit cycle (0/16 trials; 15/32 at 5). Other pendulums get it scaled
+        (:class:`KalmanSettings`).
+    initial_rate_variance : float
+        Prior variance ((m/s)^2, (rad/s)^2) of each rate's error at the start.
     """
 
-    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=30.0):
+    def __init__(self, design, *, position_std=1e-3, quantization=0.0, accel_std=30.0,
+                 initial_rate_variance=1e-2):
         self.design = design
         n = design.x_ref.shape[1]
         nq = n // 2
@@ -119,7 +171,10 @@ class PositionKalmanEstimator:
         self._W = G @ np.diag(accel ** 2) @ G.T
         self._V = np.diag(pos_var)
         self._C = np.hstack([np.eye(nq), np.zeros((nq, nq))])
-        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, 1e-2)]))
+        if not (np.isfinite(initial_rate_variance) and initial_rate_variance >= 0):
+            raise ValueError("initial_rate_variance must be non-negative and finite, "
+                             f"got {initial_rate_variance}")
+        self._P0 = np.diag(np.concatenate([pos_var, np.full(nq, initial_rate_variance)]))
         self.reset()
 
     def reset(self):

@@ -215,6 +215,9 @@ def main(argv=None):
     parser.add_argument("--borrowed", action="store_true",
                         help="also run the baseline with the DIP's values unchanged (tuning "
                              "seeds only)")
+    parser.add_argument("--keep-scenarios", action="store_true",
+                        help="run the committed benchmarks/scenarios/<label>-<pendulum>.json as "
+                             "they are (the DIP's rate bound) instead of writing them anew")
     parser.add_argument("--json", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
@@ -226,7 +229,9 @@ def main(argv=None):
     if command not in results.setdefault("commands", []):
         results["commands"].append(command)
     results["derived"] = {**results.get("derived", {}), **derived_values(pendulums)}
-    files = write_scenarios(pendulums)
+    files = ({(p, label): ROOT / "scenarios" / f"{label}-{p}.json"
+              for p in pendulums for label in SCENARIOS} if args.keep_scenarios
+             else write_scenarios(pendulums))
     table = results.setdefault("pendulums", {})
     if not args.no_pendulums:
         for seed in args.seeds:

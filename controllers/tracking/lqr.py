@@ -36,8 +36,8 @@ from dip_env.model import ChainDynamics, wrap_angle_error
 
 from controllers.optimal.jit import array_evaluator, compiled_function
 
-__all__ = ["discretize", "finite_horizon_dlqr", "prepare_compiled_dlqr", "balance_lqr", "BalanceLQR",
-           "actuated_balance_lqr", "ActuatedBalanceLQR", "damping_robust_gain",
+__all__ = ["discretize", "finite_horizon_dlqr", "prepare_compiled_dlqr", "balance_lqr",
+           "BalanceLQR", "actuated_balance_lqr", "ActuatedBalanceLQR", "damping_robust_gain",
            "DampingRobustGain", "DAMPING_TOPS", "DAMPING_RADIUS_BOUND", "damped_upright",
            "closed_loop_radii"]
 

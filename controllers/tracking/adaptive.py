@@ -44,9 +44,9 @@ from controllers.optimal.lumped import LumpedDynamics
 from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
 from controllers.optimal.replan import (DEFAULT_CART_FRACTION, mesh_intervals, reference_duals,
                                         replan, replan_problem, shifted_guess, widened_cart_limit)
-from controllers.tracking.lqr import prepare_compiled_dlqr
 from controllers.tracking.tvlqr import (REPLAN_DESIGN_SUBSTEPS, TVLQRController, bryson_weights,
-                                       design_tvlqr, with_balance, with_balance_gain)
+                                       design_tvlqr, prepare_replan_design, with_balance,
+                                       with_balance_gain)
 from controllers.tuning import load_settings
 
 __all__ = ["ReplanningTVLQRController", "AdaptiveSettings"]
@@ -263,10 +263,7 @@ class ReplanningTVLQRController(RunsBackgroundWork):
         model = LumpedDynamics(self.params)
         x = self.trajectory.state(0.0)
         model.rk4(x, np.zeros(2 * _PREDICT_SUBSTEPS + 1), self.dt / _PREDICT_SUBSTEPS)
-        steps = int(round(horizon / self.dt))
-        stages = steps * 2 * REPLAN_DESIGN_SUBSTEPS + 1  # design_tvlqr's points
-        model.linearisations(np.repeat(x[None, :], stages, axis=0), np.zeros(stages))
-        prepare_compiled_dlqr(model.n_state, steps)
+        prepare_replan_design(model, x, horizon, self.dt)
 
 
     def reset(self):

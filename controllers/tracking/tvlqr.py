@@ -33,12 +33,12 @@ from controllers._batched import dot_rows, matvec_rows
 from controllers.derived import scaled_excursions, scaling
 from controllers.estimation.kalman import Estimator
 from controllers.tracking.lqr import (BalanceLQR, balance_lqr, damping_robust_gain,
-                                      finite_horizon_dlqr)
+                                      finite_horizon_dlqr, prepare_compiled_dlqr)
 from controllers.tuning import load_settings
 
 __all__ = ["TVLQRResult", "TVLQRSettings", "design_tvlqr", "TVLQRController", "bryson_weights",
            "INITIAL_EXCURSIONS", "with_balance", "with_balance_gain",
-           "friction_robust_balance_gain", "REPLAN_DESIGN_SUBSTEPS"]
+           "friction_robust_balance_gain", "REPLAN_DESIGN_SUBSTEPS", "prepare_replan_design"]
 
 _SUBSTEPS = 10
 #: RK4 steps per control period of a re-plan's design (``design_tvlqr``'s ``substeps``): its
@@ -239,12 +239,41 @@ def _mv(A, v):
     return np.einsum("kij,kj->ki", A, v)
 
 
+def _stage_count(steps: int, substeps: int) -> int:
+    """Points at which the sampled linearisation evaluates A and B: every RK4 stage time."""
+    return steps * 2 * substeps + 1
+
+
+def prepare_replan_design(dynamics, x, horizon: float, dt: float) -> None:
+    """Build what a re-plan's design (``design_tvlqr(plan, dt=dt, dynamics=dynamics,
+    substeps=REPLAN_DESIGN_SUBSTEPS, compiled_riccati=True)`` of a plan ``horizon`` long)
+    builds on its first call, so that the first re-plan does not: the model's buffers for
+    its linearisations and the compiled Riccati sweep of its length.
+
+    Parameters
+    ----------
+    dynamics : LumpedDynamics or ChainDynamics
+        The kind of model the re-plans design on.
+    x : ndarray, shape (2(N+1),)
+        Any state (the linearisations are evaluated there and discarded).
+    horizon : float
+        The plan's duration (s).
+    dt : float
+        Control period (s).
+    """
+    steps = int(round(horizon / dt))
+    stages = _stage_count(steps, REPLAN_DESIGN_SUBSTEPS)
+    dynamics.linearisations(np.repeat(np.asarray(x, float)[None, :], stages, axis=0),
+                            np.zeros(stages))
+    prepare_compiled_dlqr(dynamics.n_state, steps)
+
+
 def _sampled_linearisation(dynamics, trajectory, dt, steps, substeps=_SUBSTEPS):
     """Exact ZOH linearisation along the reference; RK4 on the variational equations."""
     n = dynamics.n_state
     h = dt / substeps
     # Jacobians at every RK4 stage time: substep starts, midpoints and the end.
-    stage_t = np.arange(steps * 2 * substeps + 1) * (h / 2)
+    stage_t = np.arange(_stage_count(steps, substeps)) * (h / 2)
     stage_x = trajectory.state(stage_t)
     stage_u = trajectory.control(stage_t)
     A_all, B_all = dynamics.linearisations(stage_x, stage_u)

@@ -59,9 +59,9 @@ from controllers.tracking.background import BackgroundWork, RunsBackgroundWork
 from controllers.tracking.rig.actuator import Dither, actuator_forces
 from controllers.tracking.rig.balance import CatchBalance
 from controllers.tracking.rig.settings import RigSettings
-from controllers.tracking.lqr import prepare_compiled_dlqr
 from controllers.tracking.tvlqr import (REPLAN_DESIGN_SUBSTEPS, TVLQRController, TVLQRResult,
-                                       bryson_weights, design_tvlqr, with_balance)
+                                       bryson_weights, design_tvlqr, prepare_replan_design,
+                                       with_balance)
 
 __all__ = ["RigController"]
 
@@ -295,10 +295,7 @@ class RigController(RunsBackgroundWork):
         for (_, k_sw), intervals in zip(self._schedule, self.replan_intervals):
             horizon = self.trajectory.tf - k_sw * dt
             replan_problem(self.params, horizon, intervals)
-            steps = int(round(horizon / dt))
-            stages = steps * 2 * REPLAN_DESIGN_SUBSTEPS + 1  # design_tvlqr's points
-            model.linearisations(np.repeat(x[None, :], stages, axis=0), np.zeros(stages))
-            prepare_compiled_dlqr(model.n_state, steps)
+            prepare_replan_design(model, x, horizon, dt)
         momentum_regressor(self.params.n_links, float(self.params.gravity))
         pendulum_scales(self.params)  # the identification's damping unit (cached)
 

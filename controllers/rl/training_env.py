@@ -104,7 +104,7 @@ REWARDS = ("env", "balance")
 
 
 def _check_reward_settings(reward, balance_weight, balance_angle_margin, balance_rate_margin,
-                           upright_start_prob):
+                           upright_start_prob, catch_start=(0.0, 1.0, 5.0)):
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
     for name, value in (("balance_weight", balance_weight),
@@ -116,13 +116,36 @@ def _check_reward_settings(reward, balance_weight, balance_angle_margin, balance
         raise ValueError("balance margins must be positive")
     if not (isinstance(upright_start_prob, (int, float)) and 0.0 <= upright_start_prob <= 1.0):
         raise ValueError(f"upright_start_prob must be in [0, 1], got {upright_start_prob!r}")
+    catch_prob, catch_angle, catch_rate = catch_start
+    if not (isinstance(catch_prob, (int, float)) and 0.0 <= catch_prob <= 1.0):
+        raise ValueError(f"catch_start_prob must be in [0, 1], got {catch_prob!r}")
+    if upright_start_prob + catch_prob > 1.0:
+        raise ValueError(f"upright_start_prob + catch_start_prob must be at most 1, got "
+                         f"{upright_start_prob} + {catch_prob}")
+    for name, value in (("catch_start_angle", catch_angle), ("catch_start_rate", catch_rate)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive number, got {value!r}")
 
 
-def _upright_start(rng, n_links: int) -> np.ndarray:
-    """Near upright: angles pi + U(-0.3, 0.3) rad, rates U(-1, 1) rad/s, cart U(-0.3, 0.3) m."""
+def _upright_start(rng, n_links: int, angle: float = 0.3, rate: float = 1.0) -> np.ndarray:
+    """Near upright: angles pi + U(-angle, angle) rad, rates U(-rate, rate) rad/s, cart U(-0.3, 0.3) m."""
     n = n_links
-    return np.concatenate([rng.uniform(-0.3, 0.3, 1), np.pi + rng.uniform(-0.3, 0.3, n),
-                           np.zeros(1), rng.uniform(-1.0, 1.0, n)])
+    return np.concatenate([rng.uniform(-0.3, 0.3, 1), np.pi + rng.uniform(-angle, angle, n),
+                           np.zeros(1), rng.uniform(-rate, rate, n)])
+
+
+def _start_state(rng, n_links: int, upright_prob: float, catch_start: tuple):
+    """A drawn start state, or None to start hanging (one uniform draw picks the kind).
+
+    With ``catch_start[0]`` 0 this draws exactly what the upright starts alone drew.
+    """
+    catch_prob, catch_angle, catch_rate = catch_start
+    draw = rng.uniform()
+    if draw < upright_prob:
+        return _upright_start(rng, n_links)
+    if draw < upright_prob + catch_prob:
+        return _upright_start(rng, n_links, catch_angle, catch_rate)
+    return None
 
 
 class SwingUpTrainingWrapper(gym.Wrapper):
@@ -149,13 +172,26 @@ class SwingUpTrainingWrapper(gym.Wrapper):
         Probability in [0, 1] that an episode starts near upright instead of
         hanging: angles pi + U(-0.3, 0.3) rad, rates U(-1, 1) rad/s, cart at
         U(-0.3, 0.3) m, at rest. Drawn from the environment's seeded generator.
+    catch_start_prob : float
+        Probability in [0, 1 - upright_start_prob] that an episode starts in
+        the catch instead: angles pi + U(-catch_start_angle, catch_start_angle)
+        rad, rates U(-catch_start_rate, catch_start_rate) rad/s, the cart as an
+        upright start. Most such states fall; the rest are the ones a swing-up
+        must catch, which a policy meets rarely while it learns to swing.
+    catch_start_angle : float
+        rad (1 rad: the DIP's optimal swing-up is 1 rad from upright 0.4 s
+        before its end).
+    catch_start_rate : float
+        rad/s (5 rad/s: its rates there).
     """
 
     def __init__(self, env, *, reward="balance", balance_weight=1.0, balance_angle_margin=0.3,
-                 balance_rate_margin=2.0, upright_start_prob=0.0):
+                 balance_rate_margin=2.0, upright_start_prob=0.0, catch_start_prob=0.0,
+                 catch_start_angle=1.0, catch_start_rate=5.0):
         super().__init__(env)
+        self.catch_start = (catch_start_prob, catch_start_angle, catch_start_rate)
         _check_reward_settings(reward, balance_weight, balance_angle_margin,
-                               balance_rate_margin, upright_start_prob)
+                               balance_rate_margin, upright_start_prob, self.catch_start)
         self.reward_kind = reward
         self.balance_weight = float(balance_weight)
         self.balance_angle_margin = float(balance_angle_margin)
@@ -166,8 +202,10 @@ class SwingUpTrainingWrapper(gym.Wrapper):
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         rng = self.env.unwrapped.np_random
-        if not options and self.upright_start_prob > 0 and rng.uniform() < self.upright_start_prob:
-            obs, info = self.env.reset(options={"state": _upright_start(rng, self._n_links)})
+        if not options and (self.upright_start_prob > 0 or self.catch_start[0] > 0):
+            start = _start_state(rng, self._n_links, self.upright_start_prob, self.catch_start)
+            if start is not None:
+                obs, info = self.env.reset(options={"state": start})
         return obs, info
 
     def step(self, action):
@@ -222,6 +260,8 @@ class RigFamilyTrainingEnv(gym.Env):
         U(-0.3, 0.3) rad, rates U(-1, 1) rad/s, cart U(-0.3, 0.3) m) on the
         trial's rig; drawn from ``default_rng([run seed, k, 4])``, a stream the
         benchmark does not use, so hanging episodes keep the trial's noise.
+    catch_start_prob, catch_start_angle, catch_start_rate
+        As :class:`SwingUpTrainingWrapper`, from the same draw.
 
     Attributes
     ----------
@@ -237,11 +277,13 @@ class RigFamilyTrainingEnv(gym.Env):
                  episode_seconds: float = 8.0, observation: str = "encoders",
                  reward: str = "balance", balance_weight: float = 1.0,
                  balance_angle_margin: float = 0.3, balance_rate_margin: float = 2.0,
-                 upright_start_prob: float = 0.0):
+                 upright_start_prob: float = 0.0, catch_start_prob: float = 0.0,
+                 catch_start_angle: float = 1.0, catch_start_rate: float = 5.0):
         super().__init__()
         self.scenario = validate_scenario(dict(scenario))
+        self.catch_start = (catch_start_prob, catch_start_angle, catch_start_rate)
         _check_reward_settings(reward, balance_weight, balance_angle_margin,
-                               balance_rate_margin, upright_start_prob)
+                               balance_rate_margin, upright_start_prob, self.catch_start)
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if isinstance(run_seed, bool) or not isinstance(run_seed, (int, np.integer)) \
@@ -324,11 +366,11 @@ class RigFamilyTrainingEnv(gym.Env):
         obs, info = self._env.reset(seed=s + k, options=push)
         if options:
             obs, info = self._env.reset(options={**options, **push})
-        elif self.upright_start_prob > 0:
-            rng = np.random.default_rng([s, k, 4])
-            if rng.uniform() < self.upright_start_prob:
-                obs, info = self._env.reset(options={"state": _upright_start(rng, self.n_links),
-                                                     **push})
+        elif self.upright_start_prob > 0 or self.catch_start[0] > 0:
+            start = _start_state(np.random.default_rng([s, k, 4]), self.n_links,
+                                 self.upright_start_prob, self.catch_start)
+            if start is not None:
+                obs, info = self._env.reset(options={"state": start, **push})
         self._decisions = 0
         self._previous_action = 0.0
         self._observer.reset()
@@ -373,6 +415,11 @@ class RigFamilyTrainingEnv(gym.Env):
         if self._env is not None:
             self._env.close()
             self._env = None
+
+
+def _catch_settings(settings: dict) -> dict:
+    return {key: settings[key] for key in ("catch_start_prob", "catch_start_angle",
+                                           "catch_start_rate")}
 
 
 def make_training_env(env_settings: dict | None = None, *, seed: int | None = None,
@@ -422,7 +469,7 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
             balance_weight=settings["balance_weight"],
             balance_angle_margin=settings["balance_angle_margin"],
             balance_rate_margin=settings["balance_rate_margin"],
-            upright_start_prob=settings["upright_start_prob"])
+            upright_start_prob=settings["upright_start_prob"], **_catch_settings(settings))
         env = Monitor(env, monitor_file)
         if seed is not None:
             env.reset(seed=seed)
@@ -439,7 +486,7 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
         env, reward=settings["reward"], balance_weight=settings["balance_weight"],
         balance_angle_margin=settings["balance_angle_margin"],
         balance_rate_margin=settings["balance_rate_margin"],
-        upright_start_prob=settings["upright_start_prob"])
+        upright_start_prob=settings["upright_start_prob"], **_catch_settings(settings))
     env = gym.wrappers.RescaleAction(env, min_action=np.float32(-1.0), max_action=np.float32(1.0))
     env = Monitor(env, monitor_file)
     if seed is not None:

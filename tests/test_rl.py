@@ -255,11 +255,47 @@ def test_upright_starts_follow_the_probability_and_the_seed():
     np.testing.assert_array_equal(first["state"], again["state"])
 
 
+def test_catch_starts_lie_in_their_box_and_leave_the_upright_starts_as_they_were():
+    def starts(**kwargs):
+        env = rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), **kwargs)
+        return np.array([env.reset(seed=seed)[1]["state"] for seed in range(60)])
+
+    upright_only = starts(upright_start_prob=0.3)
+    with_catch = starts(upright_start_prob=0.3, catch_start_prob=0.4, catch_start_angle=0.8,
+                        catch_start_rate=4.0)
+    hanging = np.abs(with_catch[:, 1:3]).max(axis=1) < 0.1
+    upright = np.all(np.abs(upright_only[:, 1:3] - np.pi) <= 0.3, axis=1)
+    # One draw picks the kind: an episode the upright starts put upright stays as it was.
+    np.testing.assert_array_equal(with_catch[upright], upright_only[upright])
+    catch = ~hanging & ~upright
+    assert 10 <= catch.sum() <= 38
+    assert np.abs(with_catch[catch, 1:3] - np.pi).max() <= 0.8
+    assert np.abs(with_catch[catch, 1:3] - np.pi).max() > 0.3   # wider than an upright start
+    assert np.abs(with_catch[catch, 4:6]).max() <= 4.0
+    assert np.abs(with_catch[catch, 4:6]).max() > 1.0
+    np.testing.assert_array_equal(with_catch[catch, 3], 0.0)
+
+
+def test_rig_family_catch_starts_follow_the_seed():
+    env = rl.RigFamilyTrainingEnv(load_scenario("lab"), run_seed=5, upright_start_prob=0.25,
+                                  catch_start_prob=0.5)
+    first = [env.reset(seed=3)[1]["state"]] + [env.reset()[1]["state"] for _ in range(11)]
+    second = [env.reset(seed=3)[1]["state"]] + [env.reset()[1]["state"] for _ in range(11)]
+    np.testing.assert_array_equal(first, second)
+    assert sum(abs(state[1]) > 2.0 for state in first) >= 4
+
+
 def test_wrapper_and_hyperparams_reject_bad_settings(tmp_path):
     with pytest.raises(ValueError, match="reward"):
         rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), reward="height")
     with pytest.raises(ValueError, match="upright_start_prob"):
         rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), upright_start_prob=1.5)
+    with pytest.raises(ValueError, match="upright_start_prob \\+ catch_start_prob"):
+        rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), upright_start_prob=0.6,
+                                  catch_start_prob=0.6)
+    with pytest.raises(ValueError, match="catch_start_rate"):
+        rl.SwingUpTrainingWrapper(gym.make("DIPSwingUp-v0"), catch_start_prob=0.2,
+                                  catch_start_rate=-1.0)
     with pytest.raises(ValueError, match="unknown algorithm"):
         rl.load_hyperparams("ddpg")
     bad = tmp_path / "bad.yml"

@@ -2,7 +2,7 @@
 # links within 1 rad of upright at up to 5 rad/s, where the DIP's optimal swing-up is 0.4 s
 # before its end. Nothing else changes. Half the episodes still start hanging.
 #
-#   dip-swingup train-rl --hyperparams sbx_crossq_lab_catch --n-envs 2 --seed 0 --max-minutes 85
+#   dip-swingup train-rl --hyperparams sbx_crossq_lab_catch --n-envs 2 --seed 0 --max-minutes 100
 #
 # CrossQ on JAX (SBX, sbx.CrossQ) on DIPSwingUp-v0. CrossQ (Bhatt et al., ICLR 2024) is
 # SAC with Batch Renormalization in the critics and no target networks: current and next

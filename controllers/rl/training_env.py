@@ -128,7 +128,8 @@ def _check_reward_settings(reward, balance_weight, balance_angle_margin, balance
 
 
 def _upright_start(rng, n_links: int, angle: float = 0.3, rate: float = 1.0) -> np.ndarray:
-    """Near upright: angles pi + U(-angle, angle) rad, rates U(-rate, rate) rad/s, cart U(-0.3, 0.3) m."""
+    """Near upright: angles pi + U(-angle, angle) rad, rates U(-rate, rate) rad/s, cart
+    U(-0.3, 0.3) m at rest."""
     n = n_links
     return np.concatenate([rng.uniform(-0.3, 0.3, 1), np.pi + rng.uniform(-angle, angle, n),
                            np.zeros(1), rng.uniform(-rate, rate, n)])
@@ -176,13 +177,13 @@ class SwingUpTrainingWrapper(gym.Wrapper):
         Probability in [0, 1 - upright_start_prob] that an episode starts in
         the catch instead: angles pi + U(-catch_start_angle, catch_start_angle)
         rad, rates U(-catch_start_rate, catch_start_rate) rad/s, the cart as an
-        upright start. Most such states fall; the rest are the ones a swing-up
-        must catch, which a policy meets rarely while it learns to swing.
+        upright start: states a swing-up must catch, which a policy meets
+        rarely while it learns to swing.
     catch_start_angle : float
         rad (1 rad: the DIP's optimal swing-up is 1 rad from upright 0.4 s
         before its end).
     catch_start_rate : float
-        rad/s (5 rad/s: its rates there).
+        rad/s (5 rad/s: about its largest rate there).
     """
 
     def __init__(self, env, *, reward="balance", balance_weight=1.0, balance_angle_margin=0.3,

@@ -104,7 +104,7 @@ REWARDS = ("env", "balance")
 
 
 def _check_reward_settings(reward, balance_weight, balance_angle_margin, balance_rate_margin,
-                           upright_start_prob, catch_start=(0.0, 1.0, 5.0)):
+                           upright_start_prob, catch_start):
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
     for name, value in (("balance_weight", balance_weight),
@@ -418,9 +418,14 @@ class RigFamilyTrainingEnv(gym.Env):
             self._env = None
 
 
-def _catch_settings(settings: dict) -> dict:
-    return {key: settings[key] for key in ("catch_start_prob", "catch_start_angle",
-                                           "catch_start_rate")}
+#: The settings both training envs take as keywords: the reward and the start states.
+_REWARD_AND_START_KEYS = ("reward", "balance_weight", "balance_angle_margin",
+                          "balance_rate_margin", "upright_start_prob", "catch_start_prob",
+                          "catch_start_angle", "catch_start_rate")
+
+
+def _reward_and_start_settings(settings: dict) -> dict:
+    return {key: settings[key] for key in _REWARD_AND_START_KEYS}
 
 
 def make_training_env(env_settings: dict | None = None, *, seed: int | None = None,
@@ -466,11 +471,7 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
             settings["scenario"], run_seed=training_run_seed(0 if seed is None else seed),
             decision_period=float(settings["control_period"]),
             episode_seconds=float(settings["episode_seconds"]),
-            observation=settings["observation"], reward=settings["reward"],
-            balance_weight=settings["balance_weight"],
-            balance_angle_margin=settings["balance_angle_margin"],
-            balance_rate_margin=settings["balance_rate_margin"],
-            upright_start_prob=settings["upright_start_prob"], **_catch_settings(settings))
+            observation=settings["observation"], **_reward_and_start_settings(settings))
         env = Monitor(env, monitor_file)
         if seed is not None:
             env.reset(seed=seed)
@@ -483,11 +484,7 @@ def make_training_env(env_settings: dict | None = None, *, seed: int | None = No
                          f"control period {dt}")
     env = gym.make("DIPSwingUp-v0", pendulum=settings["pendulum"], control_period=dt,
                    max_episode_steps=steps, reset_noise_scale=settings["reset_noise_scale"])
-    env = SwingUpTrainingWrapper(
-        env, reward=settings["reward"], balance_weight=settings["balance_weight"],
-        balance_angle_margin=settings["balance_angle_margin"],
-        balance_rate_margin=settings["balance_rate_margin"],
-        upright_start_prob=settings["upright_start_prob"], **_catch_settings(settings))
+    env = SwingUpTrainingWrapper(env, **_reward_and_start_settings(settings))
     env = gym.wrappers.RescaleAction(env, min_action=np.float32(-1.0), max_action=np.float32(1.0))
     env = Monitor(env, monitor_file)
     if seed is not None:
